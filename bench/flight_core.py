@@ -1,0 +1,101 @@
+"""Flight-core benchmark: microseconds per controller+observer tick, per plant step,
+and the real-time factor of the paper_sec5 lockstep run (medians over several runs).
+
+    python bench/flight_core.py [--runs 5] [--json]
+
+With --json the last line is one JSON object with keys tick_us, plant_step_us,
+realtime_factor (and a few more). The first call of each compiled function loads
+numba's cache (or compiles, ~30 s on a fresh checkout); that warm-up is excluded.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from sitl_vehicle.autopilot import Autopilot, make_model  # noqa: E402
+from sitl_vehicle.config import load_scenario  # noqa: E402
+from sitl_vehicle.plant import N_CS, plant_advance, plant_from_scenario  # noqa: E402
+from sitl_vehicle.rover import make_path  # noqa: E402
+from sitl_vehicle.sim import run  # noqa: E402
+
+SCENARIO = Path(__file__).resolve().parent.parent / "configs" / "scenarios" / "paper_sec5.toml"
+
+
+def bench_tick(sc, n=20000) -> float:
+    model = make_model(sc.vehicle, sc.gains)
+    ap = Autopilot(model)
+    rng = np.random.default_rng(0)
+    p0 = np.array([-10.0, 1.0, -5.0])
+    ap.reset(p0, np.zeros(3), np.zeros(3), rotors_spinning=True)
+    off = np.zeros(12)
+    off[0:3] = p0
+    meas = p0 + rng.normal(0, 1e-5, (n, 3))
+    att = rng.normal(0, 3e-3, (n, 3))
+    yc = np.zeros(3)
+    for k in range(200):
+        ap.tick(meas[k], att[k], yc, off)
+    t0 = time.perf_counter()
+    for k in range(n):
+        ap.tick(meas[k], att[k], yc, off)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def bench_plant(sc, n_calls=5000) -> float:
+    pl = plant_from_scenario(sc)
+    path = make_path(sc.rover, np.random.default_rng(0))
+    x = np.zeros(18)
+    x[2] = -5.0
+    x[12:18] = sc.vehicle.hover_speed_radps
+    cs = np.zeros(N_CS)
+    w = x[12:18].copy()
+    tpc, h = sc.ticks_per_control, 1.0 / sc.physics_hz
+    plant_advance(x, cs, w, 0.0, tpc, h, pl.pp, pl.alloc, pl.dist, pl.gusts, path.code,
+                  path.params)
+    t0 = time.perf_counter()
+    for k in range(n_calls):
+        plant_advance(x, cs, w, k * tpc * h, tpc, h, pl.pp, pl.alloc, pl.dist, pl.gusts,
+                      path.code, path.params)
+    return (time.perf_counter() - t0) / (n_calls * tpc) * 1e6
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    sc = load_scenario(SCENARIO)
+    t_warm = time.perf_counter()
+    run(sc, 1)                       # warm-up: load (or build) the compiled code
+    warm_s = time.perf_counter() - t_warm
+    ticks, steps, rtf, walls = [], [], [], []
+    for i in range(args.runs):
+        ticks.append(bench_tick(sc))
+        steps.append(bench_plant(sc))
+        m = run(sc, 1 + i).metrics
+        rtf.append(m["realtime_factor"])
+        walls.append(m["wall_time_s"])
+        print(f"run {i + 1}/{args.runs}: tick {ticks[-1]:.1f} us, plant step "
+              f"{steps[-1]:.2f} us, paper_sec5 {m['sim_time_s']:.1f} s simulated in "
+              f"{m['wall_time_s']:.3f} s = {rtf[-1]:.0f}x real time", flush=True)
+    res = {"tick_us": statistics.median(ticks), "plant_step_us": statistics.median(steps),
+           "realtime_factor": statistics.median(rtf),
+           "paper_sec5_wall_s": statistics.median(walls), "runs": args.runs,
+           "warmup_s": warm_s, "physics_hz": sc.physics_hz, "control_hz": sc.control_hz}
+    print(f"median: controller+observer tick {res['tick_us']:.1f} us (target <= 20), "
+          f"plant step {res['plant_step_us']:.2f} us, paper_sec5 "
+          f"{res['realtime_factor']:.0f}x real time (target >= 100) on one core")
+    if args.json:
+        print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

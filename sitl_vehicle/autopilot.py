@@ -1,0 +1,258 @@
+"""One 100 Hz autopilot tick: simulated rotors (17), EHGO (29)-(32), control
+(33)-(36); and the small stateful wrappers that the lockstep runner and the
+real-time vehicle share.
+
+The autopilot sees only what a flight controller would: the drone's measured
+position and attitude, the measured position of its reference system (the rover
+platform, or a fixed anchor), and the guidance offset. It never reads the plant.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .config import GainParams, VehicleParams
+from .controller import (N_SC, SC_ACT_MODEL, SC_DEFICIT_T, SC_AOBS, SC_B1, SC_B2, SC_CT, SC_DRHO, SC_DT,
+                         SC_G, SC_G1, SC_G2, SC_LAG_TAU, SC_M, SC_TAU_OBS, SC_TILT, SC_WMAX,
+                         SC_WMIN, allocate, rotational_control, translational_control)
+from .ehgo import (PC1, RHO1, XI1, EhgoMatrices, discretize, rebase, saturate,
+                   update_rotational, update_rover_estimator, update_translational_rover)
+from .geometry import (allocation_matrix, euler_rate_drift, mv, psi_matrix, pseudo_inverse, r3,
+                       wrap_pi)
+
+# memory vector: previous samples and the input at the start of the current interval
+MEM_P, MEM_YC, MEM_URHO, MEM_YXI, MEM_UXI, MEM_F, MEM_DEFICIT, MEM_VTARGET = (
+    0, 3, 6, 9, 12, 15, 18, 19)
+N_MEM = 20
+# diagnostics vector written by each tick
+D_THETA_R, D_THETA_R_DOT, D_VFD, D_UT, D_E1, D_TAU, D_NSAT, D_WHAT = 0, 3, 6, 7, 10, 13, 16, 17
+N_DIAG = 23
+
+
+@dataclass(frozen=True)
+class AutopilotModel:
+    """Everything the compiled tick needs, derived once from the parameters."""
+    mats: EhgoMatrices
+    sc: np.ndarray
+    inertia: np.ndarray
+    alloc: np.ndarray
+    alloc_pinv: np.ndarray
+    sat: np.ndarray
+    hover_speed_radps: float
+
+
+def make_model(v: VehicleParams, g: GainParams) -> AutopilotModel:
+    dt = 1.0 / g.observer_rate_hz
+    sc = np.zeros(N_SC)
+    sc[SC_M], sc[SC_G], sc[SC_CT] = v.mass_kg, v.gravity_mps2, v.thrust_coeff_N_per_radps2
+    sc[SC_B1], sc[SC_B2] = g.beta
+    sc[SC_G1], sc[SC_G2] = g.gamma
+    sc[SC_DRHO], sc[SC_TILT] = g.position_error_bound_m, math.radians(g.max_tilt_deg)
+    sc[SC_WMIN], sc[SC_WMAX] = v.motor_speed_min_radps, v.motor_speed_max_radps
+    sc[SC_AOBS] = math.exp(-dt / g.observer_motor_tau_s)
+    sc[SC_ACT_MODEL] = 1.0 if g.actuator_model else 0.0
+    sc[SC_LAG_TAU], sc[SC_TAU_OBS], sc[SC_DT] = (g.lag_compensation_tau_s,
+                                                 g.observer_motor_tau_s, dt)
+    sc[SC_DEFICIT_T] = g.thrust_deficit_filter_s
+    alloc = allocation_matrix(v.arm_length_m, v.drag_coeff_m, v.rotor_angles_deg,
+                              v.rotor_spin)
+    mats = discretize(g.alpha3, g.alpha4, g.eps_translational, g.eps_rotational,
+                      g.eps_rover, dt)
+    return AutopilotModel(mats, sc, np.array(v.inertia_diag_kgm2, float), alloc,
+                          pseudo_inverse(alloc), g.saturation.as_array(),
+                          v.hover_speed_radps)
+
+
+@njit(cache=True)
+def _inputs(w_hat: np.ndarray, eul: np.ndarray, alloc: np.ndarray, sc: np.ndarray,
+            f_rot: np.ndarray, inertia: np.ndarray, u_rho: np.ndarray,
+            u_xi: np.ndarray) -> float:
+    """Model inputs of the observer for simulated rotor speeds w_hat: the
+    translational acceleration -v_f/m R3 + g e_z and the rotational f + G tau
+    (rows of (30e)). Returns the collective thrust."""
+    ws = w_hat * w_hat
+    ft = sc[SC_CT] * mv(alloc, ws)
+    rv = r3(eul[0], eul[1], eul[2])
+    for i in range(3):
+        u_rho[i] = -ft[0] / sc[SC_M] * rv[i]
+    u_rho[2] += sc[SC_G]
+    u_xi[:] = f_rot + mv(psi_matrix(eul[0], eul[1]), ft[1:4] / inertia)
+    return ft[0]
+
+
+@njit(cache=True)
+def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: np.ndarray,
+                   p_meas: np.ndarray, eul_meas: np.ndarray, yc_meas: np.ndarray,
+                   offset: np.ndarray, phi_t: np.ndarray, q0_t: np.ndarray,
+                   q1_t: np.ndarray, phi_r: np.ndarray, q0_r: np.ndarray,
+                   q1_r: np.ndarray, alloc: np.ndarray, alloc_pinv: np.ndarray,
+                   inertia: np.ndarray, sat: np.ndarray, sc: np.ndarray,
+                   diag: np.ndarray) -> None:
+    """One control period, in place on chi (30), w_hat (6), w_des (6), mem.
+
+    Order (PAPER_NOTES item 7): simulated rotors, translational and rover blocks,
+    theta_r, rotational block, torques, allocation. ``w_des`` holds the previous
+    command on entry and the new one on return.
+    """
+    v_asked = mem[MEM_VTARGET]    # thrust the last allocation asked the rotors for
+    # (17): the simulated rotors over the last period (exact for the held command)
+    if sc[SC_ACT_MODEL] > 0.5:
+        a = sc[SC_AOBS]
+        for i in range(6):
+            w_hat[i] = w_des[i] + (w_hat[i] - w_des[i]) * a
+    else:
+        w_hat[:] = w_des                      # Fig. 1 ablation: w_hat = w_des
+    u_rho_end = np.empty(3)
+    u_xi_end = np.empty(3)
+    thrust = _inputs(w_hat, eul_meas, alloc, sc, mem[MEM_F:MEM_F + 3], inertia,
+                     u_rho_end, u_xi_end)
+    # blocks 1 and 3 with first-order-hold inputs
+    w0 = np.empty((3, 3))
+    w1 = np.empty((3, 3))
+    for i in range(3):
+        w0[0, i] = mem[MEM_P + i] - mem[MEM_YC + i]
+        w0[1, i] = mem[MEM_YC + i]
+        w0[2, i] = mem[MEM_URHO + i]
+        w1[0, i] = p_meas[i] - yc_meas[i]
+        w1[1, i] = yc_meas[i]
+        w1[2, i] = u_rho_end[i]
+    update_translational_rover(chi, phi_t, q0_t, q1_t, w0, w1)
+    chis = saturate(chi, sat)
+    tc = np.empty(13)
+    translational_control(chis, offset, thrust, eul_meas, sc, tc)
+    # block 2: its measurement is theta1 - theta_r with the new theta_r
+    r0 = np.empty((2, 3))
+    r1 = np.empty((2, 3))
+    for i in range(3):
+        r0[0, i] = mem[MEM_YXI + i]
+        r0[1, i] = mem[MEM_UXI + i]
+        r1[0, i] = wrap_pi(eul_meas[i] - tc[i])
+        r1[1, i] = u_xi_end[i]
+    update_rotational(chi, phi_r, q0_r, q1_r, r0, r1)
+    chis = saturate(chi, sat)
+    theta_r_dot = tc[3:6].copy()
+    tau_d = rotational_control(chis, eul_meas, theta_r_dot, inertia, sc)
+    # Thrust-deficit compensation: rotor-speed noise through the ESC lag delivers less
+    # mean thrust (mean of w^2 after a low-pass < mean of the commanded w^2); the rotor
+    # model shows the deficit, which is low-passed and added to the collective.
+    if sc[SC_DEFICIT_T] > 0.0:
+        k_f = min(1.0, sc[SC_DT] / sc[SC_DEFICIT_T])
+        mem[MEM_DEFICIT] += k_f * (v_asked - thrust - mem[MEM_DEFICIT])
+    ws = allocate(tc[6] + mem[MEM_DEFICIT], tau_d, alloc_pinv, sc)
+    mem[MEM_VTARGET] = sc[SC_CT] * ws.sum()
+    lag = sc[SC_LAG_TAU]
+    for i in range(6):
+        target = math.sqrt(ws[i])
+        if lag > 0.0:   # lag compensation through the rotor model (gains file)
+            target = w_hat[i] + sc[SC_TAU_OBS] / lag * (target - w_hat[i])
+        w_des[i] = min(max(target, sc[SC_WMIN]), sc[SC_WMAX])
+    # inputs at the start of the next period
+    f_rot = euler_rate_drift(eul_meas, chis[XI1 + 3:XI1 + 6] + theta_r_dot, inertia)
+    w_start = w_hat if sc[SC_ACT_MODEL] > 0.5 else w_des
+    u_rho0 = np.empty(3)
+    u_xi0 = np.empty(3)
+    _inputs(w_start, eul_meas, alloc, sc, f_rot, inertia, u_rho0, u_xi0)
+    for i in range(3):
+        mem[MEM_P + i] = p_meas[i]
+        mem[MEM_YC + i] = yc_meas[i]
+        mem[MEM_URHO + i] = u_rho0[i]
+        mem[MEM_YXI + i] = r1[0, i]
+        mem[MEM_UXI + i] = u_xi0[i]
+        mem[MEM_F + i] = f_rot[i]
+    diag[0:3] = tc[0:3]
+    diag[3:6] = tc[3:6]
+    diag[6] = tc[6]
+    diag[7:10] = tc[7:10]
+    diag[10:13] = tc[10:13]
+    diag[13:16] = tau_d
+    n = 0
+    for i in range(30):
+        if abs(chi[i]) >= sat[i]:
+            n += 1
+    diag[16] = n
+    diag[17:23] = w_hat
+
+
+class Autopilot:
+    """The EHGO-based output-feedback autopilot with its memory between ticks."""
+
+    def __init__(self, model: AutopilotModel):
+        self.model = model
+        self.chi = np.zeros(30)
+        self.w_hat = np.zeros(6)
+        self.w_des = np.zeros(6)
+        self.mem = np.zeros(N_MEM)
+        self.diag = np.zeros(N_DIAG)
+
+    def reset(self, p_meas, eul_meas, yc_meas, rotors_spinning: bool,
+              c_init: np.ndarray | None = None) -> None:
+        """Initialise the estimate from the first measurements (rest, level)."""
+        chi = np.zeros(30)
+        if c_init is not None:
+            chi[PC1:PC1 + 12] = np.asarray(c_init, float).ravel()
+        chi[RHO1:RHO1 + 3] = np.asarray(p_meas) - chi[PC1:PC1 + 3]
+        chi[XI1:XI1 + 3] = np.asarray(eul_meas)
+        self.chi = chi
+        w0 = self.model.hover_speed_radps if rotors_spinning else 0.0
+        self.w_hat[:] = w0
+        self.w_des[:] = w0
+        mem = np.zeros(N_MEM)
+        mem[MEM_P:MEM_P + 3] = p_meas
+        mem[MEM_YC:MEM_YC + 3] = yc_meas
+        mem[MEM_YXI:MEM_YXI + 3] = eul_meas
+        u_rho, u_xi = np.empty(3), np.empty(3)
+        _inputs(self.w_hat, np.asarray(eul_meas, float), self.model.alloc, self.model.sc,
+                np.zeros(3), self.model.inertia, u_rho, u_xi)
+        mem[MEM_URHO:MEM_URHO + 3], mem[MEM_UXI:MEM_UXI + 3] = u_rho, u_xi
+        mem[MEM_VTARGET] = 6 * self.model.sc[SC_CT] * w0 * w0
+        self.mem = mem
+
+    def tick(self, p_meas: np.ndarray, eul_meas: np.ndarray, yc_meas: np.ndarray,
+             offset: np.ndarray) -> np.ndarray:
+        m = self.model
+        mt = m.mats
+        autopilot_tick(self.chi, self.w_hat, self.w_des, self.mem, p_meas, eul_meas,
+                       yc_meas, offset, mt.phi_t, mt.q0_t, mt.q1_t, mt.phi_r, mt.q0_r,
+                       mt.q1_r, m.alloc, m.alloc_pinv, m.inertia, m.sat, m.sc, self.diag)
+        return self.w_des
+
+    def rebase(self, c_new: np.ndarray, yc_prev: np.ndarray) -> None:
+        """Switch the reference system (see ehgo.rebase); ``yc_prev`` is the new
+        reference's previous measurement, for the first-order hold."""
+        self.chi = rebase(self.chi, c_new)
+        self.mem[MEM_YC:MEM_YC + 3] = yc_prev
+
+    def set_model(self, model: AutopilotModel) -> None:
+        """New gains from the next tick on; the estimate is kept, so the motor
+        commands do not jump (the discrete matrices are rebuilt here, once)."""
+        self.model = model
+
+    def p_hat(self) -> np.ndarray:
+        """The drone's own position estimate, rho1_hat + p_c1_hat (NED, m)."""
+        return self.chi[0:3] + self.chi[PC1:PC1 + 3]
+
+
+class RoverEstimator:
+    """The rover block run on its own (same matrices as block 3), always on, so
+    that a switch to tracking the rover starts from a converged estimate."""
+
+    def __init__(self, mats: EhgoMatrices):
+        self.mats = mats
+        self.c = np.zeros((4, 3))
+        self.y_prev = np.zeros(3)
+        self.started = False
+
+    def update(self, y: np.ndarray) -> None:
+        y = np.asarray(y, float)
+        if not self.started:
+            self.c[:] = 0.0
+            self.c[0] = y
+            self.y_prev = y.copy()
+            self.started = True
+            return
+        update_rover_estimator(self.c, self.mats.phi_c, self.mats.q0_c, self.mats.q1_c,
+                               self.y_prev, y)
+        self.y_prev = y.copy()

@@ -1,0 +1,128 @@
+"""``sitl-vehicle``: the lockstep simulation (``sim``) of the flight core.
+
+    sitl-vehicle sim configs/scenarios/paper_sec5.toml --seed 1 --out runs/sec5
+    sitl-vehicle sim configs/scenarios/paper_sec5.toml --seeds 1-10 --out runs/sec5
+    sitl-vehicle sim SCENARIO --set gains.observer.eps_rover=0.1 --gains FILE ...
+
+Exit codes: 0 every run succeeded (landed on the rover, or a hover completed),
+1 some run did not, 2 bad input (a configuration error, named with file and key).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            a, b = part.split("-", 1)
+            out.extend(range(int(a), int(b) + 1))
+        elif part:
+            out.append(int(part))
+    if not out:
+        raise argparse.ArgumentTypeError("no seeds")
+    return out
+
+
+def _write_run(res, out: Path, plots: bool) -> None:
+    from .plots import plot_run
+    from .sim import COLUMNS
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
+    np.savez_compressed(out / "series.npz", series=res.series.astype(np.float32),
+                        columns=np.array(COLUMNS))
+    (out / "events.txt").write_text("".join(f"{t:8.3f} s  {m}\n" for t, m in res.events))
+    if plots:
+        plot_run(res.series, res.metrics, res.estimation_errors, out)
+
+
+def _fmt(v, scale=1.0, unit=""):
+    return "-" if v is None else f"{v * scale:.2f}{unit}"
+
+
+def cmd_sim(args) -> int:
+    from .config import ConfigError, load_scenario
+    from .sim import run
+    try:
+        sc = load_scenario(args.scenario, args.set, {"gains": args.gains,
+                                                      "vehicle": args.vehicle,
+                                                      "guidance": args.guidance})
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    seeds = args.seeds if args.seeds else [args.seed]
+    out = Path(args.out)
+    results = []
+    for seed in seeds:
+        def progress(t, seed=seed):
+            if args.verbose:
+                print(f"  seed {seed}: t = {t:5.1f} s", file=sys.stderr, flush=True)
+        res = run(sc, seed, progress=progress)
+        m = res.metrics
+        results.append(m)
+        run_dir = out if len(seeds) == 1 else out / f"seed{seed:03d}"
+        _write_run(res, run_dir, plots=not args.no_plots)
+        print(f"{sc.name} seed {seed}: {m['exit_reason']}"
+              f"  touchdown error {_fmt(m['touchdown_horizontal_error_m'], 100, ' cm')}"
+              f"  speed {_fmt(m['touchdown_speed_mps'], 1, ' m/s')}"
+              f"  t_touchdown {_fmt(m['t_touchdown_s'], 1, ' s')}"
+              f"  tracking RMS {_fmt(m['tracking_rms_m'], 100, ' cm')}"
+              f"  sigma_rho err {_fmt(m['sigma_rho_err_rms'])}"
+              f"  ({m['realtime_factor']:.0f}x real time)  -> {run_dir}", flush=True)
+    if len(seeds) > 1:
+        summary = {"scenario": sc.name, "seeds": seeds,
+                   "success_count": sum(bool(m["success"]) for m in results)}
+        for key in ("touchdown_horizontal_error_m", "tracking_rms_m", "t_touchdown_s",
+                    "touchdown_speed_mps", "sigma_rho_err_rms", "varsigma_xi_err_rms",
+                    "max_tilt_deg", "motor_saturation_fraction",
+                    "estimate_saturation_fraction"):
+            vals = [m[key] for m in results if m.get(key) is not None]
+            summary[key] = ({"median": statistics.median(vals), "min": min(vals),
+                             "max": max(vals)} if vals else None)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        td = summary["touchdown_horizontal_error_m"]
+        tr = summary["tracking_rms_m"]
+        print(f"summary: {summary['success_count']}/{len(seeds)} succeeded; touchdown "
+              f"error median {_fmt(td and td['median'], 100, ' cm')} "
+              f"(max {_fmt(td and td['max'], 100, ' cm')}); tracking RMS median "
+              f"{_fmt(tr and tr['median'], 100, ' cm')} -> {out / 'summary.json'}")
+    return 0 if all(m["success"] for m in results) else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="sitl-vehicle", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("sim", help="fly a scenario in the lockstep simulation")
+    s.add_argument("scenario", help="scenario TOML, e.g. configs/scenarios/paper_sec5.toml")
+    s.add_argument("--seed", type=int, default=1)
+    s.add_argument("--seeds", type=_seeds, help="several seeds: 1-10 or 1,3,5")
+    s.add_argument("--out", default="runs/sim", help="output folder (default runs/sim)")
+    s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key: noise.position_std_m=1e-3, "
+                        "gains.observer.eps_rover=0.1, vehicle.motor_tau_s=0.1, "
+                        "guidance.landing.rule=paper_step")
+    s.add_argument("--gains", help="gains file instead of the scenario's")
+    s.add_argument("--vehicle", help="vehicle file instead of the scenario's")
+    s.add_argument("--guidance", help="guidance file instead of the scenario's")
+    s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    s.add_argument("-v", "--verbose", action="store_true", help="progress every second")
+    s.set_defaults(func=cmd_sim)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

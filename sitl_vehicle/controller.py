@@ -1,0 +1,118 @@
+"""Feedback-linearizing output-feedback control, eqs. (23), (25)-(26), (33)-(36), (51).
+
+All functions are pure and compiled with numba. Sign corrections from
+PAPER_NOTES item 1 (phi_r uses +u_y, and (25) is flipped accordingly) and item 3
+(u_t uses the rover's acceleration estimate p_c3) are applied.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .ehgo import PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA, XI1, XI2
+from .geometry import euler_rate_drift, mv, psi_inverse, r3
+
+# scalar parameter vector of the autopilot
+SC_M, SC_G, SC_CT, SC_B1, SC_B2, SC_G1, SC_G2, SC_DRHO, SC_TILT = range(9)
+SC_WMIN, SC_WMAX, SC_AOBS, SC_ACT_MODEL, SC_LAG_TAU, SC_TAU_OBS, SC_DT = range(9, 16)
+SC_DEFICIT_T = 16
+N_SC = 17
+
+
+@njit(cache=True)
+def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
+                          eul: np.ndarray, sc: np.ndarray, out: np.ndarray) -> None:
+    """Attitude references, their rates and the collective thrust, eqs. (23), (25),
+    (26), (34) with the error bound (51).
+
+    ``chis``: saturated estimate (30,). ``offset`` (12,): the controller-side
+    reference offset o, do/dt, d2o/dt2, d3o/dt3 (NED), so that the tracked reference
+    is p_r = p_c1 + o. ``thrust_N``: the collective thrust of the simulated rotors now.
+    Writes ``out`` (13,): theta_r(3), theta_r_dot(3), v_fd, u_t(3), e1(3).
+    """
+    m, g, g1, g2, drho = sc[SC_M], sc[SC_G], sc[SC_G1], sc[SC_G2], sc[SC_DRHO]
+    r3v = r3(eul[0], eul[1], eul[2])
+    u = np.empty(3)
+    ud = np.empty(3)
+    for i in range(3):
+        e1 = chis[RHO1 + i] - offset[i]
+        s = math.tanh(e1 / drho)                       # (51): bounded position error
+        e2 = chis[RHO2 + i] - offset[3 + i]
+        u[i] = (-g1 * drho * s - g2 * e2 - chis[SIG_RHO + i]
+                + chis[PC3 + i] + offset[6 + i])
+        # (26) with sigma_rho_dot = 0: d/dt of each term of u_t
+        acc = -thrust_N / m * r3v[i] + chis[SIG_RHO + i] + (g if i == 2 else 0.0)
+        ud[i] = (-g1 * (1.0 - s * s) * e2 - g2 * (acc - chis[PC3 + i] - offset[6 + i])
+                 + chis[SIG_PC + i] + offset[9 + i])
+        out[10 + i] = e1
+    u[2] -= g
+    # Never ask for less than a fifth of gravity upward: keeps (23) well defined.
+    if u[2] > -0.2 * g:
+        u[2] = -0.2 * g
+        ud[2] = 0.0
+    ux, uy, uz = u[0], u[1], u[2]
+    sxz = ux * ux + uz * uz
+    phi_r = math.atan(uy / math.sqrt(sxz))           # sign fixed (PAPER_NOTES 1)
+    theta_r = math.atan(ux / uz)
+    phi_dot = (ud[1] * sxz - uy * (ux * ud[0] + uz * ud[2])) / (
+        math.sqrt(sxz) * (sxz + uy * uy))              # (25), sign flipped with (23)
+    theta_dot = (ud[0] * uz - ux * ud[2]) / sxz
+    tilt = sc[SC_TILT]
+    if abs(phi_r) > tilt:
+        phi_r, phi_dot = math.copysign(tilt, phi_r), 0.0
+    if abs(theta_r) > tilt:
+        theta_r, theta_dot = math.copysign(tilt, theta_r), 0.0
+    out[0], out[1], out[2] = phi_r, theta_r, 0.0
+    out[3], out[4], out[5] = phi_dot, theta_dot, 0.0
+    out[6] = -m * uz / (math.cos(phi_r) * math.cos(theta_r))
+    out[7], out[8], out[9] = ux, uy, uz
+
+
+@njit(cache=True)
+def rotational_control(chis: np.ndarray, eul: np.ndarray, theta_r_dot: np.ndarray,
+                       inertia: np.ndarray, sc: np.ndarray) -> np.ndarray:
+    """Desired body torque (33): tau_d = G^-1(theta1) [u_r - f(xi, theta1, theta_r_dot)],
+    u_r = -beta1 xi1 - beta2 xi2 - varsigma_xi, G^-1 = J Psi^-1. Returns (3,) N m."""
+    ur = np.empty(3)
+    for i in range(3):
+        ur[i] = (-sc[SC_B1] * chis[XI1 + i] - sc[SC_B2] * chis[XI2 + i]
+                 - chis[VARSIGMA + i])
+    f = euler_rate_drift(eul, chis[XI2:XI2 + 3] + theta_r_dot, inertia)
+    return inertia * mv(psi_inverse(eul[0], eul[1]), ur - f)
+
+
+@njit(cache=True)
+def allocate(v_fd: float, tau_d: np.ndarray, alloc_pinv: np.ndarray, sc: np.ndarray
+             ) -> np.ndarray:
+    """Squared rotor speeds by the minimum-energy solution (35), within motor limits.
+
+    When a limit is hit, the yaw torque is given up first (scaled down), then the
+    collective is shifted along the uniform null-space-free direction to keep roll
+    and pitch authority, then each rotor is clipped. Returns w_sd (6,) in rad^2/s^2.
+    """
+    lo, hi = sc[SC_WMIN] ** 2, sc[SC_WMAX] ** 2
+    ct = sc[SC_CT]
+    base = (alloc_pinv[:, 0] * v_fd + alloc_pinv[:, 1] * tau_d[0]
+            + alloc_pinv[:, 2] * tau_d[1]) / ct
+    yaw = alloc_pinv[:, 3] * tau_d[2] / ct
+    ws = base + yaw
+    if ws.min() >= lo and ws.max() <= hi:
+        return ws
+    k = 1.0                                    # largest yaw fraction that fits
+    for i in range(6):
+        if yaw[i] > 0 and base[i] + yaw[i] > hi:
+            k = min(k, max(0.0, (hi - base[i]) / yaw[i]))
+        elif yaw[i] < 0 and base[i] + yaw[i] < lo:
+            k = min(k, max(0.0, (lo - base[i]) / yaw[i]))
+    ws = base + k * yaw
+    wmin, wmax = ws.min(), ws.max()
+    if wmax - wmin <= hi - lo:                 # shift the collective to fit
+        if wmax > hi:
+            ws -= wmax - hi
+        elif wmin < lo:
+            ws += lo - wmin
+    for i in range(6):
+        ws[i] = min(max(ws[i], lo), hi)
+    return ws

@@ -1,0 +1,140 @@
+"""Reference shaping and the landing logic (Section 6.2), as pure code.
+
+The controller tracks p_r = p_c1 + o: the reference system's position (the rover
+platform, or a fixed anchor) plus an offset o on the controller side, never in the
+measurement (PAPER_NOTES item 6). ``offset_filter_step`` moves o toward a target
+through a critically damped third-order filter with per-axis speed limits, so o,
+do/dt and d2o/dt2 are continuous and the feedforward terms of u_t (eq. 23) and of
+its rate (26) are defined.
+
+``landing_step`` is the landing supervisor's decision rule, shared by the lockstep
+runner and the bridge: approach with a z-offset, hand off within the radius, shape
+the descent. Rules:
+
+* ``paper_step``: the paper's rule; the offset is removed as a step at the first
+  time the drone is within the radius (the reference drops onto the platform top).
+* ``ramp``: at the first crossing the offset is ramped out at the descent speed.
+* ``shaped`` (default): the drone must stay within the radius for ``dwell_s``; the
+  offset is then ramped out at the descent speed toward ``final_offset_m`` below the
+  platform top (so the touchdown happens at a steady, small speed); the descent
+  pauses while the drone is farther than ``pause_radius_m`` and resumes inside the
+  handoff radius, so the drone never drops onto the platform edge.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+from numba import njit
+
+from .config import LandingParams
+
+
+@njit(cache=True)
+def offset_filter_step(state: np.ndarray, target: np.ndarray, vmax: np.ndarray,
+                       omega: float, dt: float) -> None:
+    """Advance the offset filter ``state`` (12,): o, do, d2o, d3o, in place.
+
+    d3o = w^3 d tanh((target - o)/d) - 3 w^2 do - 3 w d2o with d = 3 vmax / w:
+    a triple pole at -w for small errors, a ramp at vmax for large ones."""
+    n = 4
+    h = dt / n
+    for _ in range(n):
+        for i in range(3):
+            d = 3.0 * vmax[i] / omega
+            j = (omega ** 3 * d * math.tanh((target[i] - state[i]) / d)
+                 - 3.0 * omega ** 2 * state[3 + i] - 3.0 * omega * state[6 + i])
+            state[9 + i] = j
+            state[6 + i] += h * j
+            state[3 + i] += h * state[6 + i]
+            state[i] += h * state[3 + i]
+
+
+class LandingPhase(Enum):
+    IDLE = "idle"
+    APPROACH = "approach"
+    DESCEND = "descend"
+    PAUSED = "paused"
+    LANDED = "landed"
+    ABORTED = "aborted"
+
+
+@dataclass(frozen=True)
+class LandingState:
+    phase: LandingPhase = LandingPhase.IDLE
+    t_inside_since_s: float | None = None
+    t_handoff_s: float | None = None
+    abort_reason: str = ""
+
+
+@dataclass(frozen=True)
+class LandingCommand:
+    """What the landing logic asks of the reference this tick."""
+    target_z_offset_m: float      # offset of the reference below (+) / above (-) the platform
+    z_speed_mps: float            # speed limit of the offset filter along z
+    snap_z: bool = False          # paper_step: set the z offset at once (a step)
+
+
+def landing_start(t_s: float) -> LandingState:
+    return LandingState(LandingPhase.APPROACH)
+
+
+def landing_step(st: LandingState, p: LandingParams, t_s: float, horiz_dist_m: float,
+                 current_z_offset_m: float, rover_fresh: bool = True,
+                 abort: bool = False, touched_down: bool = False,
+                 approach_z_speed_mps: float = 1.0
+                 ) -> tuple[LandingState, LandingCommand]:
+    """One decision of the landing supervisor (pure).
+
+    ``horiz_dist_m``: horizontal distance drone - platform centre from motion
+    capture. ``current_z_offset_m``: the filtered z offset now (to hold it on a pause).
+    Returns the new state and the command for the reference.
+    """
+    hold_high = LandingCommand(-p.z_offset_m, approach_z_speed_mps)
+    if st.phase in (LandingPhase.LANDED, LandingPhase.IDLE):
+        return st, hold_high
+    if st.phase is LandingPhase.ABORTED:
+        return st, hold_high
+    if touched_down:
+        return replace(st, phase=LandingPhase.LANDED), LandingCommand(
+            current_z_offset_m, approach_z_speed_mps)
+    if abort or not rover_fresh:
+        why = "abort requested" if abort else "rover lost"
+        return replace(st, phase=LandingPhase.ABORTED, abort_reason=why), hold_high
+    inside = horiz_dist_m < p.handoff_radius_m
+    descend = LandingCommand(p.final_offset_m, p.descent_speed_mps)
+    if st.phase is LandingPhase.APPROACH:
+        if p.rule == "paper_step":
+            if inside:
+                return (replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s),
+                        LandingCommand(0.0, approach_z_speed_mps, snap_z=True))
+            return st, hold_high
+        if p.rule == "ramp":
+            if inside:
+                return replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s), descend
+            return st, hold_high
+        # shaped: dwell inside the radius
+        if not inside:
+            return replace(st, t_inside_since_s=None), hold_high
+        since = st.t_inside_since_s if st.t_inside_since_s is not None else t_s
+        if t_s - since >= p.dwell_s - 1e-9:
+            return (replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s,
+                            t_inside_since_s=since), descend)
+        return replace(st, t_inside_since_s=since), hold_high
+    if st.phase is LandingPhase.DESCEND:
+        if p.rule == "paper_step":
+            return st, LandingCommand(0.0, approach_z_speed_mps)
+        if p.rule == "shaped" and horiz_dist_m > p.pause_radius_m:
+            return (replace(st, phase=LandingPhase.PAUSED),
+                    LandingCommand(current_z_offset_m, p.descent_speed_mps))
+        return st, descend
+    # PAUSED: hold the height until back inside the handoff radius
+    if inside:
+        return replace(st, phase=LandingPhase.DESCEND), descend
+    return st, LandingCommand(current_z_offset_m, p.descent_speed_mps)
+
+
+def horizontal_distance(p_drone: np.ndarray, p_rover: np.ndarray) -> float:
+    return float(math.hypot(p_drone[0] - p_rover[0], p_drone[1] - p_rover[1]))

@@ -1,0 +1,148 @@
+"""Metrics of a lockstep run, from its time series (see sim.COLUMNS).
+
+Windows (stated in metrics.json as ``*_window_s``):
+* tracking: the 3-D error to the commanded reference (rover + the filtered offset),
+  from 1 s after convergence (the approach is over: the horizontal offset is within
+  5 cm of zero, and the error is below 0.2 m) to the touchdown (or the end); for a
+  hover, from 1 s to the end, against the hold point.
+* estimation: from 2 s after the landing request (hover: 1 s) to the handoff (or the
+  end). The rotational truth varsigma_xi is built from the definition under (9):
+  sigma_xi - d2(theta_r)/dt2 + [f(theta2) - f(xi2 + theta_r_dot_hat)] plus the torque
+  the observer's rotor model misses; theta_r is differentiated numerically
+  (central differences at 100 Hz, a 5-sample moving average before each).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .ehgo import SIG_RHO, VARSIGMA, XI2
+from numba import njit
+
+from .geometry import euler_rate_drift, mv, psi_matrix
+from .plant import CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ
+
+
+def _smooth(a: np.ndarray, n: int = 5) -> np.ndarray:
+    k = np.ones(n) / n
+    return np.stack([np.convolve(np.pad(a[:, i], (n // 2, n // 2), mode="edge"), k,
+                                 mode="valid") for i in range(a.shape[1])], axis=1)
+
+
+def _rms(a: np.ndarray) -> float | None:
+    if a.size == 0:
+        return None
+    return float(np.sqrt(np.mean(np.sum(a * a, axis=1))))
+
+
+def varsigma_truth(series: np.ndarray, dt: float, inertia: np.ndarray) -> np.ndarray:
+    from .sim import cols
+    th_r = series[:, cols("diag", 3)]
+    th_r_dot_hat = series[:, slice(cols("diag", 6).start + 3, cols("diag", 6).start + 6)]
+    th_r_dot = np.gradient(_smooth(th_r), dt, axis=0)
+    th_r_ddot = np.gradient(_smooth(th_r_dot), dt, axis=0)
+    return _varsigma_loop(series[:, cols("x", 18)].copy(), th_r_dot, th_r_ddot,
+                          th_r_dot_hat.copy(), series[:, cols("dist", 7)][:, 3:6].copy(),
+                          series[:, cols("dtau", 3)].copy(), inertia)
+
+
+@njit(cache=True)
+def _varsigma_loop(xs, th_r_dot, th_r_ddot, th_r_dot_hat, sig_xi, dtau, inertia):
+    out = np.empty((xs.shape[0], 3))
+    for k in range(xs.shape[0]):
+        eul = xs[k, 6:9].copy()
+        psi = psi_matrix(eul[0], eul[1])
+        th2 = mv(psi, xs[k, 9:12].copy())
+        xi2 = th2 - th_r_dot[k]
+        diff = euler_rate_drift(eul, th2, inertia) - euler_rate_drift(
+            eul, xi2 + th_r_dot_hat[k], inertia)
+        out[k] = sig_xi[k] - th_r_ddot[k] + diff + mv(psi, dtau[k] / inertia)
+    return out
+
+
+def compute_metrics(sc, seed, series, cs, exit_reason, t_request, land, event_tick,
+                    dt, model) -> dict:
+    from .sim import COL, ExitReason, cols
+    t = series[:, 0]
+    p = series[:, cols("x", 3)]
+    rover = series[:, cols("rover", 3)]
+    chi = series[:, cols("chi", 30)]
+    z_off = sc.guidance.landing.z_offset_m
+    end_flight = event_tick if event_tick is not None else len(t)
+    m: dict = {"scenario": sc.name, "seed": seed, "success": False,
+               "exit_reason": exit_reason.value}
+    t_handoff = land.t_handoff_s
+    m["t_request_s"] = t_request
+    m["t_handoff_s"] = t_handoff
+    landing = sc.mission_kind == "land_on_rover"
+    if event_tick is not None:
+        m["t_touchdown_s"] = float(cs[CS_EVENT_T])
+        m["touchdown_error_m"] = [float(v) for v in cs[CS_EVENT_REL:CS_EVENT_REL + 3]]
+        m["touchdown_horizontal_error_m"] = float(math.hypot(*cs[CS_EVENT_REL:CS_EVENT_REL + 2]))
+        m["touchdown_speed_mps"] = float(cs[CS_EVENT_VZ])
+    else:
+        m["t_touchdown_s"] = None
+        m["touchdown_error_m"] = None
+        m["touchdown_horizontal_error_m"] = None
+        m["touchdown_speed_mps"] = None
+    m["success"] = (exit_reason is ExitReason.LANDED_ON_ROVER) if landing else \
+        (exit_reason is ExitReason.COMPLETED)
+    # tracking
+    if landing and t_request is not None:
+        # error to the reference actually commanded: rover + the (filtered) offset
+        ref = rover + series[:, cols("off", 3)]
+        err = p - ref
+        k_req = int(round(t_request / dt))
+        k_stop = int(round(t_handoff / dt)) if t_handoff is not None else end_flight
+        norm = np.linalg.norm(err, axis=1)
+        # converged: the approach is over (the offset is within 5 cm of its target
+        # horizontally) and the drone is within 0.2 m of the reference
+        off_xy = np.linalg.norm(series[:, cols("off", 2)], axis=1)
+        below = np.nonzero((norm[k_req:end_flight] < 0.2)
+                           & (off_xy[k_req:end_flight] < 0.05))[0]
+        if below.size:
+            k_conv = k_req + int(below[0])
+            k_a = min(k_conv + int(round(1.0 / dt)), max(end_flight - 1, k_conv))
+            m["t_converged_s"] = float(t[k_conv])
+            m["tracking_window_s"] = [float(t[k_a]), float(t[max(end_flight - 1, k_a)])]
+            m["tracking_rms_m"] = _rms(err[k_a:end_flight])
+            m["tracking_max_m"] = float(norm[k_a:end_flight].max()) if end_flight > k_a \
+                else None
+        else:
+            m["t_converged_s"] = None
+            m["tracking_window_s"] = None
+            m["tracking_rms_m"] = None
+            m["tracking_max_m"] = None
+        k_est0 = k_req + int(round(2.0 / dt))
+        k_est1 = k_stop
+    else:
+        hold = np.array(sc.initial_position_ned_m)
+        err = p - hold
+        k_a = int(round(1.0 / dt))
+        m["tracking_window_s"] = [float(t[min(k_a, len(t) - 1)]), float(t[end_flight - 1])]
+        m["tracking_rms_m"] = _rms(err[k_a:end_flight])
+        m["hover_max_error_m"] = float(np.max(np.linalg.norm(err[k_a:end_flight], axis=1))) \
+            if end_flight > k_a else None
+        k_est0, k_est1 = k_a, end_flight
+    # estimation errors
+    sig_err = chi[:, SIG_RHO:SIG_RHO + 3] - series[:, cols("sigrho_true", 3)]
+    vs_true = varsigma_truth(series, dt, model.inertia)
+    vs_err = chi[:, VARSIGMA:VARSIGMA + 3] - vs_true
+    m["estimation_window_s"] = [float(t[min(k_est0, len(t) - 1)]),
+                                float(t[max(min(k_est1, len(t)) - 1, 0)])]
+    m["sigma_rho_err_rms"] = _rms(sig_err[k_est0:k_est1])
+    m["varsigma_xi_err_rms"] = _rms(vs_err[k_est0:k_est1])
+    # attitude, motors, estimator saturation over the flight (until touchdown)
+    eul = series[:end_flight, cols("x", 9)][:, 6:9]
+    tilt = np.degrees(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
+    m["max_tilt_deg"] = float(tilt.max()) if tilt.size else 0.0
+    w = series[:end_flight, cols("wdes", 6)]
+    wmax, wmin = sc.vehicle.motor_speed_max_radps, sc.vehicle.motor_speed_min_radps
+    hit = np.any((w >= wmax - 1e-6) | (w <= wmin + 1e-6), axis=1)
+    m["motor_saturation_fraction"] = float(hit.mean()) if hit.size else 0.0
+    nsat = series[:end_flight, COL["diag16"]]
+    m["estimate_saturation_fraction"] = float((nsat > 0).mean()) if nsat.size else 0.0
+    m["sim_time_s"] = float(t[-1] + dt) if t.size else 0.0
+    m["_series_estimation_errors"] = (sig_err, vs_err)
+    return m

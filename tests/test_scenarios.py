@@ -1,0 +1,74 @@
+"""Seeded lockstep scenarios asserting on metrics and exit reasons."""
+import math
+
+import numpy as np
+import pytest
+
+from sitl_vehicle.config import load_scenario
+from sitl_vehicle.sim import ExitReason, run
+
+from conftest import SCENARIOS
+
+
+@pytest.fixture(scope="module")
+def sec5():
+    return load_scenario(SCENARIOS / "paper_sec5.toml")
+
+
+def test_paper_sec5_lands_on_the_moving_rover(sec5):
+    m = run(sec5, 1).metrics
+    assert m["success"] and m["exit_reason"] == ExitReason.LANDED_ON_ROVER.value
+    assert m["touchdown_horizontal_error_m"] <= 0.06          # issue target
+    assert 0.0 < m["touchdown_speed_mps"] < 1.0
+    assert m["tracking_rms_m"] <= 0.08
+    assert m["t_request_s"] < m["t_handoff_s"] < m["t_touchdown_s"]
+    assert m["sigma_rho_err_rms"] < 0.1
+
+
+def test_same_seed_same_numbers(sec5):
+    a, b = run(sec5, 3), run(sec5, 3)
+    for k in a.metrics:
+        if k not in ("wall_time_s", "realtime_factor"):
+            assert a.metrics[k] == b.metrics[k], k
+    assert np.array_equal(a.series, b.series, equal_nan=True)
+    c = run(sec5, 4)
+    assert c.metrics["touchdown_error_m"] != a.metrics["touchdown_error_m"]
+
+
+def test_hover_holds_within_a_centimetre_without_disturbances():
+    sc = load_scenario(SCENARIOS / "hover.toml")
+    m = run(sc, 1).metrics
+    assert m["exit_reason"] == "completed" and m["success"]
+    assert m["hover_max_error_m"] < 0.01
+    assert m["tracking_rms_m"] < 0.01
+
+
+def test_experiment_like_lands_within_two_centimetres():
+    sc = load_scenario(SCENARIOS / "experiment_like.toml")
+    m = run(sc, 1).metrics
+    assert m["exit_reason"] == "landed_on_rover"
+    assert m["touchdown_horizontal_error_m"] <= 0.02
+
+
+def test_without_actuator_model_the_observer_fights_its_bound():
+    # Fig. 1 ablation with a slow ESC (tau_m = 0.15 s): w_hat = w_des makes the
+    # disturbance estimates sit at their bounds far more often
+    base = ["vehicle.motor_tau_s=0.15", "gains.observer.motor_tau_s=0.15",
+            "gains.actuator.lag_compensation_tau_s=0"]
+    with_model = run(load_scenario(SCENARIOS / "hover.toml", base), 1).metrics
+    without = run(load_scenario(SCENARIOS / "hover.toml",
+                                base + ["gains.observer.actuator_model=false"]), 1).metrics
+    assert with_model["estimate_saturation_fraction"] < 0.01
+    assert without["estimate_saturation_fraction"] > 10 * max(
+        with_model["estimate_saturation_fraction"], 0.005)
+
+
+def test_heavy_landing_is_reported_as_crash():
+    # a descent far too fast for the landing gear must end in 'crashed'
+    sc = load_scenario(SCENARIOS / "paper_sec5.toml",
+                       ["guidance.landing.descent_speed_mps=3.0",
+                        "guidance.landing.final_offset_m=2.0",
+                        "vehicle.max_touchdown_speed_mps=0.3"])
+    m = run(sc, 1).metrics
+    assert m["exit_reason"] == "crashed" and not m["success"]
+    assert m["touchdown_speed_mps"] > 0.3
