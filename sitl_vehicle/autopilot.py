@@ -237,22 +237,29 @@ class Autopilot:
 
 class RoverEstimator:
     """The rover block run on its own (same matrices as block 3), always on, so
-    that a switch to tracking the rover starts from a converged estimate."""
+    that a switch to tracking the rover starts from a converged estimate.
 
-    def __init__(self, mats: EhgoMatrices):
+    The rover block is lightly damped (damping ratio ~0.1 with Table 2's alpha,
+    PAPER_NOTES item 8) and rings for seconds after a poor start, so it is
+    initialised from the first two samples: position, and velocity by a finite
+    difference (P3: "initialise it well")."""
+
+    def __init__(self, mats: EhgoMatrices, dt_s: float):
         self.mats = mats
+        self.dt_s = dt_s
         self.c = np.zeros((4, 3))
         self.y_prev = np.zeros(3)
-        self.started = False
+        self.n_samples = 0
 
     def update(self, y: np.ndarray) -> None:
         y = np.asarray(y, float)
-        if not self.started:
-            self.c[:] = 0.0
+        if self.n_samples < 2:
+            if self.n_samples == 1:
+                self.c[1] = (y - self.y_prev) / self.dt_s
             self.c[0] = y
-            self.y_prev = y.copy()
-            self.started = True
-            return
-        update_rover_estimator(self.c, self.mats.phi_c, self.mats.q0_c, self.mats.q1_c,
-                               self.y_prev, y)
+            self.c[2:] = 0.0
+        else:
+            update_rover_estimator(self.c, self.mats.phi_c, self.mats.q0_c,
+                                   self.mats.q1_c, self.y_prev, y)
         self.y_prev = y.copy()
+        self.n_samples += 1

@@ -277,6 +277,7 @@ class LandingParams:
 class GuidanceParams:
     bandwidth_radps: float
     max_speed_mps: tuple[float, float, float]
+    max_accel_mps2: float
     landing: LandingParams
 
 
@@ -285,6 +286,7 @@ def _guidance(t: _Table) -> GuidanceParams:
     g = GuidanceParams(
         bandwidth_radps=r.num("bandwidth_radps", 0.05, 50.0),
         max_speed_mps=r.vec("max_speed_mps", 3, 0.01, 50.0),
+        max_accel_mps2=r.num("max_accel_mps2", 0.01, 50.0),
         landing=LandingParams(
             z_offset_m=la.num("z_offset_m", 0.0, 20.0),
             handoff_radius_m=la.num("handoff_radius_m", 0.001, 5.0),

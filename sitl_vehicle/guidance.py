@@ -3,8 +3,8 @@
 The controller tracks p_r = p_c1 + o: the reference system's position (the rover
 platform, or a fixed anchor) plus an offset o on the controller side, never in the
 measurement (PAPER_NOTES item 6). ``offset_filter_step`` moves o toward a target
-through a critically damped third-order filter with per-axis speed limits, so o,
-do/dt and d2o/dt2 are continuous and the feedforward terms of u_t (eq. 23) and of
+through a critically damped third-order filter with speed and acceleration limits,
+so o, do/dt and d2o/dt2 are continuous and the feedforward terms of u_t (eq. 23) and of
 its rate (26) are defined.
 
 ``landing_step`` is the landing supervisor's decision rule, shared by the lockstep
@@ -34,18 +34,20 @@ from .config import LandingParams
 
 @njit(cache=True)
 def offset_filter_step(state: np.ndarray, target: np.ndarray, vmax: np.ndarray,
-                       omega: float, dt: float) -> None:
+                       amax: float, omega: float, dt: float) -> None:
     """Advance the offset filter ``state`` (12,): o, do, d2o, d3o, in place.
 
-    d3o = w^3 d tanh((target - o)/d) - 3 w^2 do - 3 w d2o with d = 3 vmax / w:
-    a triple pole at -w for small errors, a ramp at vmax for large ones."""
+    A cascade with limits: v_des = clip(w/3 (target - o), +-vmax),
+    a_des = clip(w (v_des - do), +-amax), d3o = 3 w (a_des - d2o). Away from the
+    limits this is a triple pole at -w (critically damped); for large moves the
+    offset ramps at vmax with accelerations below amax."""
     n = 4
     h = dt / n
     for _ in range(n):
         for i in range(3):
-            d = 3.0 * vmax[i] / omega
-            j = (omega ** 3 * d * math.tanh((target[i] - state[i]) / d)
-                 - 3.0 * omega ** 2 * state[3 + i] - 3.0 * omega * state[6 + i])
+            v_des = min(max(omega / 3.0 * (target[i] - state[i]), -vmax[i]), vmax[i])
+            a_des = min(max(omega * (v_des - state[3 + i]), -amax), amax)
+            j = 3.0 * omega * (a_des - state[6 + i])
             state[9 + i] = j
             state[6 + i] += h * j
             state[3 + i] += h * state[6 + i]

@@ -76,7 +76,7 @@ def run(sc: Scenario, seed: int, progress=None) -> SimResult:
     path = make_path(sc.rover, rng)
     model = make_model(sc.vehicle, sc.gains)
     ap = Autopilot(model)
-    rover_est = RoverEstimator(model.mats)
+    rover_est = RoverEstimator(model.mats, 1.0 / sc.control_hz)
     g, nz, v = sc.guidance, sc.noise, sc.vehicle
 
     x = np.zeros(N_STATE)
@@ -160,7 +160,7 @@ def run(sc: Scenario, seed: int, progress=None) -> SimResult:
         else:
             vz = vmax[2]
         vlim[2] = vz
-        offset_filter_step(off, target, vlim, g.bandwidth_radps, dt_ctrl)
+        offset_filter_step(off, target, vlim, g.max_accel_mps2, g.bandwidth_radps, dt_ctrl)
         w_des = ap.tick(p_m, e_m, yc, off)
         if not armed:
             w_des[:] = 0.0

@@ -89,13 +89,15 @@ def test_offset_filter_is_smooth_and_speed_limited():
     vmax = np.array([2.5, 2.5, 0.5])
     traj = []
     for _ in range(1500):
-        offset_filter_step(state, target, vmax, 2.0, 0.01)
+        offset_filter_step(state, target, vmax, 2.0, 2.0, 0.01)
         traj.append(state.copy())
     traj = np.array(traj)
-    assert np.max(np.abs(traj[:, 3])) <= 2.5 * 1.001
-    assert np.max(np.abs(traj[:, 5])) <= 0.5 * 1.001
+    # the inner (acceleration) loop lags v_des a little: the speed overshoots < 1 %
+    assert np.max(np.abs(traj[:, 3])) <= 2.5 * 1.01
+    assert np.max(np.abs(traj[:, 5])) <= 0.5 * 1.01
     assert_allclose(traj[-1, 0:3], target, atol=1e-3)
+    assert np.max(np.abs(traj[:, 6:9])) <= 2.0 * 1.001
     # continuous position, velocity and acceleration: bounded steps per tick; the jerk
-    # is at most w^3 d = 3 w^2 vmax = 30 m/s^3, so the acceleration moves <= 0.3 per tick
+    # is at most 3 w * 2 amax = 24 m/s^3, so the acceleration moves <= 0.24 per tick
     assert np.max(np.abs(np.diff(traj[:, 0:6], axis=0))) < 0.05
-    assert np.max(np.abs(np.diff(traj[:, 6:9], axis=0))) <= 30.0 * 0.01 * 1.001
+    assert np.max(np.abs(np.diff(traj[:, 6:9], axis=0))) <= 24.0 * 0.01 * 1.001
