@@ -70,6 +70,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--no-interpreted", action="store_true",
+                    help="skip the run of the same code uncompiled (NUMBA_DISABLE_JIT=1)")
     args = ap.parse_args()
     sc = load_scenario(SCENARIO)
     t_warm = time.perf_counter()
@@ -89,6 +91,23 @@ def main() -> int:
            "realtime_factor": statistics.median(rtf),
            "paper_sec5_wall_s": statistics.median(walls), "runs": args.runs,
            "warmup_s": warm_s, "physics_hz": sc.physics_hz, "control_hz": sc.control_hz}
+    if not args.no_interpreted:
+        # the same code, interpreted: 3 s of paper_sec5 in a subprocess
+        import os
+        import subprocess
+        code = ("import sys; sys.path.insert(0, %r); from sitl_vehicle.config import "
+                "load_scenario; from sitl_vehicle.sim import run; "
+                "m = run(load_scenario(%r, ['sim.duration_s=3']), 1).metrics; "
+                "print(m['realtime_factor'])" % (str(SCENARIO.parent.parent.parent), str(SCENARIO)))
+        env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           env=env, timeout=600)
+        res["interpreted_realtime_factor"] = float(r.stdout.strip().splitlines()[-1])
+        res["compiled_over_interpreted"] = (res["realtime_factor"]
+                                            / res["interpreted_realtime_factor"])
+        print(f"same code interpreted (NUMBA_DISABLE_JIT=1): "
+              f"{res['interpreted_realtime_factor']:.1f}x real time; compiled is "
+              f"{res['compiled_over_interpreted']:.0f}x faster")
     print(f"median: controller+observer tick {res['tick_us']:.1f} us (target <= 20), "
           f"plant step {res['plant_step_us']:.2f} us, paper_sec5 "
           f"{res['realtime_factor']:.0f}x real time (target >= 100) on one core")
