@@ -188,15 +188,16 @@ class Autopilot:
         self.diag = np.zeros(N_DIAG)
 
     def reset(self, p_meas, eul_meas, yc_meas, rotors_spinning: bool,
-              c_init: np.ndarray | None = None) -> None:
-        """Initialise the estimate from the first measurements (rest, level)."""
+              c_init: np.ndarray | None = None, w_init: float | None = None) -> None:
+        """Initialise the estimate from the first measurements (at rest). The rotors
+        start at hover speed (``rotors_spinning``), at ``w_init``, or stopped."""
         chi = np.zeros(30)
         if c_init is not None:
             chi[PC1:PC1 + 12] = np.asarray(c_init, float).ravel()
         chi[RHO1:RHO1 + 3] = np.asarray(p_meas) - chi[PC1:PC1 + 3]
         chi[XI1:XI1 + 3] = np.asarray(eul_meas)
         self.chi = chi
-        w0 = self.model.hover_speed_radps if rotors_spinning else 0.0
+        w0 = self.model.hover_speed_radps if rotors_spinning else (w_init or 0.0)
         self.w_hat[:] = w0
         self.w_des[:] = w0
         mem = np.zeros(N_MEM)

@@ -1,5 +1,8 @@
-"""``sitl-vehicle``: the lockstep simulation (``sim``) of the flight core.
+"""``sitl-vehicle``: the simulated Pixhawk and the lockstep simulation.
 
+    sitl-vehicle                      the drone, real time, with the defaults
+    sitl-vehicle --speed 4            ... four times faster than real time
+    sitl-vehicle rover                the ground rover (system id 2)
     sitl-vehicle sim configs/scenarios/paper_sec5.toml --seed 1 --out runs/sec5
     sitl-vehicle sim configs/scenarios/paper_sec5.toml --seeds 1-10 --out runs/sec5
     sitl-vehicle sim SCENARIO --set gains.observer.eps_rover=0.1 --gains FILE ...
@@ -97,10 +100,48 @@ def cmd_sim(args) -> int:
     return 0 if all(m["success"] for m in results) else 1
 
 
+def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
+    from .config import CONFIG_DIR
+    p.add_argument("--config", default=str(CONFIG_DIR / "sitl" / default_config),
+                   help=f"process config (default configs/sitl/{default_config})")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="speed factor: 4 runs four times faster than real time")
+    p.add_argument("--log-dir", help="run folder for the .tlog and the truth log "
+                                     "(default: the config's log.dir/<time>)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config key, e.g. identity.system_id=3")
+    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    p.add_argument("--duration", type=float, help="stop after this much vehicle time (s)")
+
+
+def cmd_drone(args) -> int:
+    if not 0.05 <= args.speed <= 50:
+        print("error: --speed must be within [0.05, 50]", file=sys.stderr)
+        return 2
+    from .vehicle import main_drone
+    return main_drone(args)
+
+
+def cmd_rover(args) -> int:
+    if not 0.05 <= args.speed <= 50:
+        print("error: --speed must be within [0.05, 50]", file=sys.stderr)
+        return 2
+    from .rover_process import main_rover
+    return main_rover(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="sitl-vehicle", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
+    d = sub.add_parser("drone", help="the drone (what sitl-vehicle runs with no command)")
+    _process_args(d, "drone.toml")
+    d.add_argument("--params", help="parameter file to load at start; PREFLIGHT_STORAGE "
+                                    "saves to it (default: params.txt in the run folder)")
+    d.set_defaults(func=cmd_drone)
+    r = sub.add_parser("rover", help="the ground rover")
+    _process_args(r, "rover.toml")
+    r.set_defaults(func=cmd_rover)
     s = sub.add_parser("sim", help="fly a scenario in the lockstep simulation")
     s.add_argument("scenario", help="scenario TOML, e.g. configs/scenarios/paper_sec5.toml")
     s.add_argument("--seed", type=int, default=1)
@@ -120,6 +161,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
+        argv = ["drone", *argv]
     args = build_parser().parse_args(argv)
     return args.func(args)
 

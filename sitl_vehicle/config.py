@@ -560,3 +560,214 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None,
 def with_gains(sc: Scenario, **changes: Any) -> Scenario:
     """A copy of the scenario with some gain fields replaced (for sweeps and tests)."""
     return replace(sc, gains=replace(sc.gains, **changes))
+
+
+# --------------------------------------------------------------------------- SITL processes
+RATE_KEYS = ("heartbeat", "sys_status", "extended_sys_state", "attitude",
+             "attitude_quaternion", "local_position_ned", "global_position_int",
+             "home_position", "battery_status", "system_time", "vfr_hud", "mission_current",
+             "ehgo")
+FS_ACTION_NAMES = ("none", "hold", "land", "rtl")
+
+
+@dataclass(frozen=True)
+class Origin:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True)
+class ZenohEndpoints:
+    listen: tuple[str, ...]
+    connect: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class DroneSitlConfig:
+    file: str
+    vehicle: VehicleParams
+    gains: GainParams
+    guidance: GuidanceParams
+    system_id: int
+    namespace: str
+    initial_position_ned_m: tuple[float, float, float]
+    physics_hz: int
+    control_hz: int
+    rover_body: str
+    platform_half_size_m: float
+    disturbance: DisturbanceParams
+    attitude_noise_std_deg: float
+    attitude_bias_deg: tuple[float, float, float]
+    mocap_rate_hz: float
+    mocap_position_std_m: float
+    mocap_attitude_std_deg: float
+    origin: Origin
+    ports: dict
+    rates: dict
+    settings: "object"           # params.VehicleSettings
+    zenoh: ZenohEndpoints
+    log_dir: str
+
+
+def _origin(t: _Table) -> Origin:
+    o = Origin(t.num("lat_deg", -90.0, 90.0), t.num("lon_deg", -180.0, 180.0),
+               t.num("alt_m", -500.0, 9000.0))
+    t.done()
+    return o
+
+
+def _zenoh(t: _Table) -> ZenohEndpoints:
+    out = []
+    for key in ("listen", "connect"):
+        v = t._get(key)
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise t._err(key, "must be a list of endpoint strings like 'tcp/127.0.0.1:7447'")
+        for x in v:
+            if not x.startswith(("tcp/", "udp/", "tls/", "quic/", "unixsock-stream/")):
+                raise t._err(key, f"endpoint {x!r} has no known protocol prefix")
+        out.append(tuple(v))
+    t.done()
+    return ZenohEndpoints(*out)
+
+
+def _ports(t: _Table, keys: tuple[str, ...]) -> dict:
+    p = {k: t.integer(k, 0, 65535) for k in keys}
+    t.done()
+    return p
+
+
+def _rates(t: _Table, keys: tuple[str, ...]) -> dict:
+    r = {k: t.num(k, 0.0, 1000.0) for k in keys}
+    t.done()
+    return r
+
+
+def _load_refs(path: Path, top: _Table, overrides):
+    refs = {k: path.parent / top.string(k) for k in ("vehicle", "gains", "guidance")}
+    tables = {"scenario": top.data, **{k: _read_toml(p) for k, p in refs.items()}}
+    if overrides:
+        _apply_overrides(tables, overrides)
+    return (_vehicle(_Table(tables["vehicle"], str(refs["vehicle"]), "")),
+            _gains(_Table(tables["gains"], str(refs["gains"]), "")),
+            _guidance(_Table(tables["guidance"], str(refs["guidance"]), "")))
+
+
+def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> DroneSitlConfig:
+    """Load the configuration of the ``sitl-vehicle`` drone process."""
+    from .params import VehicleSettings
+    path = Path(path)
+    f = str(path)
+    top = _Table(_read_toml(path), f, "")
+    vehicle, gains, guidance = _load_refs(path, top, overrides)
+    ident, world, att, moc = (top.table(k) for k in ("identity", "world", "attitude_estimate",
+                                                      "mocap"))
+    fs, fl = top.table("failsafe"), top.table("flight")
+    settings = VehicleSettings(
+        takeoff_alt_m=fl.num("takeoff_alt_m", 0.2, 100.0),
+        land_speed_mps=fl.num("land_speed_mps", 0.05, 5.0),
+        rtl_alt_m=fl.num("rtl_alt_m", 0.2, 100.0),
+        disarm_land_s=fl.num("disarm_land_s", 0.0, 60.0),
+        disarm_preflight_s=fl.num("disarm_preflight_s", 0.0, 600.0),
+        follow_height_m=fl.num("follow_height_m", 0.0, 20.0),
+        mocap_timeout_s=fs.num("mocap_timeout_s", 0.01, 10.0),
+        mocap_hold_s=fs.num("mocap_hold_s", 0.0, 30.0),
+        gcs_timeout_s=fs.num("gcs_timeout_s", 0.5, 600.0),
+        gcs_action=fs.string("gcs_action", FS_ACTION_NAMES),
+        fence_action=fs.string("fence_action", FS_ACTION_NAMES),
+        fence_min_ned_m=fs.vec("fence_min_ned_m", 3, -1e4, 1e4),
+        fence_max_ned_m=fs.vec("fence_max_ned_m", 3, -1e4, 1e4),
+        max_position_jump_m=fs.num("max_position_jump_m", 0.01, 100.0),
+        rover_timeout_s=fs.num("rover_timeout_s", 0.05, 10.0))
+    ns = ident.string("namespace")
+    if not ns or any(c in ns for c in "*$?# "):
+        raise ident._err("namespace", f"= {ns!r} is not a plain zenoh key segment")
+    cfg = DroneSitlConfig(
+        file=f, vehicle=vehicle, gains=gains, guidance=guidance,
+        system_id=ident.integer("system_id", 1, 254), namespace=ns,
+        initial_position_ned_m=world.vec("initial_position_ned_m", 3, -1e4, 0.0),
+        physics_hz=world.integer("physics_hz", 100, 20000),
+        control_hz=world.integer("control_hz", 10, 2000),
+        rover_body=world.string("rover_body"),
+        platform_half_size_m=world.num("platform_half_size_m", 0.01, 10.0),
+        disturbance=_disturbance(top.table("disturbance")),
+        attitude_noise_std_deg=att.num("noise_std_deg", 0.0, 20.0),
+        attitude_bias_deg=att.vec("bias_deg", 3, -20.0, 20.0),
+        mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
+        mocap_position_std_m=moc.num("position_std_m", 0.0, 1.0),
+        mocap_attitude_std_deg=moc.num("attitude_std_deg", 0.0, 20.0),
+        origin=_origin(top.table("origin")),
+        ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
+                                            "api_local_port", "bridge_port")),
+        rates=_rates(top.table("rates"), RATE_KEYS),
+        settings=settings, zenoh=_zenoh(top.table("zenoh")),
+        log_dir=top.table("log").string("dir"))
+    for tab in (ident, world, att, moc, fs, fl):
+        tab.done()
+    top.seen.add("log")
+    top.done()
+    if cfg.physics_hz % cfg.control_hz:
+        raise ConfigError(f"{f}: key 'world.physics_hz' must be a multiple of world.control_hz")
+    if gains.observer_rate_hz != cfg.control_hz:
+        raise ConfigError(f"{f}: key 'world.control_hz' = {cfg.control_hz} must equal the "
+                          f"gains' observer.rate_hz = {gains.observer_rate_hz}")
+    for i in range(3):
+        if settings.fence_min_ned_m[i] >= settings.fence_max_ned_m[i]:
+            raise ConfigError(f"{f}: key 'failsafe.fence_min_ned_m' must be below "
+                              "failsafe.fence_max_ned_m")
+    return cfg
+
+
+@dataclass(frozen=True)
+class RoverSitlConfig:
+    file: str
+    system_id: int
+    namespace: str
+    body: str
+    initial_position_ned_m: tuple[float, float]
+    platform_z_m: float
+    max_speed_mps: float
+    start_mode: str
+    path: RoverParams
+    mocap_rate_hz: float
+    mocap_position_std_m: float
+    origin: Origin
+    ports: dict
+    rates: dict
+    zenoh: ZenohEndpoints
+    log_dir: str
+
+
+ROVER_MODES = ("MANUAL", "AUTO", "HOLD")
+
+
+def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> RoverSitlConfig:
+    """Load the configuration of the ``sitl-vehicle rover`` process."""
+    path = Path(path)
+    f = str(path)
+    raw = _read_toml(path)
+    if overrides:
+        _apply_overrides({"scenario": raw}, overrides)
+    top = _Table(raw, f, "")
+    ident, rv, moc = top.table("identity"), top.table("rover"), top.table("mocap")
+    traj = _rover(rv.table("path"))
+    cfg = RoverSitlConfig(
+        file=f, system_id=ident.integer("system_id", 1, 254),
+        namespace=ident.string("namespace"), body=ident.string("body"),
+        initial_position_ned_m=rv.vec("initial_position_ned_m", 2, -1e4, 1e4),
+        platform_z_m=traj.platform_z_m,
+        max_speed_mps=rv.num("max_speed_mps", 0.01, 20.0),
+        start_mode=rv.string("start_mode", ROVER_MODES),
+        path=traj, mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
+        mocap_position_std_m=moc.num("position_std_m", 0.0, 1.0),
+        origin=_origin(top.table("origin")),
+        ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
+                                            "api_local_port")),
+        rates=_rates(top.table("rates"), ("heartbeat", "local_position_ned",
+                                          "global_position_int")),
+        zenoh=_zenoh(top.table("zenoh")), log_dir=top.table("log").string("dir"))
+    for tab in (ident, rv, moc):
+        tab.done()
+    top.seen.add("log")
+    top.done()
+    return cfg

@@ -14,7 +14,9 @@ from numba import njit
 
 from .config import RoverParams
 
-CODES = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5}
+CODES = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5,
+         "external": 6}
+EXTERNAL = 6  # a rover known from outside (its truth over zenoh): x, y, vx, vy, t_ref
 N_RANDOM = 4  # sinusoids per axis of the smooth random path
 
 
@@ -95,6 +97,10 @@ def rover_pva(code: int, prm: np.ndarray, z: float, t: float, out: np.ndarray) -
         out[4] = a * w * math.cos(2.0 * w * t)
         out[6] = -a * w * w * math.sin(w * t)
         out[7] = -2.0 * a * w * w * math.sin(2.0 * w * t)
+    elif code == 6:    # external: extrapolate the last received sample at constant speed
+        dt = t - prm[4]
+        out[0], out[1] = prm[0] + prm[2] * dt, prm[1] + prm[3] * dt
+        out[3], out[4] = prm[2], prm[3]
     else:              # smooth random: centre + sum of sinusoids per axis
         n = (prm.size - 2) // 6
         for ax in range(2):

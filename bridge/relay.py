@@ -1,0 +1,114 @@
+"""The motion-capture relay of ``sitl-bridge``: zenoh poses in, MAVLink out.
+
+The drone's pose goes to the vehicle as ODOMETRY (frame LOCAL_NED, child frame
+BODY_FRD, estimator MOCAP), the rover's as LANDING_TARGET (position_valid = 1, frame
+LOCAL_NED, the platform top centre, target_num = the rover's system id). Samples are
+forwarded as they arrive, with their capture timestamps; stale, out-of-order and
+undecodable samples are dropped and counted.
+"""
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as M
+
+from sitl_vehicle.codecs import DecodeError, MocapPose, decode_pose
+
+COMPANION_COMPONENT = 191       # MAV_COMP_ID_ONBOARD_COMPUTER
+
+
+@dataclass
+class BodyStats:
+    received: int = 0
+    forwarded: int = 0
+    decode_errors: int = 0
+    out_of_order: int = 0
+    stale: int = 0
+    last_seq: int = -1
+    last_t_us: int = -1
+    last_rx_mono: float = 0.0
+    rx_times: list = field(default_factory=list)
+
+
+class MocapRelay:
+    def __init__(self, session, namespace: str, vehicle_port: int, system_id: int = 1,
+                 rover_id: int = 2, drone_body: str = "drone", rover_body: str = "rover",
+                 max_age_s: float = 0.2, host: str = "127.0.0.1"):
+        self.addr = (host, vehicle_port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, 0))
+        self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=COMPANION_COMPONENT)
+        self.lock = threading.Lock()
+        self.system_id, self.rover_id = system_id, rover_id
+        self.max_age_s = max_age_s
+        self.stats = {"drone": BodyStats(), "rover": BodyStats()}
+        self.latest: dict[str, MocapPose] = {}
+        self.subs = [
+            session.declare_subscriber(f"{namespace}/mocap/{drone_body}/pose",
+                                       lambda s: self._on("drone", s)),
+            session.declare_subscriber(f"{namespace}/mocap/{rover_body}/pose",
+                                       lambda s: self._on("rover", s)),
+        ]
+        self._t_first_us: dict[str, tuple[int, float]] = {}
+
+    def _on(self, body: str, sample) -> None:
+        st = self.stats[body]
+        st.received += 1
+        try:
+            pose = decode_pose(bytes(sample.payload.to_bytes()))
+        except (DecodeError, Exception):
+            st.decode_errors += 1
+            return
+        if st.last_seq >= 0 and (pose.seq <= st.last_seq and st.last_seq - pose.seq < 1 << 30
+                                 or pose.t_us <= st.last_t_us):
+            st.out_of_order += 1
+            return
+        now = time.monotonic()
+        # age check against the publisher's own clock, anchored at the first sample
+        t0 = self._t_first_us.setdefault(body, (pose.t_us, now))
+        age = (now - t0[1]) - (pose.t_us - t0[0]) / 1e6
+        if age > self.max_age_s and st.forwarded > 0:
+            st.stale += 1
+            self._t_first_us[body] = (pose.t_us, now)     # re-anchor after a stall
+            return
+        st.last_seq, st.last_t_us, st.last_rx_mono = pose.seq, pose.t_us, now
+        self.latest[body] = pose
+        self._send(body, pose)
+        st.forwarded += 1
+
+    def _send(self, body: str, pose: MocapPose) -> None:
+        x, y, z = pose.p_ned_m
+        nan = float("nan")
+        if body == "drone":
+            msg = M.MAVLink_odometry_message(
+                pose.t_us, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, x, y, z,
+                list(pose.q_wxyz), nan, nan, nan, nan, nan, nan, [nan] * 21, [nan] * 21, 0,
+                M.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+        else:
+            msg = M.MAVLink_landing_target_message(
+                pose.t_us, self.rover_id, M.MAV_FRAME_LOCAL_NED, 0.0, 0.0, 0.0, 0.6, 0.6,
+                x, y, z, list(pose.q_wxyz), M.LANDING_TARGET_TYPE_VISION_OTHER, 1)
+        with self.lock:
+            buf = msg.pack(self.mav)
+            try:
+                self.sock.sendto(buf, self.addr)
+            except OSError:
+                pass
+
+    def send_mavlink(self, msg) -> None:
+        with self.lock:
+            try:
+                self.sock.sendto(msg.pack(self.mav), self.addr)
+            except OSError:
+                pass
+
+    def close(self) -> None:
+        for s in self.subs:
+            try:
+                s.undeclare()
+            except Exception:
+                pass
+        self.sock.close()

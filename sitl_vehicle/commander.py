@@ -1,0 +1,505 @@
+"""Flight modes, arming, failsafes and missions: the commander of the simulated
+Pixhawk, as pure logic. No sockets, clocks or files: the vehicle process hands it the
+time and the estimates each tick and gets back what the reference should do.
+
+The reference the controller tracks is p_r = p_c1 + o (guidance.py). The commander
+chooses the reference system (``ANCHOR``: a fixed point at the origin, so the offset
+is an absolute NED setpoint; ``ROVER``: the rover's platform, so the offset is
+relative to it) and the offset target with its speed limits.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum, IntEnum
+
+import numpy as np
+
+from .config import GuidanceParams
+from .guidance import LandingPhase, LandingState, landing_start, landing_step
+from .params import VehicleSettings
+from .px4 import FlightMode, LandedState
+
+
+class MavResult(IntEnum):
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+
+
+class RefSource(Enum):
+    ANCHOR = "anchor"
+    ROVER = "rover"
+
+
+class Motors(Enum):
+    OFF = "off"
+    IDLE = "idle"
+    FLY = "fly"
+
+
+@dataclass
+class Inputs:
+    """What the commander knows this tick (all from measurements and estimates)."""
+    t_s: float
+    p_ned: np.ndarray            # drone position estimate (absolute NED)
+    v_ned: np.ndarray
+    mocap_age_s: float           # since the last accepted motion-capture sample
+    rover_p_ned: np.ndarray | None
+    rover_v_ned: np.ndarray | None
+    rover_age_s: float
+    observer_ok: bool            # estimate consistent with the measurements
+    gcs_age_s: float | None      # since the last ground-station heartbeat (None: never)
+    rel_z_m: float               # drone z relative to the reference source
+    rel_vz_mps: float
+    offset_z_m: float            # current filtered offset z
+
+
+@dataclass
+class Guidance:
+    source: RefSource
+    target: np.ndarray           # offset target, relative to the source
+    vmax: np.ndarray             # per-axis speed limit of the offset filter
+    motors: Motors
+    snap_z: bool = False
+    hold_on_prediction: bool = False   # motion capture lost: run the observer open loop
+
+
+@dataclass
+class MissionItem:
+    seq: int
+    command: int                 # MAV_CMD
+    p_ned: tuple[float, float, float] | None
+    param1: float = 0.0
+    param2: float = 0.0
+    frame: int = 1
+    raw: tuple = ()              # the MISSION_ITEM_INT fields, for download
+
+
+MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
+MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 21, 22
+MISSION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL,
+                    MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF}
+
+
+@dataclass
+class Commander:
+    settings: VehicleSettings
+    guidance: GuidanceParams
+    armed: bool = False
+    mode: FlightMode = FlightMode.AUTO_LOITER
+    landed: LandedState = LandedState.ON_GROUND
+    hold_ned: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    takeoff_z: float = -1.5
+    follow_height_m: float | None = None
+    land: LandingState = field(default_factory=LandingState)
+    t_armed: float = 0.0
+    t_landed: float | None = None
+    t_still: float | None = None
+    landed_on_rover: bool = False
+    mission: list[MissionItem] = field(default_factory=list)
+    mission_seq: int = 0
+    mission_t0: float | None = None
+    mission_reached: list[int] = field(default_factory=list)
+    rtl_phase: int = 0
+    failsafe: str = ""
+    t_mocap_lost: float | None = None
+    events: list[str] = field(default_factory=list)
+    last: Inputs | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def _say(self, text: str) -> None:
+        self.events.append(text)
+
+    def take_events(self) -> list[str]:
+        ev, self.events = self.events, []
+        return ev
+
+    def _set_mode(self, mode: FlightMode, why: str = "") -> None:
+        if mode is not self.mode:
+            self.mode = mode
+            self._say(f"mode {mode.px4_name}" + (f": {why}" if why else ""))
+
+    @property
+    def in_air(self) -> bool:
+        return self.landed in (LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING)
+
+    def prearm_failures(self, inp: Inputs) -> list[str]:
+        out = []
+        if inp.mocap_age_s > self.settings.mocap_timeout_s:
+            out.append("motion capture is stale" if math.isfinite(inp.mocap_age_s)
+                       else "no motion capture received")
+        elif not inp.observer_ok:
+            out.append("observer not converged")
+        lo, hi = np.array(self.settings.fence_min_ned_m), np.array(self.settings.fence_max_ned_m)
+        if np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi):
+            out.append("outside the geofence")
+        return out
+
+    # ------------------------------------------------------------------ commands
+    def cmd_arm(self, inp: Inputs, arm: bool, force: bool = False) -> tuple[MavResult, str]:
+        if arm:
+            if self.armed:
+                return MavResult.ACCEPTED, "already armed"
+            fails = [] if force else self.prearm_failures(inp)
+            if fails:
+                return MavResult.DENIED, "arming refused: " + ", ".join(fails)
+            self.armed, self.t_armed = True, inp.t_s
+            self.hold_ned = inp.p_ned.copy()
+            self.landed = LandedState.ON_GROUND if inp.p_ned[2] > -0.2 else LandedState.IN_AIR
+            self._say("armed")
+            return MavResult.ACCEPTED, "armed"
+        if not self.armed:
+            return MavResult.ACCEPTED, "already disarmed"
+        if self.in_air and self.landed is not LandedState.LANDING and not force:
+            return MavResult.DENIED, "disarm refused: in air (land first, or force)"
+        self._disarm("disarmed by command")
+        return MavResult.ACCEPTED, "disarmed"
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.landed = LandedState.ON_GROUND
+        self.land = LandingState()
+        self._say(why)
+
+    def cmd_takeoff(self, inp: Inputs, height_m: float | None) -> tuple[MavResult, str]:
+        if not self.armed:
+            return MavResult.DENIED, "takeoff refused: not armed"
+        if self.in_air and self.mode is not FlightMode.AUTO_TAKEOFF:
+            return MavResult.TEMPORARILY_REJECTED, "takeoff refused: already flying"
+        h = self.settings.takeoff_alt_m if height_m is None else height_m
+        if not 0.2 <= h <= 100.0:
+            return MavResult.DENIED, f"takeoff refused: height {h:.2f} m out of [0.2, 100]"
+        self.hold_ned = inp.p_ned.copy()
+        self.takeoff_z = inp.p_ned[2] - h if self.in_air else -h
+        self.hold_ned[2] = self.takeoff_z
+        self._set_mode(FlightMode.AUTO_TAKEOFF, f"to {h:.2f} m")
+        if not self.in_air:
+            self.landed = LandedState.TAKEOFF
+        return MavResult.ACCEPTED, "taking off"
+
+    def cmd_set_mode(self, inp: Inputs, mode: FlightMode) -> tuple[MavResult, str]:
+        if mode in (FlightMode.MANUAL, FlightMode.ALTCTL, FlightMode.OFFBOARD,
+                    FlightMode.AUTO_READY):
+            return MavResult.UNSUPPORTED, f"mode {mode.px4_name} is not supported here"
+        if mode is FlightMode.AUTO_TAKEOFF:
+            return self.cmd_takeoff(inp, None)
+        if mode in (FlightMode.AUTO_FOLLOW_TARGET, FlightMode.AUTO_PRECLAND):
+            if inp.rover_age_s > self.settings.rover_timeout_s:
+                return MavResult.TEMPORARILY_REJECTED, \
+                    f"{mode.px4_name} refused: no rover position (LANDING_TARGET)"
+            if not self.armed or not self.in_air:
+                return MavResult.TEMPORARILY_REJECTED, f"{mode.px4_name} refused: not flying"
+        if mode is FlightMode.AUTO_MISSION:
+            if not self.mission:
+                return MavResult.DENIED, "mission refused: no mission uploaded"
+            if not self.armed:
+                return MavResult.DENIED, "mission refused: not armed"
+            if self.mission_seq >= len(self.mission):
+                self.mission_seq = 0
+            self.mission_t0 = None
+        if mode in (FlightMode.AUTO_LAND, FlightMode.AUTO_RTL, FlightMode.AUTO_LOITER,
+                    FlightMode.POSCTL) and not self.armed:
+            self._set_mode(mode)
+            return MavResult.ACCEPTED, f"mode {mode.px4_name}"
+        self._enter(inp, mode)
+        return MavResult.ACCEPTED, f"mode {mode.px4_name}"
+
+    def _enter(self, inp: Inputs, mode: FlightMode, why: str = "",
+               hold: np.ndarray | None = None) -> None:
+        if mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL, FlightMode.AUTO_LAND):
+            self.hold_ned = inp.p_ned.copy() if hold is None else np.asarray(hold, float).copy()
+        if mode is FlightMode.AUTO_PRECLAND:
+            self.land = landing_start(inp.t_s)
+        if mode is FlightMode.AUTO_RTL:
+            self.rtl_phase = 0
+        if mode is FlightMode.AUTO_LAND and self.in_air:
+            self.landed = LandedState.LANDING
+        self.t_still = None
+        self._set_mode(mode, why)
+
+    def cmd_land(self, inp: Inputs, on_rover: bool) -> tuple[MavResult, str]:
+        if not self.armed or not self.in_air:
+            return MavResult.DENIED, "land refused: not flying"
+        return self.cmd_set_mode(inp, FlightMode.AUTO_PRECLAND if on_rover
+                                 else FlightMode.AUTO_LAND)
+
+    def cmd_follow(self, inp: Inputs, height_m: float | None) -> tuple[MavResult, str]:
+        if height_m is not None and not 0.0 <= height_m <= 20.0:
+            return MavResult.DENIED, f"follow refused: height {height_m} out of [0, 20] m"
+        res, text = self.cmd_set_mode(inp, FlightMode.AUTO_FOLLOW_TARGET)
+        if res is MavResult.ACCEPTED:
+            self.follow_height_m = height_m
+        return res, text
+
+    def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
+        if not self.armed or not self.in_air:
+            return MavResult.DENIED, "reposition refused: not flying"
+        lo, hi = np.array(self.settings.fence_min_ned_m), np.array(self.settings.fence_max_ned_m)
+        if np.any(p_ned < lo) or np.any(p_ned > hi):
+            return MavResult.DENIED, "reposition refused: target outside the geofence"
+        self._set_mode(FlightMode.AUTO_LOITER, "reposition")
+        self.hold_ned = np.asarray(p_ned, float).copy()
+        return MavResult.ACCEPTED, "repositioning"
+
+    def abort_landing(self, inp: Inputs, why: str) -> None:
+        """Climb back to the approach height over the rover position and hold there."""
+        self.hold_ned = inp.p_ned.copy()
+        if inp.rover_p_ned is not None:
+            self.hold_ned[2] = min(inp.p_ned[2], inp.rover_p_ned[2] - self.guidance.landing.z_offset_m)
+        self._set_mode(FlightMode.AUTO_LOITER, f"landing aborted: {why}")
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, inp: Inputs) -> Guidance:
+        self.last = inp
+        st = self.settings
+        g = self.guidance
+        vxy, vz = g.max_speed_mps[0], g.max_speed_mps[2]
+        self._failsafes(inp)
+        if not self.armed:
+            return Guidance(RefSource.ANCHOR, inp.p_ned.copy(), np.array([vxy, vxy, vz]),
+                            Motors.OFF)
+        on_ground = self.landed is LandedState.ON_GROUND
+        if on_ground and self.mode is not FlightMode.AUTO_TAKEOFF and \
+                self.mode is not FlightMode.AUTO_MISSION:
+            if st.disarm_preflight_s > 0 and inp.t_s - self.t_armed > st.disarm_preflight_s:
+                self._disarm(f"auto-disarmed: no takeoff within {st.disarm_preflight_s:g} s")
+            return Guidance(RefSource.ANCHOR, inp.p_ned.copy(), np.array([vxy, vxy, vz]),
+                            Motors.IDLE)
+        mode = self.mode
+        if mode is FlightMode.AUTO_MISSION:
+            return self._mission(inp)
+        if mode is FlightMode.AUTO_TAKEOFF:
+            if inp.p_ned[2] < -0.3 and self.landed is LandedState.TAKEOFF:
+                self.landed = LandedState.IN_AIR
+            if abs(inp.p_ned[2] - self.takeoff_z) < 0.1:
+                self.landed = LandedState.IN_AIR
+                self._enter(inp, FlightMode.AUTO_LOITER, "takeoff complete", hold=self.hold_ned)
+            return self._hold(self.hold_ned, vxy, vz)
+        if mode in (FlightMode.AUTO_LOITER, FlightMode.POSCTL):
+            return self._hold(self.hold_ned, vxy, vz)
+        if mode is FlightMode.AUTO_LAND:
+            return self._land_here(inp, vxy)
+        if mode is FlightMode.AUTO_RTL:
+            return self._rtl(inp, vxy, vz)
+        if mode is FlightMode.AUTO_FOLLOW_TARGET:
+            if inp.rover_age_s > st.rover_timeout_s:
+                self.abort_landing(inp, "rover lost")
+                return self._hold(self.hold_ned, vxy, vz)
+            h = self.follow_height_m if self.follow_height_m is not None else st.follow_height_m
+            return Guidance(RefSource.ROVER, np.array([0.0, 0.0, -h]), np.array([vxy, vxy, vz]),
+                            Motors.FLY)
+        if mode is FlightMode.AUTO_PRECLAND:
+            return self._precland(inp, vxy, vz)
+        return self._hold(self.hold_ned, vxy, vz)
+
+    def _hold(self, p, vxy, vz) -> Guidance:
+        return Guidance(RefSource.ANCHOR, np.asarray(p, float).copy(), np.array([vxy, vxy, vz]),
+                        Motors.FLY)
+
+    def _landed_detect(self, inp: Inputs, target_z_rel: float) -> bool:
+        """Landed: asked to go lower than it is, and not moving down, for 0.5 s."""
+        if target_z_rel > inp.rel_z_m + 0.1 and abs(inp.rel_vz_mps) < 0.15:
+            if self.t_still is None:
+                self.t_still = inp.t_s
+            return inp.t_s - self.t_still >= 0.5
+        self.t_still = None
+        return False
+
+    def _touchdown(self, inp: Inputs, on_rover: bool) -> None:
+        self.landed = LandedState.ON_GROUND
+        self.landed_on_rover = on_rover
+        self.t_landed = inp.t_s
+        self._say("landed on the rover" if on_rover else "landed")
+
+    def _after_landing(self, inp: Inputs) -> bool:
+        if self.t_landed is not None and self.landed is LandedState.ON_GROUND:
+            if inp.t_s - self.t_landed >= self.settings.disarm_land_s:
+                self._disarm("disarmed after landing")
+            return True
+        return False
+
+    def _land_here(self, inp: Inputs, vxy: float) -> Guidance:
+        self.landed = LandedState.LANDING if self.landed is not LandedState.ON_GROUND \
+            else self.landed
+        if self._after_landing(inp):
+            return Guidance(RefSource.ANCHOR, inp.p_ned.copy(), np.array([vxy, vxy, 1.0]),
+                            Motors.IDLE)
+        target = np.array([self.hold_ned[0], self.hold_ned[1], 0.3])
+        if self._landed_detect(inp, target[2]):
+            self._touchdown(inp, on_rover=False)
+        return Guidance(RefSource.ANCHOR, target, np.array([vxy, vxy, self.settings.land_speed_mps]),
+                        Motors.FLY)
+
+    def _rtl(self, inp: Inputs, vxy: float, vz: float) -> Guidance:
+        z_rtl = -self.settings.rtl_alt_m
+        if self.rtl_phase == 0:      # climb (never descend) to the return height
+            z = min(inp.p_ned[2], z_rtl)
+            self.hold_ned = np.array([inp.p_ned[0], inp.p_ned[1], z])
+            self.rtl_phase = 1
+        if self.rtl_phase == 1 and abs(inp.p_ned[2] - self.hold_ned[2]) < 0.15:
+            self.hold_ned = np.array([0.0, 0.0, self.hold_ned[2]])
+            self.rtl_phase = 2
+        if self.rtl_phase == 2 and np.hypot(*inp.p_ned[0:2]) < 0.15:
+            self._enter(inp, FlightMode.AUTO_LAND, "home reached")
+            return self._land_here(inp, vxy)
+        return self._hold(self.hold_ned, vxy, vz)
+
+    def _precland(self, inp: Inputs, vxy: float, vz: float) -> Guidance:
+        if self._after_landing(inp):
+            return Guidance(RefSource.ROVER, np.array([0.0, 0.0, 0.3]), np.array([vxy, vxy, vz]),
+                            Motors.IDLE)
+        rover_fresh = inp.rover_age_s <= self.settings.rover_timeout_s
+        d = math.inf if inp.rover_p_ned is None else \
+            float(np.hypot(*(inp.p_ned[0:2] - inp.rover_p_ned[0:2])))
+        prev = self.land.phase
+        self.land, cmd = landing_step(self.land, self.guidance.landing, inp.t_s, d,
+                                      inp.offset_z_m, rover_fresh=rover_fresh,
+                                      approach_z_speed_mps=vz)
+        if self.land.phase is LandingPhase.ABORTED:
+            self.abort_landing(inp, self.land.abort_reason)
+            return self._hold(self.hold_ned, vxy, vz)
+        if prev is not self.land.phase:
+            self._say(f"precland: {self.land.phase.value}")
+        if self.land.phase in (LandingPhase.DESCEND, LandingPhase.PAUSED):
+            self.landed = LandedState.LANDING
+            if self._landed_detect(inp, cmd.target_z_offset_m):
+                self.land, _ = landing_step(self.land, self.guidance.landing, inp.t_s, d,
+                                            inp.offset_z_m, touched_down=True)
+                self._touchdown(inp, on_rover=True)
+        return Guidance(RefSource.ROVER, np.array([0.0, 0.0, cmd.target_z_offset_m]),
+                        np.array([vxy, vxy, cmd.z_speed_mps]), Motors.FLY, snap_z=cmd.snap_z)
+
+    # ------------------------------------------------------------------ failsafes
+    def _failsafe_action(self, inp: Inputs, action: str, why: str) -> None:
+        if not self.armed or not self.in_air or action == "none":
+            return
+        target = {"hold": FlightMode.AUTO_LOITER, "land": FlightMode.AUTO_LAND,
+                  "rtl": FlightMode.AUTO_RTL}[action]
+        if self.mode is not target and not (target is FlightMode.AUTO_RTL and
+                                             self.mode is FlightMode.AUTO_LAND):
+            self._enter(inp, target, why)
+
+    def _failsafes(self, inp: Inputs) -> None:
+        st = self.settings
+        # motion capture: hold on the prediction, then land in place
+        if inp.mocap_age_s > st.mocap_timeout_s:
+            if self.t_mocap_lost is None:
+                self.t_mocap_lost = inp.t_s
+                if not math.isfinite(inp.mocap_age_s):
+                    self._say("waiting for motion capture")
+                elif self.armed and self.in_air:
+                    self._say(f"failsafe: motion capture lost for {inp.mocap_age_s:.2f} s, "
+                              "holding on the observer's prediction")
+                    if self.mode is not FlightMode.AUTO_LAND:
+                        self._enter(inp, FlightMode.AUTO_LOITER, "motion capture lost")
+                else:
+                    self._say("motion capture lost")
+            elif self.failsafe != "mocap_land" and \
+                    inp.t_s - self.t_mocap_lost > st.mocap_hold_s and self.in_air:
+                self.failsafe = "mocap_land"
+                self._enter(inp, FlightMode.AUTO_LAND, "motion capture still lost")
+        elif self.t_mocap_lost is not None:
+            self._say("motion capture back")
+            self.t_mocap_lost = None
+            if self.failsafe == "mocap_land":
+                self.failsafe = ""
+        # ground station link
+        if inp.gcs_age_s is not None and inp.gcs_age_s > st.gcs_timeout_s:
+            if self.failsafe != "gcs":
+                self.failsafe = "gcs"
+                self._say(f"failsafe: ground station lost, action {st.gcs_action}")
+                self._failsafe_action(inp, st.gcs_action, "ground station lost")
+        elif self.failsafe == "gcs":
+            self.failsafe = ""
+            self._say("ground station back")
+        # geofence
+        lo, hi = np.array(st.fence_min_ned_m), np.array(st.fence_max_ned_m)
+        out = bool(np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi))
+        if out and self.failsafe != "fence":
+            self.failsafe = "fence"
+            self._say(f"failsafe: geofence breach at {np.round(inp.p_ned, 2).tolist()}, "
+                      f"action {st.fence_action}")
+            self._failsafe_action(inp, st.fence_action, "geofence breach")
+        elif not out and self.failsafe == "fence":
+            self.failsafe = ""
+
+    @property
+    def fence_breached(self) -> bool:
+        return self.failsafe == "fence"
+
+    # ------------------------------------------------------------------ missions
+    def set_mission(self, items: list[MissionItem]) -> None:
+        self.mission = items
+        self.mission_seq = 0
+        self.mission_t0 = None
+        self.mission_reached = []
+
+    def _mission_next(self, inp: Inputs) -> None:
+        self.mission_reached.append(self.mission_seq)
+        self._say(f"mission item {self.mission_seq} reached")
+        self.mission_seq += 1
+        self.mission_t0 = None
+        if self.mission_seq >= len(self.mission):
+            self._say("mission complete")
+            self._enter(inp, FlightMode.AUTO_LOITER, "mission complete", hold=self.hold_ned)
+
+    def _mission(self, inp: Inputs) -> Guidance:
+        g = self.guidance
+        vxy, vz = g.max_speed_mps[0], g.max_speed_mps[2]
+        if self.mission_seq >= len(self.mission):
+            self._enter(inp, FlightMode.AUTO_LOITER, "mission complete")
+            return self._hold(self.hold_ned, vxy, vz)
+        it = self.mission[self.mission_seq]
+        if self.mission_t0 is None:
+            self.mission_t0 = inp.t_s
+            if it.command == MAV_CMD_NAV_TAKEOFF:
+                h = it.p_ned and -it.p_ned[2]
+                h = h if h and h > 0.2 else self.settings.takeoff_alt_m
+                self.hold_ned = inp.p_ned.copy()
+                self.hold_ned[2] = -h
+                if not self.in_air:
+                    self.landed = LandedState.TAKEOFF
+            elif it.command in (MAV_CMD_NAV_WAYPOINT,) and it.p_ned is not None:
+                self.hold_ned = np.array(it.p_ned, float)
+            elif it.command == MAV_CMD_NAV_LOITER_TIME:
+                if it.p_ned is not None:
+                    self.hold_ned = np.array(it.p_ned, float)
+                else:
+                    self.hold_ned = inp.p_ned.copy()
+            elif it.command == MAV_CMD_NAV_LAND:
+                if int(it.param2) == 2:
+                    self.mission_reached.append(self.mission_seq)
+                    self._enter(inp, FlightMode.AUTO_PRECLAND, "mission: land on the rover")
+                    return self._precland(inp, vxy, vz)
+                if it.p_ned is not None:
+                    self.hold_ned = np.array([it.p_ned[0], it.p_ned[1], inp.p_ned[2]])
+                self.mission_reached.append(self.mission_seq)
+                self._enter(inp, FlightMode.AUTO_LAND, "mission: land")
+                self.hold_ned[0:2] = (it.p_ned[0:2] if it.p_ned is not None
+                                      else inp.p_ned[0:2])
+                return self._land_here(inp, vxy)
+            elif it.command == MAV_CMD_NAV_RTL:
+                self.mission_reached.append(self.mission_seq)
+                self._enter(inp, FlightMode.AUTO_RTL, "mission: return")
+                return self._rtl(inp, vxy, vz)
+        err = float(np.linalg.norm(inp.p_ned - self.hold_ned))
+        if it.command == MAV_CMD_NAV_TAKEOFF:
+            if inp.p_ned[2] < -0.3:
+                self.landed = LandedState.IN_AIR
+            if abs(inp.p_ned[2] - self.hold_ned[2]) < 0.1:
+                self._mission_next(inp)
+        elif it.command == MAV_CMD_NAV_WAYPOINT:
+            if err < max(0.1, it.param2 if it.param2 > 0 else 0.1):
+                hold = it.param1 if it.param1 > 0 else 0.0
+                if inp.t_s - self.mission_t0 >= hold:
+                    self._mission_next(inp)
+            else:
+                self.mission_t0 = inp.t_s
+        elif it.command == MAV_CMD_NAV_LOITER_TIME:
+            if inp.t_s - self.mission_t0 >= max(0.0, it.param1):
+                self._mission_next(inp)
+        return self._hold(self.hold_ned, vxy, vz)

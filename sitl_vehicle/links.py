@@ -1,0 +1,114 @@
+"""MAVLink 2 over UDP (pymavlink), and the .tlog writer. The transport edge.
+
+A ``UdpLink`` is bound to a local loopback port and sends to a default remote (a
+ground station on 14550, an API client on 14540, as PX4 SITL does) and to every
+address it has heard from, so a client that sends first gets answers too.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import struct
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink
+
+
+class Tlog:
+    """A .tlog: each record an 8-byte big-endian microsecond timestamp and the raw
+    MAVLink frame, readable by pymavlink's mavlogdump.py. Flushed every ``flush_s``
+    of wall time, so a killed process leaves its log readable up to about then."""
+
+    def __init__(self, path: str | Path, flush_s: float = 0.5):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f = open(self.path, "ab", buffering=1 << 16)
+        self.flush_s = flush_s
+        self._last_flush = time.monotonic()
+
+    def write(self, frame: bytes) -> None:
+        self.f.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+        now = time.monotonic()
+        if now - self._last_flush >= self.flush_s:
+            self.f.flush()
+            self._last_flush = now
+
+    def close(self) -> None:
+        self.f.flush()
+        os.fsync(self.f.fileno())
+        self.f.close()
+
+
+class UdpLink:
+    def __init__(self, name: str, local_port: int, remote_port: int | None,
+                 system_id: int, component_id: int = 1, tlog: Tlog | None = None,
+                 host: str = "127.0.0.1"):
+        self.name = name
+        self.host = host
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.sock.bind((host, local_port))
+        self.sock.setblocking(False)
+        self.local_port = self.sock.getsockname()[1]
+        self.default_remote = (host, remote_port) if remote_port else None
+        self.remotes: dict[tuple[str, int], float] = {}
+        self.mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self.parser = mavlink.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.tlog = tlog
+        self.rx_count = self.tx_count = self.rx_errors = 0
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def recv(self, max_packets: int = 500) -> list[tuple[object, tuple[str, int]]]:
+        """Every complete, CRC-valid message waiting on the socket, with its sender.
+        Malformed bytes are counted and dropped, never raised."""
+        out = []
+        for _ in range(max_packets):
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                self.rx_errors += 1
+                break
+            try:
+                msgs = self.parser.parse_buffer(data) or []
+            except Exception:          # pymavlink raises on some malformed frames
+                self.rx_errors += 1
+                self.parser = mavlink.MAVLink(None)
+                self.parser.robust_parsing = True
+                continue
+            for m in msgs:
+                if m.get_type() == "BAD_DATA":
+                    self.rx_errors += 1
+                    continue
+                self.remotes[addr] = time.monotonic()
+                self.rx_count += 1
+                if self.tlog:
+                    self.tlog.write(m.get_msgbuf())
+                out.append((m, addr))
+        return out
+
+    def targets(self) -> list[tuple[str, int]]:
+        t = list(self.remotes)
+        if self.default_remote and self.default_remote not in self.remotes:
+            t.append(self.default_remote)
+        return t
+
+    def send(self, msg, addr: tuple[str, int] | None = None) -> None:
+        buf = msg.pack(self.mav)
+        if self.tlog:
+            self.tlog.write(buf)
+        for a in ([addr] if addr else self.targets()):
+            try:
+                self.sock.sendto(buf, a)
+                self.tx_count += 1
+            except OSError:
+                pass       # nobody listening there (ECONNREFUSED on loopback): fine
+
+    def close(self) -> None:
+        self.sock.close()

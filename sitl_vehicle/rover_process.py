@@ -1,0 +1,244 @@
+"""``sitl-vehicle rover``: the ground rover with the landing platform, a MAVLink
+vehicle of its own (MAV_TYPE_GROUND_ROVER, system id 2 by default).
+
+Modes (PX4 custom-mode encoding): MANUAL (1, 0) driven by MANUAL_CONTROL (x: north,
+y: east, +-1000 = full speed; stops 0.5 s after the last message), AUTO (4, 4) runs
+the configured scripted path from where the rover is, HOLD (4, 3) stops. It
+publishes its motion-capture pose and its truth on zenoh and reports its position
+over MAVLink.
+"""
+from __future__ import annotations
+
+import math
+import select
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as M
+
+from .codecs import MocapPose, TruthState, encode_pose, encode_truth
+from .config import RoverSitlConfig
+from .geometry import euler_to_quaternion
+from .links import Tlog, UdpLink
+from .rover import make_path
+from .vehicle import local_to_global
+
+MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}
+
+
+class RoverVehicle:
+    def __init__(self, cfg: RoverSitlConfig, speed: float = 1.0, log_dir: str | None = None,
+                 seed: int = 0, run_for_s: float | None = None):
+        self.cfg = cfg
+        self.speed = speed
+        self.run_for_s = run_for_s
+        self.rng = np.random.default_rng(seed + 1000)
+        self.dt = 0.01
+        self.log_dir = Path(log_dir or Path(cfg.log_dir) / time.strftime("%Y%m%d-%H%M%S"))
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.p = np.array([*cfg.initial_position_ned_m, cfg.platform_z_m], float)
+        self.v = np.zeros(3)
+        self.yaw = 0.0
+        self.mode = cfg.start_mode
+        self.path = make_path(cfg.path, self.rng)
+        self.auto_t0 = 0.0
+        self.auto_origin = self.p.copy()
+        self.manual = (0.0, 0.0, -math.inf)
+        self.t = 0.0
+        self.k = 0
+        self.stop = False
+        self.seq = 0
+        self.next_send = {k: 0.0 for k in cfg.rates}
+        self.armed = False
+        if self.mode == "AUTO":
+            self._start_auto()
+
+    def _start_auto(self) -> None:
+        self.auto_t0 = self.t
+        self.auto_origin = self.p - self.path.pva(0.0)[0:3]
+        self.auto_origin[2] = 0.0
+
+    def open(self) -> None:
+        c = self.cfg
+        self.tlog = Tlog(self.log_dir / f"rover{c.system_id}.tlog")
+        self.links = [UdpLink("gcs", c.ports["gcs_local_port"], c.ports["gcs_port"],
+                              c.system_id, tlog=self.tlog),
+                      UdpLink("api", c.ports["api_local_port"], c.ports["api_port"],
+                              c.system_id, tlog=self.tlog)]
+        from .zenoh_io import open_session
+        self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
+        self.pub_mocap = self.zs.declare_publisher(f"{c.namespace}/mocap/{c.body}/pose")
+        self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
+        self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
+        self.truth_f.write("t_s,x,y,z,vx,vy,vz,mode\n")
+
+    def close(self) -> None:
+        for ln in getattr(self, "links", []):
+            ln.close()
+        if hasattr(self, "tlog"):
+            self.tlog.close()
+        if hasattr(self, "truth_f"):
+            self.truth_f.close()
+        if hasattr(self, "zs"):
+            try:
+                self.zs.close()
+            except Exception:
+                pass
+
+    def run(self) -> int:
+        signal.signal(signal.SIGTERM, lambda *a: setattr(self, "stop", True))
+        signal.signal(signal.SIGINT, lambda *a: setattr(self, "stop", True))
+        self.open()
+        try:
+            c = self.cfg
+            print(f"READY sitl-vehicle rover sysid={c.system_id} body={c.namespace}/{c.body} "
+                  f"gcs=udp:127.0.0.1:{c.ports['gcs_port']} mode={self.mode} "
+                  f"zenoh={','.join(c.zenoh.listen) or '-'} log={self.log_dir}", flush=True)
+            period_ns = int(round(self.dt / self.speed * 1e9))
+            t0 = time.monotonic_ns()
+            while not self.stop:
+                deadline = t0 + self.k * period_ns
+                while True:
+                    rem = (deadline - time.monotonic_ns()) / 1e9
+                    if rem <= 0:
+                        break
+                    r, _, _ = select.select(self.links, [], [], rem)
+                    for ln in r:
+                        for msg, addr in ln.recv():
+                            self.handle(msg, ln, addr)
+                self.tick()
+                if self.run_for_s is not None and self.t >= self.run_for_s:
+                    break
+        finally:
+            self.close()
+        return 0
+
+    def tick(self) -> None:
+        for ln in self.links:
+            for msg, addr in ln.recv():
+                self.handle(msg, ln, addr)
+        self.t = self.k * self.dt
+        t = self.t
+        if self.mode == "AUTO":
+            pva = self.path.pva(t - self.auto_t0)
+            self.p = self.auto_origin + pva[0:3]
+            self.p[2] = self.cfg.platform_z_m
+            self.v = pva[3:6].copy()
+        else:
+            if self.mode == "MANUAL" and t - self.manual[2] < 0.5:
+                target = np.array([self.manual[0], self.manual[1], 0.0])
+            else:
+                target = np.zeros(3)
+            # first-order speed response (0.3 s), position and velocity continuous
+            self.v += (target - self.v) * min(1.0, self.dt / 0.3)
+            self.p += self.v * self.dt
+        if np.hypot(self.v[0], self.v[1]) > 0.05:
+            self.yaw = math.atan2(self.v[1], self.v[0])
+        t_us = int(t * 1e6)
+        self.seq += 1
+        noisy = self.p + self.rng.normal(0.0, self.cfg.mocap_position_std_m, 3)
+        try:
+            self.pub_mocap.put(encode_pose(MocapPose(t_us, self.seq, tuple(noisy),
+                                                     tuple(euler_to_quaternion([0, 0, self.yaw])))))
+            self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
+        except Exception:
+            pass
+        self._telemetry(t)
+        self.truth_f.write(f"{t:.3f}," + ",".join(f"{x:.5f}" for x in (*self.p, *self.v)) +
+                           f",{self.mode}\n")
+        self.k += 1
+
+    def handle(self, msg, link, addr) -> None:
+        try:
+            typ = msg.get_type()
+            if typ == "MANUAL_CONTROL":
+                if msg.target in (0, self.cfg.system_id):
+                    s = self.cfg.max_speed_mps / 1000.0
+                    x = max(-1000, min(1000, msg.x))
+                    y = max(-1000, min(1000, msg.y))
+                    self.manual = (x * s, y * s, self.t)
+            elif typ in ("COMMAND_LONG", "COMMAND_INT"):
+                if msg.target_system in (0, self.cfg.system_id):
+                    self._command(msg, link, addr)
+        except Exception as e:
+            self.say(f"rejected {msg.get_type()}: {e}"[:150])
+
+    def _command(self, msg, link, addr) -> None:
+        res = M.MAV_RESULT_UNSUPPORTED
+        if msg.command == M.MAV_CMD_DO_SET_MODE:
+            want = (int(msg.param2), int(msg.param3)) if math.isfinite(msg.param2) and \
+                math.isfinite(msg.param3) else None
+            name = next((n for n, v in MODES.items() if v == want), None)
+            if name is None:
+                res = M.MAV_RESULT_DENIED
+                self.say(f"rover: unknown mode {want}")
+            else:
+                res = M.MAV_RESULT_ACCEPTED
+                if name != self.mode:
+                    self.mode = name
+                    if name == "AUTO":
+                        self._start_auto()
+                    self.say(f"rover mode {name}")
+                    self._send(self.msg_heartbeat())
+        elif msg.command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.armed = msg.param1 == 1
+            res = M.MAV_RESULT_ACCEPTED
+        elif msg.command == M.MAV_CMD_REQUEST_MESSAGE:
+            res = M.MAV_RESULT_ACCEPTED if int(msg.param1) in (0, 32, 33) else \
+                M.MAV_RESULT_UNSUPPORTED
+            if int(msg.param1) == 32:
+                link.send(self.msg_local_position_ned(), addr)
+        link.send(M.MAVLink_command_ack_message(msg.command, res, 0, 0, msg.get_srcSystem(),
+                                                msg.get_srcComponent()), addr)
+
+    def say(self, text: str) -> None:
+        print(f"[{self.t:8.2f}] {text}", flush=True)
+        if hasattr(self, "links"):
+            self._send(M.MAVLink_statustext_message(M.MAV_SEVERITY_INFO, text[:50].encode()))
+
+    def _send(self, msg) -> None:
+        for ln in self.links:
+            ln.send(msg)
+
+    def _telemetry(self, t: float) -> None:
+        for name, rate in self.cfg.rates.items():
+            if rate <= 0 or t + 1e-9 < self.next_send[name]:
+                continue
+            self.next_send[name] = t + 1.0 / rate
+            self._send(getattr(self, f"msg_{name}")())
+
+    def msg_heartbeat(self):
+        main, sub = MODES[self.mode]
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self.armed
+                                                      else 0)
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_GROUND_ROVER, M.MAV_AUTOPILOT_PX4, base,
+                                           main << 16 | sub << 24, M.MAV_STATE_ACTIVE, 3)
+
+    def msg_local_position_ned(self):
+        return M.MAVLink_local_position_ned_message(int(self.t * 1000), *map(float, self.p),
+                                                    *map(float, self.v))
+
+    def msg_global_position_int(self):
+        lat, lon, alt = local_to_global(self.cfg.origin, self.p)
+        return M.MAVLink_global_position_int_message(
+            int(self.t * 1000), int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
+            int(-self.p[2] * 1000), int(self.v[0] * 100), int(self.v[1] * 100), 0,
+            int(math.degrees(self.yaw) % 360 * 100))
+
+
+def main_rover(args) -> int:
+    from .config import ConfigError, load_rover_sitl
+    try:
+        cfg = load_rover_sitl(args.config, args.set)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        return RoverVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
+                            run_for_s=args.duration).run()
+    except OSError as e:
+        print(f"error: {e} (is another rover using the same ports?)", file=sys.stderr)
+        return 1

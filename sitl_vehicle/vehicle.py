@@ -1,0 +1,972 @@
+"""The real-time simulated Pixhawk: ``sitl-vehicle`` (the drone).
+
+One process, two sides, like PX4's simulation-in-hardware:
+
+* the world: the plant at 1 kHz (plant.py), the rover's platform taken from the
+  rover's truth on zenoh, and a motion-capture emulator publishing what a Vicon
+  would see of the drone on ``<ns>/mocap/drone/pose``;
+* the autopilot: the same EHGO and controller as the lockstep runner at 100 Hz,
+  fed only by motion capture (ODOMETRY, ATT_POS_MOCAP, VISION_POSITION_ESTIMATE),
+  the rover platform (LANDING_TARGET) and a noisy attitude estimate, with PX4 flight
+  modes, parameters, missions and failsafes, speaking MAVLink 2 like PX4 SITL.
+
+Time is vehicle time: tick k is at k / control_hz seconds; the wall clock runs
+``--speed`` times slower or faster, sleeping to absolute deadlines.
+"""
+from __future__ import annotations
+
+import math
+import os
+import select
+import signal
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from .autopilot import Autopilot, RoverEstimator, make_model
+from .codecs import DecodeError, MocapPose, TruthState, decode_truth, encode_pose, encode_truth
+from .commander import (MISSION_COMMANDS, Commander, Inputs, MavResult, MissionItem, Motors,
+                        RefSource)
+from .config import DroneSitlConfig
+from .ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA
+from .geometry import euler_to_quaternion, quaternion_to_euler
+from .guidance import offset_filter_step
+from .links import Tlog, UdpLink
+from .params import BY_NAME, INT, ParamError, ParamStore
+from .plant import N_CS, make_plant, plant_advance
+from .px4 import FlightMode, LandedState, pack_int_param, unpack_int_param
+from .rover import EXTERNAL
+
+EARTH_R = 6378137.0
+M = mavlink
+MSG_IDS = {"heartbeat": 0, "sys_status": 1, "system_time": 2, "attitude": 30,
+           "attitude_quaternion": 31, "local_position_ned": 32, "global_position_int": 33,
+           "vfr_hud": 74, "home_position": 242, "battery_status": 147,
+           "extended_sys_state": 245, "mission_current": 42, "ehgo": 250}
+ID_TO_STREAM = {v: k for k, v in MSG_IDS.items()}
+SEVERITY = {"info": M.MAV_SEVERITY_INFO, "warning": M.MAV_SEVERITY_WARNING,
+            "critical": M.MAV_SEVERITY_CRITICAL, "notice": M.MAV_SEVERITY_NOTICE}
+
+
+def local_to_global(origin, p_ned):
+    lat0 = math.radians(origin.lat_deg)
+    lat = origin.lat_deg + math.degrees(p_ned[0] / EARTH_R)
+    lon = origin.lon_deg + math.degrees(p_ned[1] / (EARTH_R * math.cos(lat0)))
+    return lat, lon, origin.alt_m - p_ned[2]
+
+
+def global_to_local(origin, lat_deg, lon_deg, alt_m):
+    lat0 = math.radians(origin.lat_deg)
+    n = math.radians(lat_deg - origin.lat_deg) * EARTH_R
+    e = math.radians(lon_deg - origin.lon_deg) * EARTH_R * math.cos(lat0)
+    return np.array([n, e, -(alt_m - origin.alt_m)])
+
+
+@dataclass
+class MocapSample:
+    t_s: float
+    p: np.ndarray
+
+
+class DroneVehicle:
+    def __init__(self, cfg: DroneSitlConfig, speed: float = 1.0, log_dir: str | None = None,
+                 seed: int = 0, params_file: str | None = None, run_for_s: float | None = None):
+        self.cfg = cfg
+        self.speed = speed
+        self.run_for_s = run_for_s
+        self.rng = np.random.default_rng(seed)
+        self.dt = 1.0 / cfg.control_hz
+        self.tpc = cfg.physics_hz // cfg.control_hz
+        self.h = 1.0 / cfg.physics_hz
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.log_dir = Path(log_dir or Path(cfg.log_dir) / stamp)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.params_file = Path(params_file) if params_file else self.log_dir / "params.txt"
+        self.params = ParamStore(cfg.gains, cfg.guidance, cfg.settings)
+        if params_file and Path(params_file).exists():
+            self.params.load(params_file)
+        self._params_version = self.params.version
+        self.model = make_model(cfg.vehicle, self.params.gains())
+        self.ap = Autopilot(self.model)
+        self.rover_est = RoverEstimator(self.model.mats, self.dt)
+        self.cmdr = Commander(self.params.settings(), self.params.guidance())
+        self.plant = make_plant(cfg.vehicle, cfg.disturbance, 0.0, cfg.platform_half_size_m)
+        self.x = np.zeros(18)
+        self.x[0:3] = cfg.initial_position_ned_m
+        self.cs = np.zeros(N_CS)
+        self.cs[0] = 1.0 if cfg.initial_position_ned_m[2] >= -1e-6 else 0.0
+        if self.cs[0] == 0.0:
+            self.x[12:18] = cfg.vehicle.hover_speed_radps
+        self.rover_prm = np.array([1e6, 1e6, 0.0, 0.0, 0.0])
+        self.rover_truth_z = 0.0
+        self.off = np.zeros(12)
+        self.source = RefSource.ANCHOR
+        self.mocap: MocapSample | None = None
+        self.rover_meas: MocapSample | None = None
+        self.mocap_rejected = 0
+        self.gcs_last: float | None = None
+        self.k = 0
+        self.t = 0.0
+        self.overruns = 0
+        self.jitter_us: list[float] = []
+        self.stop = False
+        self.streams = {name: (1.0 / r if r > 0 else None) for name, r in cfg.rates.items()}
+        self.next_send = {name: 0.0 for name in self.streams}
+        self.upload = None          # mission upload in progress
+        self.mission_current_sent = -1
+        self.statustext_queue: list[tuple[str, str]] = []
+        self.p_meas = np.array(cfg.initial_position_ned_m, float)
+        self.eul_meas = np.zeros(3)
+        self.seq_mocap = 0
+        self.battery_j = 0.0
+
+    # ------------------------------------------------------------------ setup
+    def open(self) -> None:
+        c = self.cfg
+        sysid = c.system_id
+        self.tlog = Tlog(self.log_dir / f"drone{sysid}.tlog")
+        self.links = [
+            UdpLink("gcs", c.ports["gcs_local_port"], c.ports["gcs_port"], sysid, tlog=self.tlog),
+            UdpLink("api", c.ports["api_local_port"], c.ports["api_port"], sysid, tlog=self.tlog),
+            UdpLink("bridge", c.ports["bridge_port"], None, sysid, tlog=self.tlog),
+        ]
+        self.truth_f = open(self.log_dir / f"drone{sysid}_truth.csv", "w", buffering=1 << 16)
+        self.truth_f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,w1,w2,w3,w4,w5,w6,"
+                           "contact,mode,armed\n")
+        from .zenoh_io import Inbox, open_session
+        self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
+        ns = c.namespace
+        self.pub_mocap = self.zs.declare_publisher(f"{ns}/mocap/drone/pose")
+        self.pub_truth = self.zs.declare_publisher(f"{ns}/truth/drone/state")
+        self.inbox = Inbox()
+        self.sub_rover = self.zs.declare_subscriber(f"{ns}/truth/{c.rover_body}/state",
+                                                    self.inbox.callback("rover_truth"))
+
+    def close(self) -> None:
+        for ln in getattr(self, "links", []):
+            ln.close()
+        if hasattr(self, "truth_f"):
+            self.truth_f.flush()
+            os.fsync(self.truth_f.fileno())
+            self.truth_f.close()
+        if hasattr(self, "tlog"):
+            self.tlog.close()
+        if hasattr(self, "zs"):
+            try:
+                self.zs.close()
+            except Exception:
+                pass
+
+    def ready_line(self) -> str:
+        c = self.cfg
+        return (f"READY sitl-vehicle drone sysid={c.system_id} "
+                f"gcs=udp:127.0.0.1:{c.ports['gcs_port']} api=udp:127.0.0.1:{c.ports['api_port']} "
+                f"bridge=udp:127.0.0.1:{c.ports['bridge_port']} "
+                f"zenoh={','.join(c.zenoh.listen) or '-'} speed={self.speed:g} log={self.log_dir}")
+
+    # ------------------------------------------------------------------ loop
+    def run(self) -> int:
+        signal.signal(signal.SIGTERM, self._on_signal)
+        signal.signal(signal.SIGINT, self._on_signal)
+        self.open()
+        try:
+            self._warm_up()
+            print(self.ready_line(), flush=True)
+            self.say("sitl-vehicle ready", "info")
+            period_ns = int(round(self.dt / self.speed * 1e9))
+            t0 = time.monotonic_ns()
+            while not self.stop:
+                deadline = t0 + self.k * period_ns
+                now = time.monotonic_ns()
+                if now < deadline:
+                    self._wait(deadline)
+                    now = time.monotonic_ns()
+                late = now - deadline
+                self.jitter_us.append(late / 1e3)
+                if late > period_ns:
+                    self.overruns += 1
+                self.tick()
+                if self.run_for_s is not None and self.t >= self.run_for_s:
+                    break
+        finally:
+            self.close()
+            n = len(self.jitter_us)
+            if n:
+                j = np.array(self.jitter_us)
+                print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {n} ticks, "
+                      f"{self.overruns} overruns, jitter p50 {np.percentile(j, 50):.0f} us "
+                      f"p99 {np.percentile(j, 99):.0f} us", flush=True)
+        return 0
+
+    def _warm_up(self) -> None:
+        """Load (or compile) the flight core before the clock starts."""
+        ap = Autopilot(self.model)
+        ap.reset(np.zeros(3), np.zeros(3), np.zeros(3), rotors_spinning=True)
+        ap.tick(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12))
+        x, cs = self.x.copy(), self.cs.copy()
+        plant_advance(x, cs, np.zeros(6), 0.0, 1, self.h, self.plant.pp, self.plant.alloc,
+                      self.plant.dist, self.plant.gusts, EXTERNAL, self.rover_prm)
+        offset_filter_step(np.zeros(12), np.zeros(3), np.ones(3), 1.0, 1.0, self.dt)
+        self.rover_est.update(np.zeros(3))
+        self.rover_est = RoverEstimator(self.model.mats, self.dt)
+
+    def _on_signal(self, signum, frame) -> None:
+        self.stop = True
+
+    def _wait(self, deadline_ns: int) -> None:
+        while True:
+            rem = (deadline_ns - time.monotonic_ns()) / 1e9
+            if rem <= 0:
+                return
+            try:
+                r, _, _ = select.select(self.links, [], [], rem)
+            except (InterruptedError, ValueError):
+                return
+            if r:
+                for ln in r:
+                    for msg, addr in ln.recv():
+                        self.handle(msg, ln, addr)
+
+    # ------------------------------------------------------------------ one tick
+    def tick(self) -> None:
+        for ln in self.links:
+            for msg, addr in ln.recv():
+                self.handle(msg, ln, addr)
+        self._drain_zenoh()
+        if self.params.version != self._params_version:
+            self._apply_params()
+        self.t = self.k * self.dt
+        t = self.t
+        self._world_outputs(t)
+        # measurements as the autopilot sees them
+        self.eul_meas = self.x[6:9] + np.radians(self.cfg.attitude_bias_deg) + \
+            self.rng.normal(0.0, math.radians(self.cfg.attitude_noise_std_deg), 3)
+        mocap_age = t - self.mocap.t_s if self.mocap else math.inf
+        st = self.cmdr.settings
+        if self.mocap and mocap_age <= st.mocap_timeout_s:
+            self.p_meas = self.mocap.p.copy()
+        else:
+            self.p_meas = self.ap.p_hat().copy()     # hold on the observer's prediction
+        rover_age = t - self.rover_meas.t_s if self.rover_meas else math.inf
+        if self.rover_meas and rover_age <= st.rover_timeout_s:
+            r_meas = self.rover_meas.p.copy()
+        elif self.rover_est.n_samples >= 2:
+            c = self.rover_est.c
+            r_meas = c[0] + c[1] * self.dt
+        else:
+            r_meas = None
+        if r_meas is not None:
+            self.rover_est.update(r_meas)
+        rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
+        rel = self.ap.chi[RHO1:RHO1 + 3]
+        resid = float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
+        inp = Inputs(
+            t_s=t, p_ned=self.ap.p_hat().copy(),
+            v_ned=self.ap.chi[RHO2:RHO2 + 3] + self.ap.chi[PC2:PC2 + 3],
+            mocap_age_s=mocap_age, rover_p_ned=None if rc is None else rc[0].copy(),
+            rover_v_ned=None if rc is None else rc[1].copy(), rover_age_s=rover_age,
+            observer_ok=resid < 0.05 and math.isfinite(resid),
+            gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
+            rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
+            offset_z_m=float(self.off[2]))
+        self._inputs = inp
+        was_armed, was_mode = self.cmdr.armed, self.cmdr.mode
+        gd = self.cmdr.tick(inp)
+        self._switch_source(gd.source, r_meas)
+        yc = r_meas if self.source is RefSource.ROVER and r_meas is not None else np.zeros(3)
+        if gd.motors is Motors.FLY:
+            if gd.snap_z:
+                self.off[2] = gd.target[2]
+                self.off[5] = self.off[8] = self.off[11] = 0.0
+            offset_filter_step(self.off, gd.target, gd.vmax, self.cmdr.guidance.max_accel_mps2,
+                               self.cmdr.guidance.bandwidth_radps, self.dt)
+            w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off).copy()
+        else:
+            # on the ground: keep the observer at rest on the measurements, the
+            # offset on the drone, the rotors at idle (armed) or stopped
+            w0 = self.cfg.vehicle.motor_speed_min_radps if gd.motors is Motors.IDLE else 0.0
+            self._rest(yc, w0)
+            w_des = np.full(6, w0)
+        plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
+                      self.plant.alloc, self.plant.dist, self.plant.gusts, EXTERNAL,
+                      self.rover_prm)
+        if not np.all(np.isfinite(self.x)):
+            self.say("plant diverged: resetting on the ground", "critical")
+            self.x[:] = 0.0
+            self.cs[0] = 1.0
+        for text in self.cmdr.take_events():
+            self.say(text, "warning" if "failsafe" in text or "refused" in text else "info")
+        if self.cmdr.armed != was_armed or self.cmdr.mode is not was_mode:
+            self.send_all(self.msg_heartbeat())
+        self._telemetry(t)
+        self._log_truth(t)
+        self.k += 1
+
+    def _rest(self, yc: np.ndarray, w0: float) -> None:
+        anchor = self.source is RefSource.ANCHOR
+        self.ap.reset(self.p_meas, self.eul_meas, yc if not anchor else np.zeros(3),
+                      rotors_spinning=False,
+                      c_init=None if anchor else self.rover_est.c.copy(), w_init=w0)
+        rel = self.ap.chi[RHO1:RHO1 + 3]
+        self.off[:] = 0.0
+        self.off[0:3] = rel
+
+    def _switch_source(self, source: RefSource, r_meas) -> None:
+        if source is self.source:
+            return
+        if source is RefSource.ROVER and (r_meas is None or self.rover_est.n_samples < 2):
+            return
+        c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
+        if source is RefSource.ROVER:
+            c_new = self.rover_est.c.copy()
+            y_prev = self.rover_est.y_prev.copy()
+        else:
+            c_new = np.zeros((4, 3))
+            y_prev = np.zeros(3)
+        self.ap.rebase(c_new, y_prev)
+        for j in range(3):
+            self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
+        self.source = source
+
+    def _apply_params(self) -> None:
+        self._params_version = self.params.version
+        self.model = make_model(self.cfg.vehicle, self.params.gains())
+        self.ap.set_model(self.model)
+        self.rover_est.mats = self.model.mats
+        self.cmdr.settings = self.params.settings()
+        self.cmdr.guidance = self.params.guidance()
+
+    # ------------------------------------------------------------------ world side
+    def _drain_zenoh(self) -> None:
+        for key, _, data in self.inbox.drain():
+            if key == "rover_truth":
+                try:
+                    s = decode_truth(data)
+                except DecodeError:
+                    continue
+                self.rover_prm[:] = [s.p_ned_m[0], s.p_ned_m[1], s.v_ned_mps[0],
+                                     s.v_ned_mps[1], self.t]
+                if self.rover_truth_z != s.p_ned_m[2]:
+                    self.rover_truth_z = s.p_ned_m[2]
+                    self.plant.pp[12] = s.p_ned_m[2]
+
+    def _world_outputs(self, t: float) -> None:
+        t_us = int(t * 1e6)
+        p = self.x[0:3] + self.rng.normal(0.0, self.cfg.mocap_position_std_m, 3)
+        eul = self.x[6:9] + self.rng.normal(0.0, math.radians(self.cfg.mocap_attitude_std_deg), 3)
+        self.seq_mocap += 1
+        try:
+            self.pub_mocap.put(encode_pose(MocapPose(t_us, self.seq_mocap, tuple(p),
+                                                     tuple(euler_to_quaternion(eul)))))
+            self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.x[0:3]),
+                                                       tuple(self.x[3:6]))))
+        except Exception:
+            pass
+
+    def _log_truth(self, t: float) -> None:
+        x = self.x
+        self.truth_f.write(f"{t:.3f}," + ",".join(f"{v:.6g}" for v in x) +
+                           f",{int(self.cs[0])},{self.cmdr.mode.px4_name},{int(self.cmdr.armed)}\n")
+
+    # ------------------------------------------------------------------ MAVLink in
+    def handle(self, msg, link: UdpLink, addr) -> None:
+        try:
+            self._handle(msg, link, addr)
+        except Exception as e:      # a bad message never takes the vehicle down
+            self.say(f"rejected {msg.get_type()}: {type(e).__name__}: {e}"[:200], "warning")
+
+    def _ours(self, msg) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        return ts in (0, self.cfg.system_id)
+
+    def _handle(self, msg, link, addr) -> None:
+        typ = msg.get_type()
+        t = self.t
+        if typ == "HEARTBEAT":
+            if msg.type == M.MAV_TYPE_GCS:
+                self.gcs_last = t
+        elif typ in ("ODOMETRY", "ATT_POS_MOCAP", "VISION_POSITION_ESTIMATE"):
+            self._mocap_in(msg)
+        elif typ == "LANDING_TARGET":
+            if msg.position_valid == 1 and msg.frame == M.MAV_FRAME_LOCAL_NED:
+                p = np.array([msg.x, msg.y, msg.z], float)
+                if np.all(np.isfinite(p)) and np.all(np.abs(p) < 1e4):
+                    self.rover_meas = MocapSample(t, p)
+                else:
+                    self.mocap_rejected += 1
+        elif typ in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._ours(msg):
+                self._command(msg, link, addr)
+        elif typ == "PARAM_REQUEST_LIST":
+            if self._ours(msg):
+                for i, name in enumerate(self.params.names):
+                    link.send(self.msg_param_value(name, i), addr)
+        elif typ == "PARAM_REQUEST_READ":
+            if self._ours(msg):
+                self._param_read(msg, link, addr)
+        elif typ == "PARAM_SET":
+            if self._ours(msg):
+                self._param_set(msg, link, addr)
+        elif typ.startswith("MISSION_"):
+            if self._ours(msg):
+                self._mission_msg(msg, link, addr)
+        elif typ == "TIMESYNC":
+            if msg.tc1 == 0:
+                link.send(M.MAVLink_timesync_message(int(time.time() * 1e9), msg.ts1), addr)
+        elif typ == "SET_MESSAGE_INTERVAL":
+            pass
+
+    def _mocap_in(self, msg) -> None:
+        typ = msg.get_type()
+        if typ == "ODOMETRY":
+            if msg.frame_id not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD):
+                self.mocap_rejected += 1
+                return
+        p = np.array([msg.x, msg.y, msg.z], float)
+        if not np.all(np.isfinite(p)) or np.any(np.abs(p) > 1e4):
+            self.mocap_rejected += 1
+            return
+        if self.mocap is not None and self.cmdr.armed:
+            jump = float(np.linalg.norm(p - self.ap.p_hat()))
+            if jump > self.cmdr.settings.max_position_jump_m:
+                self.mocap_rejected += 1
+                if self.mocap_rejected % 50 == 1:
+                    self.say(f"motion capture sample rejected: {jump:.2f} m from the estimate",
+                             "warning")
+                return
+        self.mocap = MocapSample(self.t, p)
+
+    # ------------------------------------------------------------------ commands
+    def _ack(self, link, addr, msg, result: MavResult, text: str = "") -> None:
+        link.send(M.MAVLink_command_ack_message(msg.command, int(result), 0, 0,
+                                                msg.get_srcSystem(), msg.get_srcComponent()),
+                  addr)
+        if text and result is not MavResult.ACCEPTED:
+            self.say(text, "warning")
+
+    def _command(self, msg, link, addr) -> None:
+        c = msg.command
+        is_int = msg.get_type() == "COMMAND_INT"
+        p = [msg.param1, msg.param2, msg.param3, msg.param4]
+        if is_int:
+            p += [msg.x, msg.y, msg.z]
+        else:
+            p += [msg.param5, msg.param6, msg.param7]
+        inp = self._inputs if hasattr(self, "_inputs") else None
+        if inp is None:
+            self._ack(link, addr, msg, MavResult.TEMPORARILY_REJECTED, "vehicle starting")
+            return
+        fin = [math.isfinite(v) for v in p]
+        res, text = MavResult.UNSUPPORTED, f"command {c} is not supported"
+        if c == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if not fin[0] or p[0] not in (0.0, 1.0):
+                res, text = MavResult.DENIED, "arm/disarm: param1 must be 0 or 1"
+            else:
+                res, text = self.cmdr.cmd_arm(inp, p[0] == 1.0, force=fin[1] and int(p[1]) == 21196)
+        elif c == M.MAV_CMD_NAV_TAKEOFF:
+            h = None
+            if fin[6] and not is_int:
+                h = p[6] - self.cfg.origin.alt_m          # PX4: param7 is AMSL
+            elif is_int and fin[6]:
+                h = p[6] if msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                          M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) \
+                    else p[6] - self.cfg.origin.alt_m
+            res, text = self.cmdr.cmd_takeoff(inp, h)
+        elif c == M.MAV_CMD_NAV_LAND:
+            res, text = self.cmdr.cmd_land(inp, on_rover=fin[1] and int(p[1]) == 2)
+        elif c == M.MAV_CMD_DO_SET_MODE:
+            if not fin[0] or not (int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+                res, text = MavResult.DENIED, "set mode: only PX4 custom modes (param1 = 1)"
+            else:
+                try:
+                    mode = FlightMode.from_main_sub(int(p[1]) if fin[1] else 0,
+                                                    int(p[2]) if fin[2] else 0)
+                    res, text = self.cmdr.cmd_set_mode(inp, mode)
+                except ValueError as e:
+                    res, text = MavResult.DENIED, str(e)
+        elif c == M.MAV_CMD_DO_REPOSITION:
+            target = self._reposition_target(msg, p, is_int, inp)
+            if target is None:
+                res, text = MavResult.DENIED, "reposition: invalid or missing position"
+            else:
+                res, text = self.cmdr.cmd_reposition(inp, target)
+        elif c == M.MAV_CMD_DO_FOLLOW:
+            res, text = self.cmdr.cmd_follow(inp, p[1] if fin[1] else None)
+        elif c == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            res, text = self.cmdr.cmd_set_mode(inp, FlightMode.AUTO_RTL)
+        elif c == M.MAV_CMD_MISSION_START:
+            res, text = self.cmdr.cmd_set_mode(inp, FlightMode.AUTO_MISSION)
+        elif c == M.MAV_CMD_DO_PAUSE_CONTINUE:
+            res, text = self.cmdr.cmd_set_mode(inp, FlightMode.AUTO_LOITER if p[0] == 0
+                                               else FlightMode.AUTO_MISSION)
+        elif c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            res, text = self._set_interval(p)
+        elif c == M.MAV_CMD_REQUEST_MESSAGE:
+            res, text = self._request_message(p, link, addr)
+        elif c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            link.send(self.msg_autopilot_version(), addr)
+            res, text = MavResult.ACCEPTED, ""
+        elif c == M.MAV_CMD_GET_HOME_POSITION:
+            link.send(self.msg_home(), addr)
+            res, text = MavResult.ACCEPTED, ""
+        elif c == M.MAV_CMD_PREFLIGHT_STORAGE:
+            res, text = self._storage(p)
+        if res is MavResult.UNSUPPORTED and c != M.MAV_CMD_REQUEST_MESSAGE:
+            text = text or f"command {c} is not supported"
+        self._ack(link, addr, msg, res, text)
+
+    def _reposition_target(self, msg, p, is_int, inp):
+        cur = inp.p_ned
+        if is_int and msg.frame in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED):
+            x, y = msg.x / 1e4, msg.y / 1e4
+            z = msg.z if math.isfinite(msg.z) else cur[2]
+            tgt = np.array([x, y, z])
+            return tgt + (cur if msg.frame == M.MAV_FRAME_LOCAL_OFFSET_NED else 0.0)
+        lat, lon, alt = p[4], p[5], p[6]
+        if is_int:
+            lat, lon = msg.x / 1e7, msg.y / 1e7
+        if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0 and lon == 0):
+            return None
+        if not math.isfinite(alt):
+            alt = self.cfg.origin.alt_m - cur[2]
+        elif is_int and msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                      M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            alt = alt + self.cfg.origin.alt_m
+        return global_to_local(self.cfg.origin, lat, lon, alt)
+
+    def _set_interval(self, p):
+        if not math.isfinite(p[0]) or int(p[0]) not in ID_TO_STREAM:
+            return MavResult.DENIED, f"message interval: message {p[0]} not streamed here"
+        name = ID_TO_STREAM[int(p[0])]
+        us = p[1]
+        if not math.isfinite(us):
+            return MavResult.DENIED, "message interval: interval is not a number"
+        if us == -1:
+            self.streams[name] = None
+        elif us == 0:
+            r = self.cfg.rates[name]
+            self.streams[name] = 1.0 / r if r > 0 else None
+        elif us > 0:
+            self.streams[name] = max(us / 1e6, 0.001)
+        else:
+            return MavResult.DENIED, "message interval: negative interval"
+        self.next_send[name] = self.t
+        return MavResult.ACCEPTED, ""
+
+    def _request_message(self, p, link, addr):
+        if not math.isfinite(p[0]):
+            return MavResult.DENIED, "request message: id is not a number"
+        mid = int(p[0])
+        if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            link.send(self.msg_autopilot_version(), addr)
+        elif mid == 300:    # PROTOCOL_VERSION
+            link.send(M.MAVLink_protocol_version_message(200, 100, 200, bytes(8), bytes(8)), addr)
+        elif mid in ID_TO_STREAM:
+            m = self._stream_msg(ID_TO_STREAM[mid])
+            if m is None:
+                return MavResult.TEMPORARILY_REJECTED, ""
+            for one in (m if isinstance(m, list) else [m]):
+                link.send(one, addr)
+        else:
+            return MavResult.UNSUPPORTED, f"request message: {mid} not available"
+        return MavResult.ACCEPTED, ""
+
+    def _storage(self, p):
+        try:
+            if p[0] == 0:
+                if not self.params_file.exists():
+                    return MavResult.FAILED, f"no parameter file {self.params_file}"
+                changed = self.params.load(self.params_file)
+                self.say(f"parameters loaded from {self.params_file} ({len(changed)} changed)")
+                return MavResult.ACCEPTED, ""
+            if p[0] == 1:
+                self.params.save(self.params_file)
+                self.say(f"parameters saved to {self.params_file}")
+                return MavResult.ACCEPTED, ""
+        except (ParamError, OSError) as e:
+            return MavResult.FAILED, f"parameter storage: {e}"
+        return MavResult.DENIED, "storage: param1 must be 0 (load) or 1 (save)"
+
+    # ------------------------------------------------------------------ parameters
+    def msg_param_value(self, name: str, index: int | None = None):
+        spec = BY_NAME[name]
+        v = self.params.values[name]
+        if spec.kind == INT:
+            val, typ = pack_int_param(int(v)), M.MAV_PARAM_TYPE_INT32
+        else:
+            val, typ = float(v), M.MAV_PARAM_TYPE_REAL32
+        idx = self.params.index(name) if index is None else index
+        return M.MAVLink_param_value_message(name.encode(), val, typ, len(self.params.names), idx)
+
+    def _param_id(self, raw) -> str:
+        if isinstance(raw, bytes):
+            raw = raw.decode("ascii", "replace")
+        return raw.split("\x00", 1)[0].strip()
+
+    def _param_read(self, msg, link, addr) -> None:
+        name = self._param_id(msg.param_id)
+        if msg.param_index >= 0:
+            if msg.param_index < len(self.params.names):
+                link.send(self.msg_param_value(self.params.names[msg.param_index]), addr)
+                return
+            name = f"#{msg.param_index}"
+        if name in BY_NAME:
+            link.send(self.msg_param_value(name), addr)
+        else:
+            link.send(M.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                    name[:16].encode(), msg.param_index,
+                                                    M.MAV_PARAM_ERROR_DOES_NOT_EXIST), addr)
+
+    def _param_set(self, msg, link, addr) -> None:
+        name = self._param_id(msg.param_id)
+        if name not in BY_NAME:
+            link.send(M.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                    name[:16].encode(), -1,
+                                                    M.MAV_PARAM_ERROR_DOES_NOT_EXIST), addr)
+            self.say(f"param set refused: unknown parameter {name!r}", "warning")
+            return
+        spec = BY_NAME[name]
+        value = msg.param_value
+        try:
+            if spec.kind == INT:
+                if msg.param_type != M.MAV_PARAM_TYPE_INT32 and msg.param_type != 0:
+                    raise ParamError(f"{name} is INT32, got type {msg.param_type}")
+                value = unpack_int_param(value) if msg.param_type == M.MAV_PARAM_TYPE_INT32 \
+                    else value
+            elif msg.param_type not in (M.MAV_PARAM_TYPE_REAL32, 0):
+                raise ParamError(f"{name} is REAL32, got type {msg.param_type}")
+            self.params.set(name, float(value))
+            self.say(f"param {name} = {self.params.values[name]:g}", "info")
+        except ParamError as e:
+            link.send(M.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(),
+                                                    name.encode(), self.params.index(name),
+                                                    M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE), addr)
+            self.say(f"param set refused: {e}", "warning")
+        self.send_all(self.msg_param_value(name))
+
+    # ------------------------------------------------------------------ missions
+    def _mission_item_to_local(self, m) -> MissionItem:
+        frame = m.frame
+        cmd = m.command
+        if cmd not in MISSION_COMMANDS:
+            raise ValueError(f"mission command {cmd} not supported")
+        is_int = m.get_type() == "MISSION_ITEM_INT"
+        x, y, z = m.x, m.y, m.z
+        p = None
+        if frame in (M.MAV_FRAME_LOCAL_NED,):
+            p = (x / 1e4, y / 1e4, z) if is_int else (x, y, z)
+        elif frame in (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                       M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            lat, lon = (x / 1e7, y / 1e7) if is_int else (x, y)
+            alt = z + (self.cfg.origin.alt_m if frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                                          M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+                       else 0.0)
+            if lat == 0 and lon == 0:
+                p = (math.nan, math.nan, -(alt - self.cfg.origin.alt_m))
+            else:
+                p = tuple(global_to_local(self.cfg.origin, lat, lon, alt))
+        elif frame == M.MAV_FRAME_MISSION:
+            p = None
+        else:
+            raise KeyError(f"frame {frame}")
+        if p is not None and not all(math.isfinite(v) for v in p):
+            if cmd in (16,):
+                raise ValueError("waypoint without a position")
+            p = None if cmd != 22 else (0.0, 0.0, p[2])
+        if p is not None:
+            lo, hi = self.cmdr.settings.fence_min_ned_m, self.cmdr.settings.fence_max_ned_m
+            if cmd in (16, 19) and any(not lo[i] <= p[i] <= hi[i] for i in range(3)):
+                raise ValueError("mission item outside the geofence")
+        raw = (m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3,
+               m.param4, int(x) if is_int else int(x * 1e7), int(y) if is_int else int(y * 1e7),
+               m.z)
+        return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, raw)
+
+    def _mission_msg(self, msg, link, addr) -> None:
+        typ = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mt = getattr(msg, "mission_type", 0)
+        if mt != 0 and typ != "MISSION_ACK":
+            link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_UNSUPPORTED, mt), addr)
+            return
+        if typ == "MISSION_COUNT":
+            if msg.count == 0:
+                self.cmdr.set_mission([])
+                link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_ACCEPTED, 0), addr)
+                return
+            if msg.count > 500:
+                link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_NO_SPACE, 0), addr)
+                return
+            self.upload = {"count": msg.count, "items": [], "addr": addr, "link": link,
+                           "t": self.t, "src": src}
+            link.send(M.MAVLink_mission_request_int_message(*src, 0, 0), addr)
+        elif typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            up = self.upload
+            if up is None:
+                return
+            if msg.seq != len(up["items"]):
+                link.send(M.MAVLink_mission_request_int_message(*src, len(up["items"]), 0), addr)
+                return
+            try:
+                item = self._mission_item_to_local(msg)
+            except KeyError:
+                self.upload = None
+                link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_UNSUPPORTED_FRAME, 0),
+                          addr)
+                self.say(f"mission refused: item {msg.seq} frame {msg.frame} unsupported",
+                         "warning")
+                return
+            except ValueError as e:
+                self.upload = None
+                link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_UNSUPPORTED
+                                                        if "command" in str(e)
+                                                        else M.MAV_MISSION_DENIED, 0), addr)
+                self.say(f"mission refused: item {msg.seq}: {e}", "warning")
+                return
+            up["items"].append(item)
+            up["t"] = self.t
+            if len(up["items"]) == up["count"]:
+                self.cmdr.set_mission(up["items"])
+                self.upload = None
+                link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_ACCEPTED, 0), addr)
+                self.say(f"mission uploaded: {len(self.cmdr.mission)} items", "info")
+            else:
+                link.send(M.MAVLink_mission_request_int_message(*src, len(up["items"]), 0), addr)
+        elif typ == "MISSION_REQUEST_LIST":
+            link.send(M.MAVLink_mission_count_message(*src, len(self.cmdr.mission), 0), addr)
+        elif typ in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            if 0 <= msg.seq < len(self.cmdr.mission):
+                it = self.cmdr.mission[msg.seq]
+                fr, cmd, cur, ac, p1, p2, p3, p4, x, y, z = it.raw
+                link.send(M.MAVLink_mission_item_int_message(
+                    *src, it.seq, fr, cmd, int(it.seq == self.cmdr.mission_seq), ac, p1, p2, p3,
+                    p4, x, y, z, 0), addr)
+            else:
+                link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_INVALID_SEQUENCE, 0),
+                          addr)
+        elif typ == "MISSION_CLEAR_ALL":
+            self.cmdr.set_mission([])
+            link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_ACCEPTED, 0), addr)
+        elif typ == "MISSION_SET_CURRENT":
+            if 0 <= msg.seq < max(1, len(self.cmdr.mission)):
+                self.cmdr.mission_seq = msg.seq
+                self.cmdr.mission_t0 = None
+            self.send_all(self.msg_mission_current())
+
+    # ------------------------------------------------------------------ MAVLink out
+    def say(self, text: str, severity: str = "info") -> None:
+        text = text[:200]
+        print(f"[{self.t:8.2f}] {severity.upper()}: {text}", flush=True)
+        if hasattr(self, "links"):
+            sev = SEVERITY[severity]
+            chunks = [text[i:i + 50] for i in range(0, len(text), 50)] or [""]
+            sid = (self.k % 65535) + 1 if len(chunks) > 1 else 0
+            for i, ch in enumerate(chunks):
+                self.send_all(M.MAVLink_statustext_message(sev, ch.encode(), sid, i))
+
+    def send_all(self, msg) -> None:
+        for ln in self.links:
+            if ln.name != "bridge" or ln.remotes:
+                ln.send(msg)
+
+    def _telemetry(self, t: float) -> None:
+        for name, interval in self.streams.items():
+            if interval is None or t + 1e-9 < self.next_send[name]:
+                continue
+            self.next_send[name] = t + interval
+            m = self._stream_msg(name)
+            if m is None:
+                continue
+            for one in (m if isinstance(m, list) else [m]):
+                self.send_all(one)
+        if self.cmdr.mission_reached:
+            for seq in self.cmdr.mission_reached:
+                self.send_all(M.MAVLink_mission_item_reached_message(seq))
+            self.cmdr.mission_reached = []
+            self.send_all(self.msg_mission_current())
+
+    def _stream_msg(self, name: str):
+        return getattr(self, f"msg_{name}")()
+
+    def _time_ms(self) -> int:
+        return int(self.t * 1000) & 0xFFFFFFFF
+
+    def msg_heartbeat(self):
+        c = self.cmdr
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED | \
+            M.MAV_MODE_FLAG_GUIDED_ENABLED
+        if c.mode.value[0] == 4:
+            base |= M.MAV_MODE_FLAG_AUTO_ENABLED
+        if c.armed:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        status = M.MAV_STATE_CRITICAL if c.failsafe else (
+            M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
+        return M.MAVLink_heartbeat_message(M.MAV_TYPE_HEXAROTOR, M.MAV_AUTOPILOT_PX4, base,
+                                           c.mode.custom_mode, status, 3)
+
+    def _sensor_bits(self):
+        S = M
+        present = (S.MAV_SYS_STATUS_SENSOR_3D_GYRO | S.MAV_SYS_STATUS_SENSOR_3D_ACCEL |
+                   S.MAV_SYS_STATUS_SENSOR_3D_MAG | S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE |
+                   S.MAV_SYS_STATUS_SENSOR_GPS | S.MAV_SYS_STATUS_SENSOR_VISION_POSITION |
+                   S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL |
+                   S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION |
+                   S.MAV_SYS_STATUS_SENSOR_YAW_POSITION | S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL |
+                   S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL |
+                   S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | S.MAV_SYS_STATUS_GEOFENCE |
+                   S.MAV_SYS_STATUS_AHRS | S.MAV_SYS_STATUS_SENSOR_BATTERY |
+                   S.MAV_SYS_STATUS_PREARM_CHECK)
+        health = present
+        inp = getattr(self, "_inputs", None)
+        mocap_ok = inp is not None and inp.mocap_age_s <= self.cmdr.settings.mocap_timeout_s
+        if not mocap_ok:
+            # the global position is motion capture on the origin: no mocap, no GPS either
+            health &= ~(S.MAV_SYS_STATUS_SENSOR_VISION_POSITION | S.MAV_SYS_STATUS_SENSOR_GPS)
+        if inp is None or self.cmdr.prearm_failures(inp):
+            health &= ~S.MAV_SYS_STATUS_PREARM_CHECK
+        if self.cmdr.fence_breached:
+            health &= ~S.MAV_SYS_STATUS_GEOFENCE
+        return present, health
+
+    def msg_sys_status(self):
+        present, health = self._sensor_bits()
+        v_mv, i_ca, pct = self._battery()
+        drop = 0
+        return M.MAVLink_sys_status_message(present, present, health, 250, v_mv, i_ca, pct, drop,
+                                            sum(ln.rx_errors for ln in self.links),
+                                            self.mocap_rejected & 0xFFFF, self.overruns & 0xFFFF,
+                                            0, 0)
+
+    def _battery(self):
+        # 4S 5000 mAh: energy drawn in proportion to the rotor power, C_T w^3
+        ws = self.x[12:18]
+        p_w = float(np.sum(ws ** 3)) * 1.2e-7
+        self.battery_j += p_w * self.dt
+        cap_j = 5.0 * 3600 * 14.8
+        frac = max(0.0, 1.0 - self.battery_j / cap_j)
+        v = 13.6 + 3.2 * frac
+        return int(v * 1000), int(p_w / v * 100), int(round(100 * frac))
+
+    def msg_battery_status(self):
+        v_mv, i_ca, pct = self._battery()
+        cells = [v_mv // 4] * 4 + [65535] * 6
+        return M.MAVLink_battery_status_message(0, M.MAV_BATTERY_FUNCTION_ALL,
+                                                M.MAV_BATTERY_TYPE_LIPO, 2500, cells, i_ca,
+                                                int(self.battery_j / 14.8 / 3.6), -1, pct)
+
+    def msg_extended_sys_state(self):
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(self.cmdr.landed))
+
+    def _est(self):
+        p = self.ap.p_hat()
+        v = self.ap.chi[RHO2:RHO2 + 3] + self.ap.chi[PC2:PC2 + 3]
+        return p, v
+
+    def msg_attitude(self):
+        e = self.eul_meas
+        om = self.x[9:12]
+        return M.MAVLink_attitude_message(self._time_ms(), e[0], e[1], e[2], om[0], om[1], om[2])
+
+    def msg_attitude_quaternion(self):
+        q = euler_to_quaternion(self.eul_meas)
+        om = self.x[9:12]
+        return M.MAVLink_attitude_quaternion_message(self._time_ms(), *map(float, q), om[0],
+                                                     om[1], om[2], (0, 0, 0, 0))
+
+    def msg_local_position_ned(self):
+        p, v = self._est()
+        return M.MAVLink_local_position_ned_message(self._time_ms(), *map(float, p),
+                                                    *map(float, v))
+
+    def msg_global_position_int(self):
+        p, v = self._est()
+        lat, lon, alt = local_to_global(self.cfg.origin, p)
+        hdg = int(round(math.degrees(self.eul_meas[2]) % 360 * 100)) % 36000
+        return M.MAVLink_global_position_int_message(
+            self._time_ms(), int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-p[2] * 1000),
+            int(v[0] * 100), int(v[1] * 100), int(v[2] * 100), hdg)
+
+    def msg_home(self):
+        o = self.cfg.origin
+        return M.MAVLink_home_position_message(int(o.lat_deg * 1e7), int(o.lon_deg * 1e7),
+                                               int(o.alt_m * 1000), 0.0, 0.0, 0.0,
+                                               (1.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0,
+                                               int(self.t * 1e6))
+
+    msg_home_position = msg_home
+
+    def msg_system_time(self):
+        return M.MAVLink_system_time_message(int(time.time() * 1e6), self._time_ms())
+
+    def msg_vfr_hud(self):
+        p, v = self._est()
+        thr = int(100 * np.mean(self.x[12:18]) / self.cfg.vehicle.motor_speed_max_radps)
+        hdg = int(math.degrees(self.eul_meas[2]) % 360)
+        return M.MAVLink_vfr_hud_message(0.0, float(np.hypot(v[0], v[1])), hdg, thr,
+                                         float(self.cfg.origin.alt_m - p[2]), float(-v[2]))
+
+    def msg_mission_current(self):
+        n = len(self.cmdr.mission)
+        state = (M.MISSION_STATE_NO_MISSION if n == 0 else
+                 M.MISSION_STATE_ACTIVE if self.cmdr.mode is FlightMode.AUTO_MISSION else
+                 M.MISSION_STATE_COMPLETE if self.cmdr.mission_seq >= n else
+                 M.MISSION_STATE_NOT_STARTED)
+        return M.MAVLink_mission_current_message(min(self.cmdr.mission_seq, max(n - 1, 0)), n,
+                                                 state, int(self.cmdr.mode is
+                                                            FlightMode.AUTO_MISSION))
+
+    def msg_ehgo(self):
+        """The EHGO's own estimates as DEBUG_VECT and NAMED_VALUE_FLOAT (README)."""
+        c = self.ap.chi
+        us = int(self.t * 1e6)
+        out = [M.MAVLink_debug_vect_message(b"SIG_RHO", us, *map(float, c[SIG_RHO:SIG_RHO + 3])),
+               M.MAVLink_debug_vect_message(b"VSIG_XI", us, *map(float, c[VARSIGMA:VARSIGMA + 3])),
+               M.MAVLink_debug_vect_message(b"ROV_VEL", us, *map(float, c[PC2:PC2 + 3])),
+               M.MAVLink_debug_vect_message(b"ROV_ACC", us, *map(float, c[PC3:PC3 + 3])),
+               M.MAVLink_debug_vect_message(b"ROV_JERK", us, *map(float, c[SIG_PC:SIG_PC + 3]))]
+        inp = getattr(self, "_inputs", None)
+        ms = self._time_ms()
+        resid = float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
+        out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_RES", resid))
+        out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_SAT", float(self.ap.diag[16])))
+        if inp is not None:
+            out.append(M.MAVLink_named_value_float_message(
+                ms, b"MOCAP_AGE", float(min(inp.mocap_age_s, 1e6))))
+            out.append(M.MAVLink_named_value_float_message(
+                ms, b"ROVER_AGE", float(min(inp.rover_age_s, 1e6))))
+        out.append(M.MAVLink_named_value_float_message(ms, b"MOCAP_REJ", float(self.mocap_rejected)))
+        return out
+
+    def msg_autopilot_version(self):
+        caps = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT |
+                M.MAV_PROTOCOL_CAPABILITY_MISSION_INT | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT |
+                M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 |
+                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+        ver = (1 << 24) | (15 << 16) | (0 << 8) | 255     # reported as PX4 1.15.0 release
+        return M.MAVLink_autopilot_version_message(caps, ver, ver, 0, 0, bytes(8), bytes(8),
+                                                   bytes(8), 0x26AC, 0x0011,
+                                                   0xE46F00 + self.cfg.system_id)
+
+
+def main_drone(args) -> int:
+    from .config import ConfigError, load_drone_sitl
+    try:
+        cfg = load_drone_sitl(args.config, args.set)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    try:
+        v = DroneVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
+                         params_file=args.params, run_for_s=args.duration)
+    except Exception as e:
+        print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
+        return 2
+    try:
+        return v.run()
+    except OSError as e:
+        print(f"error: {e} (is another sitl-vehicle using the same ports?)", file=sys.stderr)
+        return 1

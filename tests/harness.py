@@ -1,0 +1,184 @@
+"""Multi-process test harness: free loopback ports, processes that log to their own
+files, readiness from their READY lines, teardown by terminate, wait, kill."""
+from __future__ import annotations
+
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from pymavlink import mavutil
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+
+
+def free_port(kind=socket.SOCK_DGRAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def free_ports(n: int) -> list[int]:
+    """n distinct ports free for both UDP and TCP."""
+    out: list[int] = []
+    while len(out) < n:
+        p = free_port(socket.SOCK_STREAM)
+        try:
+            u = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            u.bind(("127.0.0.1", p))
+            u.close()
+        except OSError:
+            continue
+        if p not in out:
+            out.append(p)
+    return out
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen
+    log: Path
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.exists() else ""
+
+
+@dataclass
+class Stack:
+    tmp: Path
+    speed: float = 1.0
+    procs: list[Proc] = field(default_factory=list)
+    ports: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l) = free_ports(9)
+        self.ports = dict(gcs=gcs, gcs_local=gcs_l, api=api, api_local=api_l, bridge=bridge,
+                          z_drone=z_drone, z_rover=z_rover, rover_gcs_local=r_gcs_l,
+                          rover_api_local=r_api_l)
+
+    def drone_args(self, extra=()) -> list[str]:
+        p = self.ports
+        return ["--speed", str(self.speed), "--log-dir", str(self.tmp / "run"),
+                "--set", f"mavlink.gcs_port={p['gcs']}",
+                "--set", f"mavlink.gcs_local_port={p['gcs_local']}",
+                "--set", f"mavlink.api_port={p['api']}",
+                "--set", f"mavlink.api_local_port={p['api_local']}",
+                "--set", f"mavlink.bridge_port={p['bridge']}",
+                "--set", f'zenoh.listen=["tcp/127.0.0.1:{p["z_drone"]}"]', *extra]
+
+    def rover_args(self, extra=()) -> list[str]:
+        p = self.ports
+        return ["rover", "--speed", str(self.speed), "--log-dir", str(self.tmp / "run"),
+                "--set", f"mavlink.gcs_port={p['gcs']}",
+                "--set", f"mavlink.gcs_local_port={p['rover_gcs_local']}",
+                "--set", f"mavlink.api_port={p['api']}",
+                "--set", f"mavlink.api_local_port={p['rover_api_local']}",
+                "--set", f'zenoh.listen=["tcp/127.0.0.1:{p["z_rover"]}"]', *extra]
+
+    def bridge_args(self, extra=()) -> list[str]:
+        p = self.ports
+        return ["--vehicle-port", str(p["bridge"]),
+                "--connect", f"tcp/127.0.0.1:{p['z_drone']}",
+                "--connect", f"tcp/127.0.0.1:{p['z_rover']}", *extra]
+
+    def start(self, name: str, argv: list[str], ready: str = "READY",
+              timeout: float = 90.0) -> Proc:
+        log = self.tmp / f"{name}.log"
+        f = open(log, "w")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        popen = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env)
+        proc = Proc(name, popen, log)
+        self.procs.append(proc)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if ready in proc.text():
+                return proc
+            if popen.poll() is not None:
+                raise RuntimeError(f"{name} exited ({popen.returncode}):\n{proc.text()}")
+            time.sleep(0.05)
+        raise TimeoutError(f"{name} not ready within {timeout} s:\n{proc.text()}")
+
+    def start_drone(self, extra=()) -> Proc:
+        return self.start("drone", [PY, "-m", "sitl_vehicle.cli", *self.drone_args(extra)])
+
+    def start_rover(self, extra=()) -> Proc:
+        return self.start("rover", [PY, "-m", "sitl_vehicle.cli", *self.rover_args(extra)])
+
+    def start_bridge(self, extra=()) -> Proc:
+        return self.start("bridge", [PY, "-m", "bridge.main", *self.bridge_args(extra)])
+
+    def stop(self) -> None:
+        for p in reversed(self.procs):
+            if p.popen.poll() is None:
+                p.popen.terminate()
+        for p in reversed(self.procs):
+            try:
+                p.popen.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.popen.kill()
+                p.popen.wait(timeout=5)
+
+    def logs(self) -> str:
+        return "\n".join(f"----- {p.name} (rc={p.popen.poll()}) -----\n{p.text()[-6000:]}"
+                         for p in self.procs)
+
+
+class Gcs:
+    """A pymavlink ground station listening on the stack's GCS port."""
+
+    def __init__(self, stack: Stack, sysid: int = 255):
+        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.ports['gcs']}",
+                                            source_system=sysid, source_component=190,
+                                            dialect="common")
+        self.speed = stack.speed
+        self.texts: list[str] = []
+
+    def heartbeat(self) -> None:
+        self.m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                  mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def recv(self, types, timeout: float, sysid: int = 1, cond=None):
+        """The next message of these types from this system, within timeout (wall s)."""
+        t0 = time.monotonic()
+        last_hb = 0.0
+        while time.monotonic() - t0 < timeout:
+            if time.monotonic() - last_hb > 0.5:
+                self.heartbeat()
+                last_hb = time.monotonic()
+            msg = self.m.recv_match(blocking=True, timeout=0.1)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == sysid:
+                self.texts.append(msg.text)
+            if msg.get_srcSystem() != sysid or msg.get_type() not in types:
+                continue
+            if cond is None or cond(msg):
+                return msg
+        return None
+
+    def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        self.m.mav.command_long_send(sysid, 1, cmd, 0, *p)
+        ack = self.recv(["COMMAND_ACK"], timeout, sysid, cond=lambda a: a.command == cmd)
+        return None if ack is None else ack.result
+
+    def wait(self, pred, timeout: float, types=("LOCAL_POSITION_NED",), sysid: int = 1):
+        """Wait until pred(msg) holds for a message of these types."""
+        return self.recv(list(types), timeout, sysid, cond=pred)
+
+    def local_position(self, sysid=1, timeout=3.0):
+        return self.recv(["LOCAL_POSITION_NED"], timeout, sysid)
+
+    def set_mode(self, main: int, sub: int = 0, sysid: int = 1):
+        return self.command(176, 1, main, sub, sysid=sysid)
+
+
+NAN = math.nan

@@ -1,0 +1,95 @@
+"""The real-time vehicle as MAVSDK 4.x sees it: connect, telemetry, arm, take off,
+hold, land, disarm; parameters. Real processes on loopback; motion capture from the
+vehicle's world over zenoh through the bridge's relay."""
+import math
+import time
+
+import pytest
+
+from harness import Stack
+
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.param import Param  # noqa: E402
+from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
+
+
+
+def wait_for(pred, timeout, what):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture()
+def stack(tmp_path):
+    st = Stack(tmp_path, speed=1.0)
+    try:
+        st.start_drone()
+        st.start_rover()
+        st.start_bridge()
+        yield st
+    except Exception:
+        print(st.logs())
+        raise
+    finally:
+        st.stop()
+
+
+def _connect(stack):
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    m = Mavsdk(cfg)
+    m.add_any_connection(f"udpin://127.0.0.1:{stack.ports['api']}")
+    system = wait_for(lambda: next((s for s in m.get_systems()
+                                    if s.has_autopilot() and s.get_system_id() == 1), None),
+                      15, "the drone's autopilot")
+    return m, system
+
+
+def test_mavsdk_flies_the_vehicle(stack):
+    m, system = _connect(stack)
+    try:
+        tel, act, par = Telemetry(system), Action(system), Param(system)
+        assert system.get_system_id() == 1
+        wait_for(lambda: tel.health_all_ok(), 15, "health_all_ok")
+        h = tel.health()
+        assert h.is_local_position_ok and h.is_global_position_ok and h.is_home_position_ok
+        assert not tel.armed() and not tel.in_air()
+        assert tel.landed_state().name == "ON_GROUND"
+        bat = tel.battery()
+        assert 90 <= bat.remaining_percent <= 100 or 0.9 <= bat.remaining_percent <= 1.0
+        pos = tel.position()
+        assert abs(pos.latitude_deg - 47.397742) < 1e-4
+        q = tel.attitude_quaternion()
+        assert abs(q.w) > 0.99
+        # parameters through MAVSDK (REAL32, and INT32 packed bytewise)
+        assert abs(par.get_param_float("MIS_TAKEOFF_ALT") - 1.5) < 1e-6
+        par.set_param_float("MIS_TAKEOFF_ALT", 1.5)
+        assert par.get_param_int("LND_RULE") == 0
+        act.arm()
+        wait_for(lambda: tel.armed(), 5, "armed")
+        act.set_takeoff_altitude(1.5)
+        act.takeoff()
+        wait_for(lambda: tel.in_air(), 10, "in_air")
+        wait_for(lambda: tel.flight_mode().name == "HOLD" and
+                 abs(tel.position().relative_altitude_m - 1.5) < 0.05, 20, "hover at 1.5 m")
+        e = tel.attitude_euler()
+        assert abs(e.roll_deg) < 5 and abs(e.pitch_deg) < 5
+        act.hold()
+        t_hold = time.monotonic()
+        alts = []
+        while time.monotonic() - t_hold < 2.0:
+            alts.append(tel.position().relative_altitude_m)
+            time.sleep(0.1)
+        assert max(abs(a - 1.5) for a in alts) < 0.05
+        act.land()
+        wait_for(lambda: tel.flight_mode().name == "LAND", 5, "LAND mode")
+        wait_for(lambda: not tel.in_air(), 15, "on the ground")
+        wait_for(lambda: not tel.armed(), 5, "disarmed after landing")
+        assert abs(tel.position().relative_altitude_m) < 0.1
+    finally:
+        m.destroy()
