@@ -148,6 +148,8 @@ class Commander:
             if fails:
                 return MavResult.DENIED, "arming refused: " + ", ".join(fails)
             self.armed, self.t_armed = True, inp.t_s
+            self.t_landed = None
+            self.landed_on_rover = False
             self.hold_ned = inp.p_ned.copy()
             self.landed = LandedState.ON_GROUND if inp.p_ned[2] > -0.2 else LandedState.IN_AIR
             self._say("armed")
@@ -161,6 +163,7 @@ class Commander:
 
     def _disarm(self, why: str) -> None:
         self.armed = False
+        self.t_landed = None
         self.landed = LandedState.ON_GROUND
         self.land = LandingState()
         self._say(why)
@@ -263,6 +266,10 @@ class Commander:
             return Guidance(RefSource.ANCHOR, inp.p_ned.copy(), np.array([vxy, vxy, vz]),
                             Motors.OFF)
         on_ground = self.landed is LandedState.ON_GROUND
+        if on_ground and self.t_landed is not None:
+            self._after_landing(inp)
+            return Guidance(RefSource.ROVER if self.landed_on_rover else RefSource.ANCHOR,
+                            np.array([0.0, 0.0, 0.3]), np.array([vxy, vxy, vz]), Motors.IDLE)
         if on_ground and self.mode is not FlightMode.AUTO_TAKEOFF and \
                 self.mode is not FlightMode.AUTO_MISSION:
             if st.disarm_preflight_s > 0 and inp.t_s - self.t_armed > st.disarm_preflight_s:
@@ -301,7 +308,10 @@ class Commander:
                         Motors.FLY)
 
     def _landed_detect(self, inp: Inputs, target_z_rel: float) -> bool:
-        """Landed: asked to go lower than it is, and not moving down, for 0.5 s."""
+        """Landed: on the surface (within 3 cm of it, descending slowly or stopped), or
+        asked to go lower than it is and not moving, for 0.5 s."""
+        if target_z_rel > inp.rel_z_m and inp.rel_z_m > -0.03 and abs(inp.rel_vz_mps) < 1.0:
+            return True
         if target_z_rel > inp.rel_z_m + 0.1 and abs(inp.rel_vz_mps) < 0.15:
             if self.t_still is None:
                 self.t_still = inp.t_s

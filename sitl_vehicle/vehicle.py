@@ -72,6 +72,45 @@ class MocapSample:
     p: np.ndarray
 
 
+class SampledTrack:
+    """Position samples that arrive out of step with the 100 Hz loop, resampled to
+    the tick times. Capture timestamps (the sender's clock) are mapped to vehicle
+    time by the smallest receive-minus-capture offset seen (the least delayed
+    sample); the value at a tick is extrapolated linearly from the last two samples,
+    at most ``horizon_s`` ahead. Without this a sample that arrives just after a tick
+    is seen twice and the next one skipped, which the observer reads as a jerk."""
+
+    def __init__(self, horizon_s: float = 0.05):
+        self.horizon_s = horizon_s
+        self.offset: float | None = None
+        self.prev: MocapSample | None = None
+        self.last: MocapSample | None = None
+
+    def add(self, t_capture_s: float | None, t_rx_s: float, p: np.ndarray) -> None:
+        if t_capture_s is None:
+            t_v = t_rx_s
+        else:
+            d = t_rx_s - t_capture_s
+            if self.offset is None or d < self.offset or d > self.offset + 1.0:
+                self.offset = d          # (a jump of a second or more: the sender restarted)
+            t_v = t_capture_s + self.offset
+        if self.last is not None and t_v <= self.last.t_s:
+            return                       # out of order or repeated
+        self.prev, self.last = self.last, MocapSample(t_v, np.asarray(p, float))
+
+    def age(self, t: float) -> float:
+        return math.inf if self.last is None else max(0.0, t - self.last.t_s)
+
+    def at(self, t: float) -> np.ndarray | None:
+        if self.last is None:
+            return None
+        if self.prev is None or self.last.t_s - self.prev.t_s <= 1e-6:
+            return self.last.p.copy()
+        dt = min(max(t - self.last.t_s, 0.0), self.horizon_s)
+        rate = (self.last.p - self.prev.p) / (self.last.t_s - self.prev.t_s)
+        return self.last.p + rate * dt
+
+
 class DroneVehicle:
     def __init__(self, cfg: DroneSitlConfig, speed: float = 1.0, log_dir: str | None = None,
                  seed: int = 0, params_file: str | None = None, run_for_s: float | None = None):
@@ -105,8 +144,9 @@ class DroneVehicle:
         self.rover_truth_z = 0.0
         self.off = np.zeros(12)
         self.source = RefSource.ANCHOR
-        self.mocap: MocapSample | None = None
-        self.rover_meas: MocapSample | None = None
+        self.mocap = SampledTrack()
+        self.rover_meas = SampledTrack()
+        self.t0_ns = time.monotonic_ns()
         self.mocap_rejected = 0
         self.gcs_last: float | None = None
         self.k = 0
@@ -179,6 +219,7 @@ class DroneVehicle:
             self.say("sitl-vehicle ready", "info")
             period_ns = int(round(self.dt / self.speed * 1e9))
             t0 = time.monotonic_ns()
+            self.t0_ns = t0
             while not self.stop:
                 deadline = t0 + self.k * period_ns
                 now = time.monotonic_ns()
@@ -214,6 +255,10 @@ class DroneVehicle:
         self.rover_est.update(np.zeros(3))
         self.rover_est = RoverEstimator(self.model.mats, self.dt)
 
+    def now_vehicle_s(self) -> float:
+        """Vehicle time now, between ticks (for receive timestamps)."""
+        return max(self.t, (time.monotonic_ns() - self.t0_ns) / 1e9 * self.speed)
+
     def _on_signal(self, signum, frame) -> None:
         self.stop = True
 
@@ -245,20 +290,22 @@ class DroneVehicle:
         # measurements as the autopilot sees them
         self.eul_meas = self.x[6:9] + np.radians(self.cfg.attitude_bias_deg) + \
             self.rng.normal(0.0, math.radians(self.cfg.attitude_noise_std_deg), 3)
-        mocap_age = t - self.mocap.t_s if self.mocap else math.inf
+        mocap_age = self.mocap.age(t)
         st = self.cmdr.settings
-        if self.mocap and mocap_age <= st.mocap_timeout_s:
-            self.p_meas = self.mocap.p.copy()
+        if mocap_age <= st.mocap_timeout_s:
+            self.p_meas = self.mocap.at(t)
         else:
             self.p_meas = self.ap.p_hat().copy()     # hold on the observer's prediction
-        rover_age = t - self.rover_meas.t_s if self.rover_meas else math.inf
-        if self.rover_meas and rover_age <= st.rover_timeout_s:
-            r_meas = self.rover_meas.p.copy()
+        rover_age = self.rover_meas.age(t)
+        if rover_age <= st.rover_timeout_s:
+            r_meas = self.rover_meas.at(t)
         elif self.rover_est.n_samples >= 2:
             c = self.rover_est.c
             r_meas = c[0] + c[1] * self.dt
         else:
             r_meas = None
+        self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
+                              self.rover_est.n_samples)
         if r_meas is not None:
             self.rover_est.update(r_meas)
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
@@ -285,6 +332,13 @@ class DroneVehicle:
             offset_filter_step(self.off, gd.target, gd.vmax, self.cmdr.guidance.max_accel_mps2,
                                self.cmdr.guidance.bandwidth_radps, self.dt)
             w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off).copy()
+            if os.environ.get("SITL_DEBUG") and self.k % 40 == 0:
+                print(f"DBG t={t:.2f} src={self.source.value} tgt={np.round(gd.target, 2)} "
+                      f"off={np.round(self.off[0:3], 2)} od={np.round(self.off[3:6], 2)} "
+                      f"rho1={np.round(self.ap.chi[0:3], 2)} pc1={np.round(self.ap.chi[18:21], 2)} "
+                      f"pc3={np.round(self.ap.chi[24:27], 2)} sig={np.round(self.ap.chi[6:9], 2)} "
+                      f"thr={np.round(np.degrees(self.ap.diag[0:2]), 1)} vfd={self.ap.diag[6]:.1f}",
+                      flush=True)
         else:
             # on the ground: keep the observer at rest on the measurements, the
             # offset on the drone, the rotors at idle (armed) or stopped
@@ -318,12 +372,13 @@ class DroneVehicle:
     def _switch_source(self, source: RefSource, r_meas) -> None:
         if source is self.source:
             return
-        if source is RefSource.ROVER and (r_meas is None or self.rover_est.n_samples < 2):
+        c_before, y_before, n_before = self._rover_before
+        if source is RefSource.ROVER and (r_meas is None or n_before < 2):
             return
         c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
         if source is RefSource.ROVER:
-            c_new = self.rover_est.c.copy()
-            y_prev = self.rover_est.y_prev.copy()
+            # the rover estimate at the previous tick, like the EHGO state it joins
+            c_new, y_prev = c_before.copy(), y_before.copy()
         else:
             c_new = np.zeros((4, 3))
             y_prev = np.zeros(3)
@@ -395,7 +450,8 @@ class DroneVehicle:
             if msg.position_valid == 1 and msg.frame == M.MAV_FRAME_LOCAL_NED:
                 p = np.array([msg.x, msg.y, msg.z], float)
                 if np.all(np.isfinite(p)) and np.all(np.abs(p) < 1e4):
-                    self.rover_meas = MocapSample(t, p)
+                    self.rover_meas.add(msg.time_usec / 1e6 if msg.time_usec else None,
+                                        self.now_vehicle_s(), p)
                 else:
                     self.mocap_rejected += 1
         elif typ in ("COMMAND_LONG", "COMMAND_INT"):
@@ -430,7 +486,7 @@ class DroneVehicle:
         if not np.all(np.isfinite(p)) or np.any(np.abs(p) > 1e4):
             self.mocap_rejected += 1
             return
-        if self.mocap is not None and self.cmdr.armed:
+        if self.mocap.last is not None and self.cmdr.armed:
             jump = float(np.linalg.norm(p - self.ap.p_hat()))
             if jump > self.cmdr.settings.max_position_jump_m:
                 self.mocap_rejected += 1
@@ -438,15 +494,19 @@ class DroneVehicle:
                     self.say(f"motion capture sample rejected: {jump:.2f} m from the estimate",
                              "warning")
                 return
-        self.mocap = MocapSample(self.t, p)
+        t_cap = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
+                 "VISION_POSITION_ESTIMATE": "usec"}[typ]
+        tc = getattr(msg, t_cap, 0)
+        self.mocap.add(tc / 1e6 if tc else None, self.now_vehicle_s(), p)
 
     # ------------------------------------------------------------------ commands
     def _ack(self, link, addr, msg, result: MavResult, text: str = "") -> None:
+        # the reason first, so a client that stops reading at the ACK has it already
+        if text and result is not MavResult.ACCEPTED:
+            self.say(text, "warning")
         link.send(M.MAVLink_command_ack_message(msg.command, int(result), 0, 0,
                                                 msg.get_srcSystem(), msg.get_srcComponent()),
                   addr)
-        if text and result is not MavResult.ACCEPTED:
-            self.say(text, "warning")
 
     def _command(self, msg, link, addr) -> None:
         c = msg.command
@@ -563,8 +623,6 @@ class DroneVehicle:
         mid = int(p[0])
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             link.send(self.msg_autopilot_version(), addr)
-        elif mid == 300:    # PROTOCOL_VERSION
-            link.send(M.MAVLink_protocol_version_message(200, 100, 200, bytes(8), bytes(8)), addr)
         elif mid in ID_TO_STREAM:
             m = self._stream_msg(ID_TO_STREAM[mid])
             if m is None:

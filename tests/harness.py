@@ -11,7 +11,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from pymavlink import mavutil
+os.environ.setdefault("MAVLINK20", "1")     # before mavutil: MAVLink 2 framing
+from pymavlink import mavutil  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
