@@ -175,8 +175,21 @@ class Gcs:
         """Wait until pred(msg) holds for a message of these types."""
         return self.recv(list(types), timeout, sysid, cond=pred)
 
+    def latest(self, typ: str, sysid: int = 1, timeout: float = 3.0):
+        """The newest message of this type: drain what is buffered, then wait for one."""
+        last = None
+        for _ in range(100000):
+            msg = self.m.recv_match(blocking=False)
+            if msg is None:
+                break
+            if msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == sysid:
+                self.texts.append(msg.text)
+            if msg.get_type() == typ and msg.get_srcSystem() == sysid:
+                last = msg
+        return self.recv([typ], timeout, sysid) or last
+
     def local_position(self, sysid=1, timeout=3.0):
-        return self.recv(["LOCAL_POSITION_NED"], timeout, sysid)
+        return self.latest("LOCAL_POSITION_NED", sysid, timeout)
 
     def set_mode(self, main: int, sub: int = 0, sysid: int = 1):
         return self.command(176, 1, main, sub, sysid=sysid)

@@ -1,0 +1,96 @@
+"""More of the real-time vehicles: the rover's modes, other motion-capture messages,
+rejected measurements, the geofence."""
+import math
+import time
+
+from harness import Gcs, Stack
+from pymavlink.dialects.v20 import common as MAV
+from test_vehicle_mavlink import _takeoff, make_stack  # noqa: F401  (fixture)
+
+NAN = math.nan
+
+
+def test_rover_modes_manual_auto_hold(make_stack):
+    st = make_stack(speed=2.0, bridge=False)
+    g = Gcs(st)
+    hb = g.wait(lambda m: m.type == MAV.MAV_TYPE_GROUND_ROVER, 10, types=("HEARTBEAT",), sysid=2)
+    assert hb.custom_mode == (4 << 16 | 3 << 24)             # HOLD
+    p0 = g.local_position(sysid=2)
+    assert (round(p0.x, 2), round(p0.y, 2), round(p0.z, 2)) == (3.0, 0.0, -0.3)
+    # MANUAL: full stick north for 2 s of wall (4 s of vehicle time at speed 2)
+    assert g.set_mode(1, 0, sysid=2) == MAV.MAV_RESULT_ACCEPTED
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 2.0:
+        g.m.mav.manual_control_send(2, 1000, 0, 500, 0, 0)
+        time.sleep(0.05)
+    p1 = g.local_position(sysid=2)
+    assert p1.x - p0.x > 3.0 and abs(p1.y - p0.y) < 0.05 and p1.vx > 1.0
+    # the stick released: it stops within a second
+    time.sleep(1.0)
+    p2 = g.local_position(sysid=2)
+    assert abs(p2.vx) < 0.05
+    # AUTO: the scripted figure eight, from where it is
+    assert g.set_mode(4, 4, sysid=2) == MAV.MAV_RESULT_ACCEPTED
+    time.sleep(2.0)
+    p3 = g.local_position(sysid=2)
+    assert math.hypot(p3.vx, p3.vy) > 0.2
+    assert g.set_mode(4, 3, sysid=2) == MAV.MAV_RESULT_ACCEPTED
+    time.sleep(1.0)
+    p4 = g.local_position(sysid=2)
+    assert math.hypot(p4.vx, p4.vy) < 0.05
+    assert g.set_mode(9, 9, sysid=2) == MAV.MAV_RESULT_DENIED
+    assert g.recv(["GLOBAL_POSITION_INT"], 3, sysid=2) is not None
+
+
+def test_other_mocap_messages_and_rejected_samples(make_stack):
+    st = make_stack(rover=False, bridge=False)
+    g = Gcs(st)
+    g.recv(["HEARTBEAT"], 10)
+    bridge = Gcs.__new__(Gcs)
+    from pymavlink import mavutil
+    bridge.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{st.ports['bridge']}",
+                                          source_system=1, source_component=191)
+    # ATT_POS_MOCAP at 100 Hz: the vehicle becomes armable
+    t0 = time.monotonic()
+    armable = None
+    while time.monotonic() - t0 < 8 and armable is None:
+        bridge.m.mav.att_pos_mocap_send(int(time.monotonic() * 1e6), [1, 0, 0, 0], 0.0, 0.0, 0.0)
+        m = g.recv(["SYS_STATUS"], 0.01)
+        if m is not None and m.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_PREARM_CHECK:
+            armable = m
+    assert armable is not None
+    # NaN and absurd samples are rejected and counted (SYS_STATUS errors_count1)
+    for _ in range(5):
+        bridge.m.mav.vision_position_estimate_send(int(time.monotonic() * 1e6), NAN, 0, 0, 0, 0, 0)
+        bridge.m.mav.odometry_send(int(time.monotonic() * 1e6), MAV.MAV_FRAME_LOCAL_NED,
+                                   MAV.MAV_FRAME_BODY_FRD, 1e9, 0, 0, [1, 0, 0, 0], NAN, NAN,
+                                   NAN, NAN, NAN, NAN, [NAN] * 21, [NAN] * 21, 0,
+                                   MAV.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+    m = g.wait(lambda m: m.errors_count1 >= 10, 5, types=("SYS_STATUS",))
+    assert m is not None
+    assert st.procs[0].popen.poll() is None
+
+
+def test_geofence_breach_lands(make_stack):
+    st = make_stack(speed=2.0, rover=False,
+                    drone_extra=("--set", "failsafe.fence_max_ned_m=[1.0, 50.0, 1.0]"))
+    g = Gcs(st)
+    _takeoff(g, 1.0, speed=2.0)
+    # a reposition outside the box is refused; one inside but past it by drift is not
+    assert g.m.mav.command_int_send(1, 1, MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_CMD_DO_REPOSITION,
+                                    0, 0, -1, 0, 0, NAN, 30000, 0, -1.0) is None
+    ack = g.recv(["COMMAND_ACK"], 3, cond=lambda a: a.command == MAV.MAV_CMD_DO_REPOSITION)
+    assert ack.result == MAV.MAV_RESULT_DENIED
+    g.m.mav.command_int_send(1, 1, MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_CMD_DO_REPOSITION,
+                             0, 0, -1, 0, 0, NAN, 9000, 0, -1.0)
+    ack = g.recv(["COMMAND_ACK"], 3, cond=lambda a: a.command == MAV.MAV_CMD_DO_REPOSITION)
+    assert ack.result == MAV.MAV_RESULT_ACCEPTED
+    lp = g.wait(lambda m: abs(m.x - 0.9) < 0.05, 10)
+    assert lp is not None
+    # move the fence under the drone: breach, then the configured action (land)
+    g.m.mav.param_set_send(1, 1, b"GF_X_MAX", 0.5, MAV.MAV_PARAM_TYPE_REAL32)
+    txt = g.wait(lambda m: "geofence breach" in m.text, 5, types=("STATUSTEXT",))
+    assert txt is not None
+    assert g.wait(lambda m: m.custom_mode == (4 << 16 | 6 << 24), 5, types=("HEARTBEAT",))
+    st_msg = g.recv(["SYS_STATUS"], 3)
+    assert not st_msg.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_GEOFENCE
