@@ -94,3 +94,21 @@ def test_geofence_breach_lands(make_stack):
     assert g.wait(lambda m: m.custom_mode == (4 << 16 | 6 << 24), 5, types=("HEARTBEAT",))
     st_msg = g.recv(["SYS_STATUS"], 3)
     assert not st_msg.onboard_control_sensors_health & MAV.MAV_SYS_STATUS_GEOFENCE
+
+
+def test_ground_station_loss_runs_the_configured_action(make_stack):
+    st = make_stack(speed=2.0, rover=False,
+                    drone_extra=("--set", "failsafe.gcs_action=land",
+                                 "--set", "failsafe.gcs_timeout_s=1.0"))
+    g = Gcs(st)
+    _takeoff(g, 1.0, speed=2.0)
+    # stop sending heartbeats: read without answering
+    t0 = time.monotonic()
+    mode = None
+    while time.monotonic() - t0 < 5.0:
+        m = g.m.recv_match(type="HEARTBEAT", blocking=True, timeout=0.2)
+        if m is not None and m.get_srcSystem() == 1 and m.custom_mode == (4 << 16 | 6 << 24):
+            mode = m
+            break
+    assert mode is not None
+    assert mode.system_status == MAV.MAV_STATE_CRITICAL
