@@ -600,14 +600,38 @@ class DroneSitlConfig:
     attitude_noise_std_deg: float
     attitude_bias_deg: tuple[float, float, float]
     mocap_rate_hz: float
-    mocap_position_std_m: float
-    mocap_attitude_std_deg: float
+    mocap: "object"              # mocap.MocapFaults
     origin: Origin
     ports: dict
     rates: dict
     settings: "object"           # params.VehicleSettings
     zenoh: ZenohEndpoints
     log_dir: str
+
+
+def _mocap_faults(t: _Table):
+    """The [mocap] table of a vehicle process: the emulator's noise and faults."""
+    from .mocap import Glitch, MocapFaults, Window
+
+    def windows(key):
+        out = []
+        for w in t.list_of_tables(key):
+            d = w._get("duration_s")
+            dur = math.inf if d == "permanent" else w.num("duration_s", 0.0, 1e5, lo_open=True)
+            out.append(Window(w.num("t_s", 0.0, 1e5), dur))
+            w.done()
+        return tuple(out)
+    glitches = []
+    for g in t.list_of_tables("glitches"):
+        glitches.append(Glitch(g.num("t_s", 0.0, 1e5), g.vec("offset_m", 3, -100.0, 100.0)))
+        g.done()
+    return MocapFaults(
+        position_std_m=t.num("position_std_m", 0.0, 1.0),
+        attitude_std_deg=t.num("attitude_std_deg", 0.0, 20.0),
+        latency_s=t.num("latency_ms", 0.0, 5000.0) / 1000.0,
+        jitter_s=t.num("jitter_ms", 0.0, 5000.0) / 1000.0,
+        loss_fraction=t.num("loss_fraction", 0.0, 1.0),
+        dropouts=windows("dropouts"), freezes=windows("freezes"), glitches=tuple(glitches))
 
 
 def _origin(t: _Table) -> Origin:
@@ -694,8 +718,7 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         attitude_noise_std_deg=att.num("noise_std_deg", 0.0, 20.0),
         attitude_bias_deg=att.vec("bias_deg", 3, -20.0, 20.0),
         mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
-        mocap_position_std_m=moc.num("position_std_m", 0.0, 1.0),
-        mocap_attitude_std_deg=moc.num("attitude_std_deg", 0.0, 20.0),
+        mocap=_mocap_faults(moc),
         origin=_origin(top.table("origin")),
         ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
                                             "api_local_port", "bridge_port")),
@@ -730,7 +753,7 @@ class RoverSitlConfig:
     start_mode: str
     path: RoverParams
     mocap_rate_hz: float
-    mocap_position_std_m: float
+    mocap: "object"
     origin: Origin
     ports: dict
     rates: dict
@@ -759,7 +782,7 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
         max_speed_mps=rv.num("max_speed_mps", 0.01, 20.0),
         start_mode=rv.string("start_mode", ROVER_MODES),
         path=traj, mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
-        mocap_position_std_m=moc.num("position_std_m", 0.0, 1.0),
+        mocap=_mocap_faults(moc),
         origin=_origin(top.table("origin")),
         ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
                                             "api_local_port")),

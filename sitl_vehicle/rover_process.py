@@ -19,9 +19,8 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from .codecs import MocapPose, TruthState, encode_pose, encode_truth
+from .codecs import TruthState, encode_pose, encode_truth
 from .config import RoverSitlConfig
-from .geometry import euler_to_quaternion
 from .links import Tlog, UdpLink
 from .rover import make_path
 from .vehicle import local_to_global
@@ -53,6 +52,9 @@ class RoverVehicle:
         self.seq = 0
         self.next_send = {k: 0.0 for k in cfg.rates}
         self.armed = False
+        from .mocap import MocapEmulator
+        self.emulator = MocapEmulator(cfg.mocap, np.random.default_rng(seed + 700))
+        self.mocap_every = max(1, int(round(100.0 / cfg.mocap_rate_hz)))
         if self.mode == "AUTO":
             self._start_auto()
 
@@ -138,11 +140,11 @@ class RoverVehicle:
         if np.hypot(self.v[0], self.v[1]) > 0.05:
             self.yaw = math.atan2(self.v[1], self.v[0])
         t_us = int(t * 1e6)
-        self.seq += 1
-        noisy = self.p + self.rng.normal(0.0, self.cfg.mocap_position_std_m, 3)
+        if self.k % self.mocap_every == 0:
+            self.emulator.capture(t, self.p, np.array([0.0, 0.0, self.yaw]))
         try:
-            self.pub_mocap.put(encode_pose(MocapPose(t_us, self.seq, tuple(noisy),
-                                                     tuple(euler_to_quaternion([0, 0, self.yaw])))))
+            for pose in self.emulator.due(t):
+                self.pub_mocap.put(encode_pose(pose))
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
         except Exception:
             pass

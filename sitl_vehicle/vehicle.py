@@ -28,7 +28,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from .autopilot import Autopilot, RoverEstimator, make_model
-from .codecs import DecodeError, MocapPose, TruthState, decode_truth, encode_pose, encode_truth
+from .codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
 from .commander import (MISSION_COMMANDS, Commander, Inputs, MavResult, MissionItem, Motors,
                         RefSource)
 from .config import DroneSitlConfig
@@ -161,7 +161,10 @@ class DroneVehicle:
         self.statustext_queue: list[tuple[str, str]] = []
         self.p_meas = np.array(cfg.initial_position_ned_m, float)
         self.eul_meas = np.zeros(3)
-        self.seq_mocap = 0
+        from .mocap import MocapEmulator
+        self.emulator = MocapEmulator(cfg.mocap, np.random.default_rng(seed + 500))
+        self.mocap_every = max(1, int(round(cfg.control_hz / cfg.mocap_rate_hz)))
+        self.mocap_latency: list[float] = []
         self.battery_j = 0.0
 
     # ------------------------------------------------------------------ setup
@@ -235,6 +238,13 @@ class DroneVehicle:
                     break
         finally:
             self.close()
+            if self.mocap_latency:
+                lat = np.array(self.mocap_latency) / self.speed * 1e3
+                print(f"motion capture: {len(lat)} samples, capture to arrival p50 "
+                      f"{np.percentile(lat[:, 0], 50):.2f} ms p99 "
+                      f"{np.percentile(lat[:, 0], 99):.2f} ms, capture to use p50 "
+                      f"{np.percentile(lat[:, 1], 50):.2f} ms p99 "
+                      f"{np.percentile(lat[:, 1], 99):.2f} ms (wall)", flush=True)
             n = len(self.jitter_us)
             if n:
                 j = np.array(self.jitter_us)
@@ -411,12 +421,11 @@ class DroneVehicle:
 
     def _world_outputs(self, t: float) -> None:
         t_us = int(t * 1e6)
-        p = self.x[0:3] + self.rng.normal(0.0, self.cfg.mocap_position_std_m, 3)
-        eul = self.x[6:9] + self.rng.normal(0.0, math.radians(self.cfg.mocap_attitude_std_deg), 3)
-        self.seq_mocap += 1
+        if self.k % self.mocap_every == 0:
+            self.emulator.capture(t, self.x[0:3], self.x[6:9])
         try:
-            self.pub_mocap.put(encode_pose(MocapPose(t_us, self.seq_mocap, tuple(p),
-                                                     tuple(euler_to_quaternion(eul)))))
+            for pose in self.emulator.due(t):
+                self.pub_mocap.put(encode_pose(pose))
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.x[0:3]),
                                                        tuple(self.x[3:6]))))
         except Exception:
@@ -497,7 +506,11 @@ class DroneVehicle:
         t_cap = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
                  "VISION_POSITION_ESTIMATE": "usec"}[typ]
         tc = getattr(msg, t_cap, 0)
-        self.mocap.add(tc / 1e6 if tc else None, self.now_vehicle_s(), p)
+        now = self.now_vehicle_s()
+        if tc and len(self.mocap_latency) < 200000:
+            # capture (our own world's clock) to arrival, and to the tick that uses it
+            self.mocap_latency.append((now - tc / 1e6, self.k * self.dt - tc / 1e6))
+        self.mocap.add(tc / 1e6 if tc else None, now, p)
 
     # ------------------------------------------------------------------ commands
     def _ack(self, link, addr, msg, result: MavResult, text: str = "") -> None:

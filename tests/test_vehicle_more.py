@@ -99,7 +99,7 @@ def test_geofence_breach_lands(make_stack):
 def test_ground_station_loss_runs_the_configured_action(make_stack):
     st = make_stack(speed=2.0, rover=False,
                     drone_extra=("--set", "failsafe.gcs_action=land",
-                                 "--set", "failsafe.gcs_timeout_s=1.0"))
+                                 "--set", "failsafe.gcs_timeout_s=2.0"))
     g = Gcs(st)
     _takeoff(g, 1.0, speed=2.0)
     # stop sending heartbeats: read without answering

@@ -1,0 +1,93 @@
+"""The motion-capture emulator of the world side: what a Vicon would publish of a
+body, with configurable faults (like ArduPilot's simulated Vicon). Pure: truth and a
+random generator in, timed poses out; the caller publishes them.
+
+Faults: Gaussian noise on position and attitude; a fixed latency plus uniform jitter;
+random packet loss; scheduled dropouts (nothing published) and freezes (the same pose
+repeated, with fresh timestamps, as a stuck tracker does); scheduled glitches (one
+sample offset by a jump).
+"""
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .codecs import MocapPose
+from .geometry import euler_to_quaternion
+
+
+@dataclass(frozen=True)
+class Window:
+    t_s: float
+    duration_s: float       # math.inf: permanent
+
+
+@dataclass(frozen=True)
+class Glitch:
+    t_s: float
+    offset_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class MocapFaults:
+    position_std_m: float = 0.0
+    attitude_std_deg: float = 0.0
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    loss_fraction: float = 0.0
+    dropouts: tuple[Window, ...] = ()
+    freezes: tuple[Window, ...] = ()
+    glitches: tuple[Glitch, ...] = ()
+
+
+@dataclass
+class MocapEmulator:
+    faults: MocapFaults
+    rng: np.random.Generator
+    seq: int = 0
+    queue: list = field(default_factory=list)    # (release time, seq, pose)
+    frozen: MocapPose | None = None
+    done_glitches: set = field(default_factory=set)
+    published: int = 0
+    dropped: int = 0
+
+    @staticmethod
+    def _inside(t: float, windows) -> bool:
+        return any(w.t_s <= t < w.t_s + w.duration_s for w in windows)
+
+    def capture(self, t_s: float, p_ned: np.ndarray, eul: np.ndarray) -> None:
+        """A capture of the body at t_s; it is released after the latency."""
+        f = self.faults
+        self.seq += 1
+        if self._inside(t_s, f.dropouts) or (f.loss_fraction > 0 and
+                                             self.rng.random() < f.loss_fraction):
+            self.dropped += 1
+            return
+        if self._inside(t_s, f.freezes):
+            if self.frozen is None:
+                self.frozen = MocapPose(0, 0, tuple(map(float, p_ned)),
+                                        tuple(euler_to_quaternion(eul)))
+            pose = MocapPose(int(t_s * 1e6), self.seq, self.frozen.p_ned_m, self.frozen.q_wxyz)
+        else:
+            self.frozen = None
+            p = np.asarray(p_ned, float) + self.rng.normal(0.0, f.position_std_m, 3)
+            for i, g in enumerate(f.glitches):
+                if i not in self.done_glitches and t_s >= g.t_s:
+                    self.done_glitches.add(i)
+                    p = p + np.asarray(g.offset_m)
+            e = np.asarray(eul, float) + self.rng.normal(0.0, math.radians(f.attitude_std_deg), 3)
+            pose = MocapPose(int(t_s * 1e6), self.seq, tuple(map(float, p)),
+                             tuple(euler_to_quaternion(e)))
+        delay = f.latency_s + (self.rng.uniform(0.0, f.jitter_s) if f.jitter_s > 0 else 0.0)
+        heapq.heappush(self.queue, (t_s + delay, self.seq, pose))
+
+    def due(self, t_s: float) -> list[MocapPose]:
+        """Poses whose release time has come, oldest first."""
+        out = []
+        while self.queue and self.queue[0][0] <= t_s + 1e-9:
+            out.append(heapq.heappop(self.queue)[2])
+        self.published += len(out)
+        return out
