@@ -1,51 +1,346 @@
-"""``sitl-bridge``: the onboard computer of the paper. Relays motion capture from
-zenoh to the vehicle over MAVLink (this stage: the relay; the landing supervisor
-builds on it)."""
+"""``sitl-bridge``: the onboard computer of the paper.
+
+It relays the motion capture of drone and rover from zenoh to the vehicle over
+MAVLink (ODOMETRY, LANDING_TARGET), runs the landing supervisor (a zenoh queryable
+``<ns>/landing/request`` starts or aborts a landing; the state goes out on
+``<ns>/landing/state`` and as STATUSTEXT to the ground station), and publishes its
+link statistics on ``<ns>/bridge/stats``.
+
+    sitl-bridge [--config configs/sitl/bridge.toml] [--set KEY=VALUE]
+    sitl-bridge replay FILE.csv [--namespace sitl] [--speed 1] [--loop]
+"""
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import signal
+import socket
 import sys
+import threading
 import time
+from pathlib import Path
 
+import numpy as np
+from pymavlink.dialects.v20 import common as M
+
+from sitl_vehicle.config import CONFIG_DIR, ConfigError, LandingParams, _Table, _read_toml
+from sitl_vehicle.config import _apply_overrides, _guidance, _zenoh
 from sitl_vehicle.zenoh_io import open_session
 
-from .relay import MocapRelay
+from .relay import COMPANION_COMPONENT, MocapRelay
+from .supervisor import Inputs, Phase, Supervisor, SupervisorParams, VehicleView
+
+
+def load_bridge_config(path, overrides=None) -> dict:
+    path = Path(path)
+    f = str(path)
+    raw = _read_toml(path)
+    gpath = path.parent / _Table(raw, f, "").string("guidance")
+    tables = {"scenario": raw, "guidance": _read_toml(gpath)}
+    if overrides:
+        _apply_overrides(tables, overrides)
+    top = _Table(raw, f, "")
+    top.string("guidance")
+    ident, link, sup, zt = (top.table(k) for k in ("identity", "mavlink", "supervisor", "zenoh"))
+    cfg = {
+        "namespace": ident.string("namespace"),
+        "system_id": ident.integer("system_id", 1, 254),
+        "rover_id": ident.integer("rover_id", 1, 254),
+        "drone_body": ident.string("drone_body"),
+        "rover_body": ident.string("rover_body"),
+        "vehicle_port": link.integer("vehicle_port", 1, 65535),
+        "gcs_port": link.integer("gcs_port", 0, 65535),
+        "max_age_s": sup.num("max_sample_age_s", 0.001, 10.0),
+        "lost_timeout_s": sup.num("lost_timeout_s", 0.01, 10.0),
+        "safe_height_m": sup.num("safe_height_m", 0.1, 50.0),
+        "stats_hz": sup.num("stats_hz", 0.1, 100.0),
+        "zenoh_mode": zt.string("mode", ("peer", "client")),
+        "zenoh": _zenoh(_Table({k: zt.data[k] for k in ("listen", "connect") if k in zt.data},
+                               f, "zenoh")),
+        "landing": _guidance(_Table(tables["guidance"], str(gpath), "")).landing,
+    }
+    zt.seen.update({"listen", "connect"})
+    for t in (ident, link, sup, zt):
+        t.done()
+    top.done()
+    return cfg
+
+
+class Bridge:
+    def __init__(self, cfg: dict):
+        self.cfg = cfg
+        self.stop = False
+        self.lock = threading.Lock()
+        self.vehicle = VehicleView()
+        self.sup = Supervisor(SupervisorParams(cfg["landing"], cfg["lost_timeout_s"],
+                                               cfg["safe_height_m"]))
+        self.t0 = time.monotonic()
+        self.gcs_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.gcs_mav = M.MAVLink(None, srcSystem=cfg["system_id"],
+                                 srcComponent=COMPANION_COMPONENT)
+        self.parser = M.MAVLink(None)
+        self.parser.robust_parsing = True
+        self.undecodable_requests = 0
+
+    def now(self) -> float:
+        return time.monotonic() - self.t0
+
+    # ------------------------------------------------------------------ zenoh
+    def open(self) -> None:
+        c = self.cfg
+        self.zs = open_session(c["zenoh"].listen, c["zenoh"].connect, c["zenoh_mode"])
+        self.relay = MocapRelay(self.zs, c["namespace"], c["vehicle_port"], c["system_id"],
+                                c["rover_id"], c["drone_body"], c["rover_body"], c["max_age_s"])
+        ns = c["namespace"]
+        self.pub_state = self.zs.declare_publisher(f"{ns}/landing/state")
+        self.pub_stats = self.zs.declare_publisher(f"{ns}/bridge/stats")
+        self.queryable = self.zs.declare_queryable(f"{ns}/landing/request", self._on_request)
+
+    def _on_request(self, query) -> None:
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b"{}"
+            req = json.loads(bytes(payload).decode() or "{}")
+            if not isinstance(req, dict):
+                raise ValueError("the request must be a JSON object")
+            action = req.get("action", "land")
+            with self.lock:
+                inp = self._inputs()
+                if action == "land":
+                    ok, why = self.sup.request(inp, req.get("z_offset_m"),
+                                               req.get("handoff_radius_m"))
+                elif action == "abort":
+                    ok, why = self.sup.abort(inp)
+                elif action == "status":
+                    ok, why = True, "status"
+                else:
+                    ok, why = False, f"unknown action {action!r} (land, abort, status)"
+                reply = {"accepted": ok, "reason": why, "state": self.sup.state()}
+        except (ValueError, TypeError, UnicodeDecodeError) as e:
+            self.undecodable_requests += 1
+            reply = {"accepted": False, "reason": f"bad request: {e}"}
+        query.reply(query.key_expr, json.dumps(reply).encode())
+
+    # ------------------------------------------------------------------ MAVLink from the vehicle
+    def _poll_vehicle(self) -> None:
+        sock = self.relay.sock
+        sock.setblocking(False)
+        for _ in range(200):
+            try:
+                data, _ = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            try:
+                msgs = self.parser.parse_buffer(data) or []
+            except Exception:
+                continue
+            for m in msgs:
+                if m.get_srcSystem() != self.cfg["system_id"] or m.get_srcComponent() != 1:
+                    continue
+                t = m.get_type()
+                v = self.vehicle
+                if t == "HEARTBEAT":
+                    v.armed = bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+                    v.main_mode = (m.custom_mode >> 16) & 0xFF
+                    v.sub_mode = (m.custom_mode >> 24) & 0xFF
+                    v.heard_s = self.now()
+                elif t == "EXTENDED_SYS_STATE":
+                    v.landed_state = m.landed_state
+                    v.in_air = m.landed_state in (2, 3, 4)
+                    v.heard_s = self.now()
+
+    def _inputs(self) -> Inputs:
+        now = time.monotonic()
+        lat = self.relay.latest
+        st = self.relay.stats
+        d = lat.get("drone")
+        r = lat.get("rover")
+        return Inputs(self.now(),
+                      None if d is None else np.array(d.p_ned_m),
+                      math.inf if d is None else now - st["drone"].last_rx_mono,
+                      None if r is None else np.array(r.p_ned_m),
+                      math.inf if r is None else now - st["rover"].last_rx_mono,
+                      self.vehicle)
+
+    def _act(self, a) -> None:
+        sysid = self.cfg["system_id"]
+        nan = math.nan
+        if a.kind == "follow":
+            msg = M.MAVLink_command_long_message(sysid, 1, M.MAV_CMD_DO_FOLLOW, 0,
+                                                 self.cfg["rover_id"], a.value[0], nan, nan,
+                                                 nan, nan, nan)
+        elif a.kind == "precland":
+            msg = M.MAVLink_command_long_message(sysid, 1, M.MAV_CMD_NAV_LAND, 0, 0, 2,
+                                                 nan, nan, nan, nan, nan)
+        elif a.kind == "disarm":
+            msg = M.MAVLink_command_long_message(sysid, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                                 0, 0, 0, 0, 0, 0, 0)
+        elif a.kind == "hold_at":
+            x, y, z = a.value
+            msg = M.MAVLink_command_int_message(sysid, 1, M.MAV_FRAME_LOCAL_NED,
+                                                M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, nan,
+                                                int(round(x * 1e4)), int(round(y * 1e4)), z)
+        else:
+            return
+        self.relay.send_mavlink(msg)
+
+    def statustext(self, text: str) -> None:
+        print(f"[bridge {self.now():8.2f}] {text}", flush=True)
+        port = self.cfg["gcs_port"]
+        if port:
+            for i in range(0, len(text), 50):
+                m = M.MAVLink_statustext_message(M.MAV_SEVERITY_INFO, text[i:i + 50].encode())
+                try:
+                    self.gcs_sock.sendto(m.pack(self.gcs_mav), ("127.0.0.1", port))
+                except OSError:
+                    pass
+
+    def stats(self) -> dict:
+        now = time.monotonic()
+        out = {"t_s": self.now(), "undecodable_requests": self.undecodable_requests}
+        for body, s in self.relay.stats.items():
+            recent = [t for t in s.rx_times if now - t <= 1.0]
+            s.rx_times = recent
+            gaps = np.diff(recent) if len(recent) > 2 else np.array([0.0])
+            out[body] = {"rate_hz": len(recent), "age_s": (now - s.last_rx_mono) if
+                         s.last_rx_mono else None, "forwarded": s.forwarded,
+                         "received": s.received, "decode_errors": s.decode_errors,
+                         "out_of_order": s.out_of_order, "stale": s.stale,
+                         "gap_max_ms": float(gaps.max() * 1e3)}
+        return out
+
+    def run(self) -> int:
+        signal.signal(signal.SIGTERM, lambda *a: setattr(self, "stop", True))
+        signal.signal(signal.SIGINT, lambda *a: setattr(self, "stop", True))
+        self.open()
+        c = self.cfg
+        print(f"READY sitl-bridge namespace={c['namespace']} vehicle=udp:127.0.0.1:"
+              f"{c['vehicle_port']} zenoh listen={','.join(c['zenoh'].listen) or '-'} "
+              f"connect={','.join(c['zenoh'].connect) or '-'}", flush=True)
+        last_state, next_stats, next_state = None, 0.0, 0.0
+        try:
+            while not self.stop:
+                time.sleep(0.01)
+                self._poll_vehicle()
+                with self.lock:
+                    actions = self.sup.step(self._inputs())
+                    events = self.sup.take_events()
+                    state = self.sup.state()
+                for a in actions:
+                    self._act(a)
+                for e in events:
+                    self.statustext(e)
+                now = self.now()
+                if state != last_state or now >= next_state:
+                    self.pub_state.put(json.dumps(state).encode())
+                    last_state, next_state = state, now + 0.5
+                if now >= next_stats:
+                    self.pub_stats.put(json.dumps(self.stats()).encode())
+                    next_stats = now + 1.0 / c["stats_hz"]
+        finally:
+            self.relay.close()
+            try:
+                self.zs.close()
+            except Exception:
+                pass
+            print("sitl-bridge stopped: " + json.dumps(self.stats()), flush=True)
+        return 0
+
+
+def replay(args) -> int:
+    """Publish a recorded motion-capture CSV (t_s, body, x, y, z, qw, qx, qy, qz) onto
+    the same keys, at its recorded pace times ``--speed``."""
+    from sitl_vehicle.codecs import MocapPose, encode_pose
+    rows = []
+    try:
+        with open(args.file) as f:
+            header = f.readline().strip().split(",")
+            want = ["t_s", "body", "x", "y", "z", "qw", "qx", "qy", "qz"]
+            if header != want:
+                print(f"error: {args.file}: header must be {','.join(want)}", file=sys.stderr)
+                return 2
+            for i, line in enumerate(f, 2):
+                parts = line.strip().split(",")
+                if len(parts) != 9:
+                    print(f"error: {args.file}:{i}: expected 9 fields", file=sys.stderr)
+                    return 2
+                try:
+                    rows.append((float(parts[0]), parts[1], *map(float, parts[2:])))
+                except ValueError as e:
+                    print(f"error: {args.file}:{i}: {e}", file=sys.stderr)
+                    return 2
+    except OSError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    zs = open_session(args.listen, args.connect or [])
+    pubs = {}
+    seq = {}
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+    print(f"READY sitl-bridge replay {len(rows)} samples from {args.file}", flush=True)
+    try:
+        while True:
+            t_wall0 = time.monotonic()
+            t_rec0 = rows[0][0] if rows else 0.0
+            for t, body, x, y, z, qw, qx, qy, qz in rows:
+                if stop:
+                    return 0
+                delay = (t - t_rec0) / args.speed - (time.monotonic() - t_wall0)
+                if delay > 0:
+                    time.sleep(delay)
+                key = f"{args.namespace}/mocap/{body}/pose"
+                if key not in pubs:
+                    pubs[key] = zs.declare_publisher(key)
+                seq[body] = seq.get(body, 0) + 1
+                pubs[key].put(encode_pose(MocapPose(int(t * 1e6), seq[body], (x, y, z),
+                                                    (qw, qx, qy, qz))))
+            if not args.loop:
+                return 0
+    finally:
+        zs.close()
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="sitl-bridge", description=__doc__)
-    ap.add_argument("--namespace", default="sitl")
-    ap.add_argument("--vehicle-port", type=int, default=14560,
-                    help="the vehicle's bridge port (UDP, loopback)")
-    ap.add_argument("--system-id", type=int, default=1)
-    ap.add_argument("--rover-id", type=int, default=2)
-    ap.add_argument("--connect", action="append", default=None,
-                    help="zenoh endpoints to connect to (default: the vehicle's "
-                         "tcp/127.0.0.1:7450 and the rover's tcp/127.0.0.1:7451)")
-    ap.add_argument("--listen", action="append", default=[])
-    ap.add_argument("--mode", choices=("peer", "client"), default="peer",
-                    help="zenoh mode: peer (default) or client of a zenohd router")
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == "replay":
+        ap = argparse.ArgumentParser(prog="sitl-bridge replay")
+        ap.add_argument("file")
+        ap.add_argument("--namespace", default="sitl")
+        ap.add_argument("--speed", type=float, default=1.0)
+        ap.add_argument("--loop", action="store_true")
+        ap.add_argument("--listen", action="append", default=[])
+        ap.add_argument("--connect", action="append", default=[])
+        return replay(ap.parse_args(argv[1:]))
+    ap = argparse.ArgumentParser(prog="sitl-bridge", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=str(CONFIG_DIR / "sitl" / "bridge.toml"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    # shortcuts for the most used keys
+    ap.add_argument("--namespace")
+    ap.add_argument("--vehicle-port", type=int)
+    ap.add_argument("--gcs-port", type=int)
+    ap.add_argument("--connect", action="append")
+    ap.add_argument("--listen", action="append")
     args = ap.parse_args(argv)
-    connect = args.connect or ["tcp/127.0.0.1:7450", "tcp/127.0.0.1:7451"]
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
-    signal.signal(signal.SIGINT, lambda *a: stop.append(1))
-    zs = open_session(args.listen, connect, args.mode)
-    relay = MocapRelay(zs, args.namespace, args.vehicle_port, args.system_id, args.rover_id)
-    print(f"READY sitl-bridge namespace={args.namespace} vehicle=udp:127.0.0.1:"
-          f"{args.vehicle_port} zenoh={','.join(connect)}", flush=True)
+    sets = list(args.set)
+    if args.namespace:
+        sets.append(f"identity.namespace={args.namespace}")
+    if args.vehicle_port:
+        sets.append(f"mavlink.vehicle_port={args.vehicle_port}")
+    if args.gcs_port is not None:
+        sets.append(f"mavlink.gcs_port={args.gcs_port}")
+    if args.connect:
+        sets.append("zenoh.connect=" + json.dumps(args.connect))
+    if args.listen:
+        sets.append("zenoh.listen=" + json.dumps(args.listen))
     try:
-        while not stop:
-            time.sleep(0.1)
-    finally:
-        relay.close()
-        zs.close()
-        s = relay.stats
-        print("sitl-bridge stopped: " + ", ".join(
-            f"{b}: {v.forwarded} forwarded, {v.decode_errors} undecodable, "
-            f"{v.out_of_order} out of order, {v.stale} stale" for b, v in s.items()), flush=True)
-    return 0
+        cfg = load_bridge_config(args.config, sets)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return Bridge(cfg).run()
 
 
 if __name__ == "__main__":

@@ -75,6 +75,9 @@ class MocapRelay:
             self._t_first_us[body] = (pose.t_us, now)     # re-anchor after a stall
             return
         st.last_seq, st.last_t_us, st.last_rx_mono = pose.seq, pose.t_us, now
+        st.rx_times.append(now)
+        if len(st.rx_times) > 400:
+            del st.rx_times[:200]
         self.latest[body] = pose
         self._send(body, pose)
         st.forwarded += 1

@@ -60,10 +60,11 @@ class Stack:
     ports: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l) = free_ports(9)
+        (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l,
+         z_bridge) = free_ports(10)
         self.ports = dict(gcs=gcs, gcs_local=gcs_l, api=api, api_local=api_l, bridge=bridge,
                           z_drone=z_drone, z_rover=z_rover, rover_gcs_local=r_gcs_l,
-                          rover_api_local=r_api_l)
+                          rover_api_local=r_api_l, z_bridge=z_bridge)
 
     def drone_args(self, extra=()) -> list[str]:
         p = self.ports
@@ -86,9 +87,10 @@ class Stack:
 
     def bridge_args(self, extra=()) -> list[str]:
         p = self.ports
-        return ["--vehicle-port", str(p["bridge"]),
+        return ["--vehicle-port", str(p["bridge"]), "--gcs-port", str(p["gcs"]),
                 "--connect", f"tcp/127.0.0.1:{p['z_drone']}",
-                "--connect", f"tcp/127.0.0.1:{p['z_rover']}", *extra]
+                "--connect", f"tcp/127.0.0.1:{p['z_rover']}",
+                "--listen", f"tcp/127.0.0.1:{p['z_bridge']}", *extra]
 
     def start(self, name: str, argv: list[str], ready: str = "READY",
               timeout: float = 90.0) -> Proc:
@@ -113,8 +115,25 @@ class Stack:
     def start_rover(self, extra=()) -> Proc:
         return self.start("rover", [PY, "-m", "sitl_vehicle.cli", *self.rover_args(extra)])
 
-    def start_bridge(self, extra=()) -> Proc:
-        return self.start("bridge", [PY, "-m", "bridge.main", *self.bridge_args(extra)])
+    def start_bridge(self, extra=(), name="bridge") -> Proc:
+        return self.start(name, [PY, "-m", "bridge.main", *self.bridge_args(extra)])
+
+    def zenoh(self):
+        """A zenoh peer of the test, connected to the vehicles' endpoints."""
+        from sitl_vehicle.zenoh_io import open_session
+        p = self.ports
+        return open_session((), (f"tcp/127.0.0.1:{p['z_drone']}",
+                                 f"tcp/127.0.0.1:{p['z_rover']}",
+                                 f"tcp/127.0.0.1:{p['z_bridge']}"))
+
+    def request(self, zs, payload: dict, timeout: float = 5.0) -> dict:
+        import json
+        ns = "sitl"
+        for r in zs.get(f"{ns}/landing/request", payload=json.dumps(payload).encode(),
+                        timeout=timeout):
+            if r.ok is not None:
+                return json.loads(bytes(r.ok.payload.to_bytes()).decode())
+        raise TimeoutError("no reply from the landing supervisor")
 
     def stop(self) -> None:
         for p in reversed(self.procs):
