@@ -709,7 +709,7 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
     cfg = DroneSitlConfig(
         file=f, vehicle=vehicle, gains=gains, guidance=guidance,
         system_id=ident.integer("system_id", 1, 254), namespace=ns,
-        initial_position_ned_m=world.vec("initial_position_ned_m", 3, -1e4, 0.0),
+        initial_position_ned_m=world.vec("initial_position_ned_m", 3, -1e4, 1e4),
         physics_hz=world.integer("physics_hz", 100, 20000),
         control_hz=world.integer("control_hz", 10, 2000),
         rover_body=world.string("rover_body"),
@@ -729,6 +729,9 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         tab.done()
     top.seen.add("log")
     top.done()
+    if cfg.initial_position_ned_m[2] > 0.0:
+        raise ConfigError(f"{f}: key 'world.initial_position_ned_m' has z > 0: below the "
+                          "ground (NED, z down)")
     if cfg.physics_hz % cfg.control_hz:
         raise ConfigError(f"{f}: key 'world.physics_hz' must be a multiple of world.control_hz")
     if gains.observer_rate_hz != cfg.control_hz:

@@ -58,6 +58,9 @@ class Stack:
     speed: float = 1.0
     procs: list[Proc] = field(default_factory=list)
     ports: dict = field(default_factory=dict)
+    ns: str = "sitl"
+    drone_id: int = 1
+    rover_id: int = 2
 
     def __post_init__(self):
         (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l,
@@ -69,6 +72,8 @@ class Stack:
     def drone_args(self, extra=()) -> list[str]:
         p = self.ports
         return ["--speed", str(self.speed), "--log-dir", str(self.tmp / "run"),
+                "--set", f"identity.system_id={self.drone_id}",
+                "--set", f"identity.namespace={self.ns}",
                 "--set", f"mavlink.gcs_port={p['gcs']}",
                 "--set", f"mavlink.gcs_local_port={p['gcs_local']}",
                 "--set", f"mavlink.api_port={p['api']}",
@@ -79,6 +84,8 @@ class Stack:
     def rover_args(self, extra=()) -> list[str]:
         p = self.ports
         return ["rover", "--speed", str(self.speed), "--log-dir", str(self.tmp / "run"),
+                "--set", f"identity.system_id={self.rover_id}",
+                "--set", f"identity.namespace={self.ns}",
                 "--set", f"mavlink.gcs_port={p['gcs']}",
                 "--set", f"mavlink.gcs_local_port={p['rover_gcs_local']}",
                 "--set", f"mavlink.api_port={p['api']}",
@@ -88,6 +95,8 @@ class Stack:
     def bridge_args(self, extra=()) -> list[str]:
         p = self.ports
         return ["--vehicle-port", str(p["bridge"]), "--gcs-port", str(p["gcs"]),
+                "--namespace", self.ns, "--set", f"identity.system_id={self.drone_id}",
+                "--set", f"identity.rover_id={self.rover_id}",
                 "--connect", f"tcp/127.0.0.1:{p['z_drone']}",
                 "--connect", f"tcp/127.0.0.1:{p['z_rover']}",
                 "--listen", f"tcp/127.0.0.1:{p['z_bridge']}", *extra]
@@ -109,11 +118,11 @@ class Stack:
             time.sleep(0.05)
         raise TimeoutError(f"{name} not ready within {timeout} s:\n{proc.text()}")
 
-    def start_drone(self, extra=()) -> Proc:
-        return self.start("drone", [PY, "-m", "sitl_vehicle.cli", *self.drone_args(extra)])
+    def start_drone(self, extra=(), name="drone") -> Proc:
+        return self.start(name, [PY, "-m", "sitl_vehicle.cli", *self.drone_args(extra)])
 
-    def start_rover(self, extra=()) -> Proc:
-        return self.start("rover", [PY, "-m", "sitl_vehicle.cli", *self.rover_args(extra)])
+    def start_rover(self, extra=(), name="rover") -> Proc:
+        return self.start(name, [PY, "-m", "sitl_vehicle.cli", *self.rover_args(extra)])
 
     def start_bridge(self, extra=(), name="bridge") -> Proc:
         return self.start(name, [PY, "-m", "bridge.main", *self.bridge_args(extra)])
@@ -128,7 +137,7 @@ class Stack:
 
     def request(self, zs, payload: dict, timeout: float = 5.0) -> dict:
         import json
-        ns = "sitl"
+        ns = self.ns
         for r in zs.get(f"{ns}/landing/request", payload=json.dumps(payload).encode(),
                         timeout=timeout):
             if r.ok is not None:

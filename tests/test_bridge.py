@@ -183,3 +183,40 @@ def test_end_to_end_landing_requested_over_zenoh(make_stack):
         sub.undeclare()
     finally:
         zs.close()
+
+
+def test_two_pairs_fly_at_once_each_on_its_own_namespace(tmp_path):
+    a = Stack(tmp_path / "a", ns="pair_a", drone_id=1, rover_id=2)
+    b = Stack(tmp_path / "b", ns="pair_b", drone_id=3, rover_id=4)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    try:
+        a.start_drone()
+        b.start_drone(("--set", "world.initial_position_ned_m=[4.0, 2.0, 0.0]"))
+        a.start_rover()
+        b.start_rover(("--set", "rover.initial_position_ned_m=[6.0, 2.0]"))
+        a.start_bridge()
+        b.start_bridge()
+        ga, gb = Gcs(a), Gcs(b)
+        _takeoff(ga, 1.0)
+        assert gb.recv(["HEARTBEAT"], 5, sysid=3) is not None
+        _takeoff_b = gb
+        ok = _takeoff_b.wait(lambda m: m.onboard_control_sensors_health &
+                             MAV.MAV_SYS_STATUS_PREARM_CHECK, 15, types=("SYS_STATUS",), sysid=3)
+        assert ok is not None
+        assert gb.command(400, 1, sysid=3) == MAV.MAV_RESULT_ACCEPTED
+        assert gb.command(22, 0, 0, 0, math.nan, math.nan, math.nan, 488.0 + 2.0, sysid=3) == \
+            MAV.MAV_RESULT_ACCEPTED
+        hb = gb.wait(lambda m: abs(m.z + 2.0) < 0.05, 20, sysid=3)
+        assert hb is not None and abs(hb.x - 4.0) < 0.05 and abs(hb.y - 2.0) < 0.05
+        pa = ga.local_position(sysid=1)
+        assert abs(pa.z + 1.0) < 0.05 and abs(pa.x) < 0.05
+        # each rover reports as its own system
+        assert gb.recv(["HEARTBEAT"], 5, sysid=4).type == MAV.MAV_TYPE_GROUND_ROVER
+        assert ga.recv(["HEARTBEAT"], 5, sysid=2).type == MAV.MAV_TYPE_GROUND_ROVER
+    except Exception:
+        print(a.logs(), b.logs())
+        raise
+    finally:
+        a.stop()
+        b.stop()
