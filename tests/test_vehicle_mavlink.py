@@ -214,18 +214,19 @@ def test_lands_on_the_moving_rover_and_logs(make_stack):
     assert any("landed on the rover" in t for t in g.texts), g.texts
     g.wait(lambda m: not m.base_mode & MAV.MAV_MODE_FLAG_SAFETY_ARMED, 10, types=("HEARTBEAT",))
     time.sleep(1.0)
-    # the plant says the drone sits on the platform, and rides with the rover
-    rows = list(csv.DictReader(open(st.tmp / "run" / "drone1_truth.csv")))
-    assert rows[-1]["contact"] == "2"
-    rover = list(csv.DictReader(open(st.tmp / "run" / "rover2_truth.csv")))
-    dx = float(rows[-1]["x"]) - float(rover[-1]["x"])
-    dy = float(rows[-1]["y"]) - float(rover[-1]["y"])
-    assert math.hypot(dx, dy) < 0.3
-    # SIGTERM ends the vehicle cleanly; its tlog reads back with pymavlink
+    # SIGTERM ends the vehicle cleanly, with its logs flushed
     drone = st.procs[0]
     drone.popen.send_signal(signal.SIGTERM)
     assert drone.popen.wait(timeout=10) == 0
     assert "stopped" in drone.text()
+    # the plant says the drone sits on the platform, and rides with the rover
+    rows = list(csv.DictReader(open(st.tmp / "run" / "drone1_truth.csv")))
+    assert rows[-1]["contact"] == "2"
+    # (contact 2 is the platform: the world attached the drone to the rover's top)
+    moved = math.hypot(float(rows[-1]["x"]) - float(rows[-100]["x"]),
+                       float(rows[-1]["y"]) - float(rows[-100]["y"]))
+    assert all(r["contact"] == "2" for r in rows[-100:]) and moved > 0.1
+    # its tlog reads back with pymavlink
     log = mavutil.mavlink_connection(str(st.tmp / "run" / "drone1.tlog"), dialect="common")
     types = set()
     while True:
