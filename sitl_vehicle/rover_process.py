@@ -26,6 +26,26 @@ from .rover import make_path
 from .vehicle import local_to_global
 
 MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}
+CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 speed, param3 size
+PATH_CODES = {0: "paper", 1: "static", 2: "line", 3: "circle", 4: "figure8", 5: "random"}
+
+
+def path_params(name: str, speed: float, size: float, platform_z: float, half: float,
+                heading_deg: float = 0.0):
+    """A scripted path by name with a mean speed (m/s) and a size (m)."""
+    from dataclasses import replace as _r
+    from .config import RoverParams
+    speed = max(speed, 0.01)
+    shape = {"paper": {}, "static": {"position_ned_m": (0.0, 0.0)},
+             "line": {"start_ned_m": (0.0, 0.0), "heading_deg": heading_deg,
+                      "speed_mps": speed},
+             "circle": {"center_ned_m": (0.0, 0.0), "radius_m": size,
+                        "period_s": 2 * math.pi * size / speed},
+             # a Gerono eight of half-width A is about 6.1 A long
+             "figure8": {"center_ned_m": (0.0, 0.0), "size_m": size,
+                         "period_s": 6.1 * size / speed},
+             "random": {"center_ned_m": (0.0, 0.0), "extent_m": size, "speed_mps": speed}}[name]
+    return RoverParams(name, platform_z, half, shape)
 
 
 class RoverVehicle:
@@ -185,6 +205,22 @@ class RoverVehicle:
                         self._start_auto()
                     self.say(f"rover mode {name}")
                     self._send(self.msg_heartbeat())
+        elif msg.command == CMD_SET_PATH:
+            code = int(msg.param1) if math.isfinite(msg.param1) else -1
+            if code not in PATH_CODES or not (math.isfinite(msg.param2) and msg.param2 > 0):
+                res = M.MAV_RESULT_DENIED
+                self.say("rover: set path needs param1 in 0-5 and param2 (speed) > 0")
+            else:
+                size = msg.param3 if math.isfinite(msg.param3) and msg.param3 > 0 else 1.2
+                rp = path_params(PATH_CODES[code], msg.param2, size, self.cfg.platform_z_m,
+                                 self.cfg.path.platform_half_size_m,
+                                 msg.param4 if math.isfinite(msg.param4) else 0.0)
+                self.path = make_path(rp, self.rng)
+                self.mode = "AUTO"
+                self._start_auto()
+                res = M.MAV_RESULT_ACCEPTED
+                self.say(f"rover path {PATH_CODES[code]} at {msg.param2:.2f} m/s")
+                self._send(self.msg_heartbeat())
         elif msg.command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.armed = msg.param1 == 1
             res = M.MAV_RESULT_ACCEPTED

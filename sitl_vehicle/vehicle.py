@@ -76,39 +76,72 @@ class SampledTrack:
     """Position samples that arrive out of step with the 100 Hz loop, resampled to
     the tick times. Capture timestamps (the sender's clock) are mapped to vehicle
     time by the smallest receive-minus-capture offset seen (the least delayed
-    sample); the value at a tick is extrapolated linearly from the last two samples,
-    at most ``horizon_s`` ahead. Without this a sample that arrives just after a tick
-    is seen twice and the next one skipped, which the observer reads as a jerk."""
+    sample). The value at a tick is interpolated between the samples around it (the
+    loop may run late, after a stall, and then be behind its newest samples), or
+    extrapolated from the last two at most ``horizon_s`` ahead; past that it is a gap
+    (None), which the caller bridges with the observer's prediction. A held or
+    stretched sample would be read as a jerk by the high-gain observer."""
 
-    def __init__(self, horizon_s: float = 0.05):
+    WARMUP = 100          # samples during which the offset is the plain minimum
+    SLEW_S = 1e-5         # afterwards it moves at most this much per sample
+
+    def __init__(self, horizon_s: float = 0.025, keep: int = 64):
         self.horizon_s = horizon_s
         self.offset: float | None = None
-        self.prev: MocapSample | None = None
-        self.last: MocapSample | None = None
+        self.n = 0
+        self.t = np.full(keep, -np.inf)
+        self.p = np.zeros((keep, 3))
+        self.count = 0
+
+    @property
+    def last(self) -> MocapSample | None:
+        if self.count == 0:
+            return None
+        i = (self.count - 1) % len(self.t)
+        return MocapSample(float(self.t[i]), self.p[i].copy())
 
     def add(self, t_capture_s: float | None, t_rx_s: float, p: np.ndarray) -> None:
         if t_capture_s is None:
             t_v = t_rx_s
         else:
             d = t_rx_s - t_capture_s
-            if self.offset is None or d < self.offset or d > self.offset + 1.0:
-                self.offset = d          # (a jump of a second or more: the sender restarted)
+            if self.offset is None or d > self.offset + 1.0:
+                self.offset, self.n = d, 0   # first sample, or the sender restarted
+            elif d < self.offset:
+                # A step in the offset is a step in the resampled position, which the
+                # high-gain observer turns into a jerk: after the warm-up, slew it.
+                self.offset = d if self.n < self.WARMUP else max(d, self.offset - self.SLEW_S)
+            self.n += 1
             t_v = t_capture_s + self.offset
-        if self.last is not None and t_v <= self.last.t_s:
+        last = self.last
+        if last is not None and t_v <= last.t_s:
             return                       # out of order or repeated
-        self.prev, self.last = self.last, MocapSample(t_v, np.asarray(p, float))
+        i = self.count % len(self.t)
+        self.t[i], self.p[i] = t_v, p
+        self.count += 1
 
     def age(self, t: float) -> float:
-        return math.inf if self.last is None else max(0.0, t - self.last.t_s)
+        last = self.last
+        return math.inf if last is None else max(0.0, t - last.t_s)
 
     def at(self, t: float) -> np.ndarray | None:
-        if self.last is None:
+        n = min(self.count, len(self.t))
+        if n == 0:
             return None
-        if self.prev is None or self.last.t_s - self.prev.t_s <= 1e-6:
-            return self.last.p.copy()
-        dt = min(max(t - self.last.t_s, 0.0), self.horizon_s)
-        rate = (self.last.p - self.prev.p) / (self.last.t_s - self.prev.t_s)
-        return self.last.p + rate * dt
+        idx = [(self.count - n + j) % len(self.t) for j in range(n)]
+        ts, ps = self.t[idx], self.p[idx]
+        if t - ts[-1] > self.horizon_s:
+            return None
+        if n == 1:
+            return ps[-1].copy()
+        if t >= ts[-1]:
+            rate = (ps[-1] - ps[-2]) / (ts[-1] - ts[-2])
+            return ps[-1] + rate * (t - ts[-1])
+        j = int(np.searchsorted(ts, t))
+        if j == 0:
+            return ps[0].copy()
+        w = (t - ts[j - 1]) / (ts[j] - ts[j - 1])
+        return ps[j - 1] + w * (ps[j] - ps[j - 1])
 
 
 class DroneVehicle:
@@ -302,18 +335,19 @@ class DroneVehicle:
             self.rng.normal(0.0, math.radians(self.cfg.attitude_noise_std_deg), 3)
         mocap_age = self.mocap.age(t)
         st = self.cmdr.settings
-        if mocap_age <= st.mocap_timeout_s:
-            self.p_meas = self.mocap.at(t)
+        p_now = self.mocap.at(t) if mocap_age <= st.mocap_timeout_s else None
+        if p_now is not None:
+            self.p_meas = p_now
         else:
-            self.p_meas = self.ap.p_hat().copy()     # hold on the observer's prediction
+            # a gap: the observer's own prediction (zero innovation), as on a lost feed
+            self.p_meas = self.ap.p_hat() + (self.ap.chi[RHO2:RHO2 + 3] +
+                                             self.ap.chi[PC2:PC2 + 3]) * self.dt
         rover_age = self.rover_meas.age(t)
-        if rover_age <= st.rover_timeout_s:
-            r_meas = self.rover_meas.at(t)
-        elif self.rover_est.n_samples >= 2:
+        r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
+        if r_meas is None and self.rover_est.n_samples >= 2:
             c = self.rover_est.c
-            r_meas = c[0] + c[1] * self.dt
-        else:
-            r_meas = None
+            dt = self.dt
+            r_meas = c[0] + c[1] * dt + c[2] * dt * dt / 2 + c[3] * dt ** 3 / 6
         self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
                               self.rover_est.n_samples)
         if r_meas is not None:
@@ -342,12 +376,17 @@ class DroneVehicle:
             offset_filter_step(self.off, gd.target, gd.vmax, self.cmdr.guidance.max_accel_mps2,
                                self.cmdr.guidance.bandwidth_radps, self.dt)
             w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off).copy()
-            if os.environ.get("SITL_DEBUG") and self.k % 40 == 0:
+            if os.environ.get("SITL_DEBUG") and (self.k % 40 == 0 or
+                                                 abs(self.k - getattr(self, "_k_switch", -99)) < 6):
                 print(f"DBG t={t:.2f} src={self.source.value} tgt={np.round(gd.target, 2)} "
                       f"off={np.round(self.off[0:3], 2)} od={np.round(self.off[3:6], 2)} "
                       f"rho1={np.round(self.ap.chi[0:3], 2)} pc1={np.round(self.ap.chi[18:21], 2)} "
                       f"pc3={np.round(self.ap.chi[24:27], 2)} sig={np.round(self.ap.chi[6:9], 2)} "
-                      f"thr={np.round(np.degrees(self.ap.diag[0:2]), 1)} vfd={self.ap.diag[6]:.1f}",
+                      f"thr={np.round(np.degrees(self.ap.diag[0:2]), 1)} vfd={self.ap.diag[6]:.1f} "
+                      f"ut={np.round(self.ap.diag[7:10], 2)} e1={np.round(self.ap.diag[10:13], 2)} "
+                      f"odd={np.round(self.off[6:9], 2)} c2={np.round(self.ap.chi[21:24], 2)} "
+                      f"c4={np.round(self.ap.chi[27:30], 1)} rc4={np.round(self.rover_est.c[3], 1)} "
+                      f"rc3={np.round(self.rover_est.c[2], 2)} rho2={np.round(self.ap.chi[3:6], 2)}",
                       flush=True)
         else:
             # on the ground: keep the observer at rest on the measurements, the
@@ -392,6 +431,7 @@ class DroneVehicle:
         else:
             c_new = np.zeros((4, 3))
             y_prev = np.zeros(3)
+        self._k_switch = self.k
         self.ap.rebase(c_new, y_prev)
         for j in range(3):
             self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
@@ -495,7 +535,7 @@ class DroneVehicle:
         if not np.all(np.isfinite(p)) or np.any(np.abs(p) > 1e4):
             self.mocap_rejected += 1
             return
-        if self.mocap.last is not None and self.cmdr.armed:
+        if self.mocap.count and self.cmdr.armed:
             jump = float(np.linalg.norm(p - self.ap.p_hat()))
             if jump > self.cmdr.settings.max_position_jump_m:
                 self.mocap_rejected += 1

@@ -12,7 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")     # before mavutil: MAVLink 2 framing
-from pymavlink import mavutil  # noqa: E402
+from pymavlink import mavutil  # noqa: E402,F401
+
+from gcs.link import GcsLink  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -160,67 +162,11 @@ class Stack:
                          for p in self.procs)
 
 
-class Gcs:
-    """A pymavlink ground station listening on the stack's GCS port."""
+class Gcs(GcsLink):
+    """The product's ground-station link, on the stack's GCS port."""
 
     def __init__(self, stack: Stack, sysid: int = 255):
-        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.ports['gcs']}",
-                                            source_system=sysid, source_component=190,
-                                            dialect="common")
-        self.speed = stack.speed
-        self.texts: list[str] = []
-
-    def heartbeat(self) -> None:
-        self.m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
-                                  mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-
-    def recv(self, types, timeout: float, sysid: int = 1, cond=None):
-        """The next message of these types from this system, within timeout (wall s)."""
-        t0 = time.monotonic()
-        last_hb = 0.0
-        while time.monotonic() - t0 < timeout:
-            if time.monotonic() - last_hb > 0.5:
-                self.heartbeat()
-                last_hb = time.monotonic()
-            msg = self.m.recv_match(blocking=True, timeout=0.1)
-            if msg is None:
-                continue
-            if msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == sysid:
-                self.texts.append(msg.text)
-            if msg.get_srcSystem() != sysid or msg.get_type() not in types:
-                continue
-            if cond is None or cond(msg):
-                return msg
-        return None
-
-    def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        self.m.mav.command_long_send(sysid, 1, cmd, 0, *p)
-        ack = self.recv(["COMMAND_ACK"], timeout, sysid, cond=lambda a: a.command == cmd)
-        return None if ack is None else ack.result
-
-    def wait(self, pred, timeout: float, types=("LOCAL_POSITION_NED",), sysid: int = 1):
-        """Wait until pred(msg) holds for a message of these types."""
-        return self.recv(list(types), timeout, sysid, cond=pred)
-
-    def latest(self, typ: str, sysid: int = 1, timeout: float = 3.0):
-        """The newest message of this type: drain what is buffered, then wait for one."""
-        last = None
-        for _ in range(100000):
-            msg = self.m.recv_match(blocking=False)
-            if msg is None:
-                break
-            if msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == sysid:
-                self.texts.append(msg.text)
-            if msg.get_type() == typ and msg.get_srcSystem() == sysid:
-                last = msg
-        return self.recv([typ], timeout, sysid) or last
-
-    def local_position(self, sysid=1, timeout=3.0):
-        return self.latest("LOCAL_POSITION_NED", sysid, timeout)
-
-    def set_mode(self, main: int, sub: int = 0, sysid: int = 1):
-        return self.command(176, 1, main, sub, sysid=sysid)
+        super().__init__(stack.ports["gcs"], sysid, stack.speed)
 
 
 NAN = math.nan

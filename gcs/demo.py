@@ -1,0 +1,48 @@
+"""``gcs demo``: the whole story, unattended. Start vehicle, rover and bridge, take off,
+hover, request the landing on the moving rover, print the result, write the plots,
+stop everything."""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from .cli import CliError, cmd_down, do_takeoff, land_on_rover, link_for, say, start_system
+
+
+def cmd_demo(args) -> int:
+    sess_path = Path(args.session)
+    up = argparse.Namespace(speed=args.speed, run_dir=args.run_dir, port_offset=args.port_offset,
+                            rover_mode="AUTO", drone_config=None, rover_config=None,
+                            set_drone=None, set_rover=None, set_bridge=None)
+    t0 = time.monotonic()
+    say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at x{args.speed:g} "
+        "speed ...")
+    session = start_system(up)
+    sess_path.parent.mkdir(parents=True, exist_ok=True)
+    sess_path.write_text(json.dumps(session, indent=1))
+    g = link_for(session)
+    rc = 1
+    try:
+        say(f"demo: up in {time.monotonic() - t0:.1f} s; logs in {session['run_dir']}")
+        do_takeoff(session, g, session["drone_id"], args.alt)
+        hover_s = 3.0
+        t_h = time.monotonic()
+        while time.monotonic() - t_h < hover_s / session["speed"]:
+            g.pump(0.05)
+        say(f"demo: hovered {hover_s:g} s; requesting the landing on the moving rover")
+        land_on_rover(session, g, session["drone_id"], wait=True)
+        rc = 0
+    except CliError as e:
+        say(f"demo: FAILED: {e}")
+    finally:
+        g.close()
+        from .cli import close_zenoh
+        close_zenoh()
+        cmd_down(argparse.Namespace(session=str(sess_path)))
+    from .logs import plot_run
+    for f in plot_run(Path(session["run_dir"])):
+        say(f"demo: wrote {f}")
+    say(f"demo: {'done' if rc == 0 else 'failed'} in {time.monotonic() - t0:.1f} s")
+    return rc

@@ -1,0 +1,134 @@
+"""The ground station's MAVLink link (pymavlink): it listens where PX4 SITL sends
+(UDP 14550), sends its own heartbeat, and waits for answers with bounded timeouts.
+
+pymavlink rather than MAVSDK for commands: every refusal arrives as a STATUSTEXT reason
+beside the COMMAND_ACK, custom commands (DO_FOLLOW, NAV_LAND param2 = 2) and signing need
+it, and one library keeps the waits uniform. MAVSDK 4.x drives the same vehicle in the
+test suite.
+"""
+from __future__ import annotations
+
+import math
+import os
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as M  # noqa: E402
+
+RESULT_NAMES = {0: "accepted", 1: "temporarily rejected", 2: "denied", 3: "unsupported",
+                4: "failed", 5: "in progress", 6: "cancelled"}
+LANDED = {0: "undefined", 1: "on ground", 2: "in air", 3: "taking off", 4: "landing"}
+
+
+def mode_name(custom_mode: int) -> str:
+    from sitl_vehicle.px4 import FlightMode
+    try:
+        return FlightMode.from_custom_mode(custom_mode).px4_name
+    except ValueError:
+        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+        return {(1, 0): "MANUAL", (4, 4): "AUTO", (4, 3): "HOLD"}.get((main, sub),
+                                                                       f"{main}/{sub}")
+
+
+class GcsLink:
+    def __init__(self, port: int = 14550, sysid: int = 255, speed: float = 1.0):
+        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid,
+                                            source_component=190, dialect="common")
+        self.speed = speed
+        self.texts: list[str] = []
+        self.text_log: list[tuple[float, int, str]] = []
+        self.last: dict[tuple[int, str], object] = {}
+        self._last_hb = 0.0
+
+    def close(self) -> None:
+        try:
+            self.m.close()
+        except Exception:
+            pass
+
+    def heartbeat(self) -> None:
+        self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        self._last_hb = time.monotonic()
+
+    def _note(self, msg) -> None:
+        key = (msg.get_srcSystem(), msg.get_type())
+        self.last[key] = msg
+        if msg.get_type() == "STATUSTEXT":
+            self.texts.append(msg.text)
+            self.text_log.append((time.time(), msg.get_srcSystem(), msg.text))
+            del self.text_log[:-50]
+
+    def pump(self, timeout: float = 0.1):
+        """Read one message (or none within timeout), keeping the heartbeat going."""
+        if time.monotonic() - self._last_hb > 0.5:
+            self.heartbeat()
+        msg = self.m.recv_match(blocking=True, timeout=timeout)
+        if msg is not None and msg.get_type() != "BAD_DATA":
+            self._note(msg)
+            return msg
+        return None
+
+    def recv(self, types, timeout: float, sysid: int = 1, cond=None):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            msg = self.pump(0.1)
+            if msg is None or msg.get_srcSystem() != sysid or msg.get_type() not in types:
+                continue
+            if cond is None or cond(msg):
+                return msg
+        return None
+
+    def latest(self, typ: str, sysid: int = 1, timeout: float = 3.0):
+        last = None
+        for _ in range(100000):
+            msg = self.m.recv_match(blocking=False)
+            if msg is None:
+                break
+            self._note(msg)
+            if msg.get_type() == typ and msg.get_srcSystem() == sysid:
+                last = msg
+        return self.recv([typ], timeout, sysid) or last
+
+    def wait(self, pred, timeout: float, types=("LOCAL_POSITION_NED",), sysid: int = 1):
+        return self.recv(list(types), timeout, sysid, cond=pred)
+
+    def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
+        """COMMAND_LONG; returns the MAV_RESULT, or None without an answer. Retries
+        like MAVSDK (every 0.5 s) until the timeout."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        t0 = time.monotonic()
+        n = len(self.texts)
+        while time.monotonic() - t0 < timeout:
+            self.m.mav.command_long_send(sysid, 1, cmd, 0, *p)
+            ack = self.recv(["COMMAND_ACK"], min(0.5, timeout), sysid,
+                            cond=lambda a: a.command == cmd)
+            if ack is not None:
+                self.reason = "; ".join(self.texts[n:])
+                return ack.result
+        self.reason = "no answer"
+        return None
+
+    def command_int(self, cmd: int, frame: int, x: int, y: int, z: float, *params,
+                    sysid: int = 1, timeout: float = 5.0):
+        p = [float(v) for v in params] + [0.0] * (4 - len(params))
+        t0 = time.monotonic()
+        n = len(self.texts)
+        while time.monotonic() - t0 < timeout:
+            self.m.mav.command_int_send(sysid, 1, frame, cmd, 0, 0, *p, x, y, z)
+            ack = self.recv(["COMMAND_ACK"], min(0.5, timeout), sysid,
+                            cond=lambda a: a.command == cmd)
+            if ack is not None:
+                self.reason = "; ".join(self.texts[n:])
+                return ack.result
+        self.reason = "no answer"
+        return None
+
+    def set_mode(self, main: int, sub: int = 0, sysid: int = 1):
+        return self.command(176, 1, main, sub, sysid=sysid)
+
+    def local_position(self, sysid=1, timeout=3.0):
+        return self.latest("LOCAL_POSITION_NED", sysid, timeout)
+
+
+NAN = math.nan

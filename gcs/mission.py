@@ -1,0 +1,184 @@
+"""Scripted missions: ``gcs mission run FILE.toml`` (steps, waits and checks; exit 0
+only when every check holds) and ``gcs mission upload FILE.toml`` (MAVLink mission
+items). File format in the README; examples under configs/missions/."""
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from pathlib import Path
+
+from .cli import (CliError, _result, _with_link, do_arm, do_takeoff, land_on_rover, say,
+                  supervisor_state)
+
+STEPS = ("arm", "disarm", "takeoff", "wait", "goto", "track", "land", "land_on_rover", "hold",
+         "rtl", "param", "rover_path")
+CONDITIONS = ("time", "altitude_above", "near", "landed", "disarmed", "mode", "hover")
+CHECKS = ("landed_on_rover_within_m", "landed", "disarmed", "mode", "near")
+MISSION_CMDS = {"takeoff": 22, "waypoint": 16, "loiter": 19, "land": 21, "land_on_rover": 21,
+                "rtl": 20}
+
+
+def load_mission(path: str) -> dict:
+    try:
+        with open(path, "rb") as f:
+            m = tomllib.load(f)
+    except FileNotFoundError:
+        raise CliError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise CliError(f"{path}: not valid TOML: {e}") from None
+    for i, st in enumerate(m.get("step", [])):
+        if st.get("do") not in STEPS:
+            raise CliError(f"{path}: step {i + 1}: 'do' must be one of {', '.join(STEPS)}")
+        if st["do"] == "wait" and st.get("until") not in CONDITIONS:
+            raise CliError(f"{path}: step {i + 1}: 'until' must be one of "
+                           f"{', '.join(CONDITIONS)}")
+    for i, c in enumerate(m.get("check", [])):
+        if c.get("kind") not in CHECKS:
+            raise CliError(f"{path}: check {i + 1}: 'kind' must be one of {', '.join(CHECKS)}")
+    return m
+
+
+def _holds(session, g, sysid, cond: str, st: dict) -> bool:
+    from .link import mode_name
+    if cond == "time":
+        return False
+    lp = g.last.get((sysid, "LOCAL_POSITION_NED"))
+    hb = g.last.get((sysid, "HEARTBEAT"))
+    ess = g.last.get((sysid, "EXTENDED_SYS_STATE"))
+    if cond == "altitude_above":
+        return lp is not None and -lp.z >= st["value"]
+    if cond == "near":
+        return lp is not None and math.dist((lp.x, lp.y, lp.z), st["ned_m"]) <= st.get("tol_m", 0.1)
+    if cond == "hover":
+        return lp is not None and math.hypot(lp.vx, lp.vy, lp.vz) < st.get("tol_mps", 0.05)
+    if cond == "landed":
+        return ess is not None and ess.landed_state == 1
+    if cond == "disarmed":
+        return hb is not None and not hb.base_mode & 128
+    if cond == "mode":
+        return hb is not None and mode_name(hb.custom_mode) == st["value"]
+    raise CliError(f"unknown condition {cond}")
+
+
+def cmd_mission(args) -> int:
+    m = load_mission(args.file)
+    if args.action == "upload":
+        return _with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
+
+    def run(session, g, sysid):
+        speed = session["speed"]
+        t_start = time.monotonic()
+        total = m.get("timeout_s", 600.0) / speed
+        for i, st in enumerate(m.get("step", []), 1):
+            if time.monotonic() - t_start > total:
+                raise CliError(f"mission timed out after {m.get('timeout_s', 600)} s")
+            what = st["do"]
+            say(f"step {i}: {what} " + " ".join(f"{k}={v}" for k, v in st.items() if k != "do"))
+            if what in ("arm", "disarm"):
+                do_arm(session, g, sysid, what == "arm")
+            elif what == "takeoff":
+                do_takeoff(session, g, sysid, st.get("alt_m", 1.5), wait=st.get("wait", True))
+            elif what == "goto":
+                from pymavlink.dialects.v20 import common as M
+                x, y, z = st["ned_m"]
+                _result(g, g.command_int(192, M.MAV_FRAME_LOCAL_NED, int(round(x * 1e4)),
+                                         int(round(y * 1e4)), z, -1, 0, 0, math.nan,
+                                         sysid=sysid), f"go to {st['ned_m']}")
+            elif what == "track":
+                _result(g, g.command(32, session["rover_id"], st.get("offset_m", 1.0),
+                                     sysid=sysid), "track the rover")
+            elif what == "hold":
+                _result(g, g.set_mode(4, 3, sysid), "hold")
+            elif what == "rtl":
+                _result(g, g.command(20, sysid=sysid), "return")
+            elif what == "land":
+                _result(g, g.command(21, sysid=sysid), "land")
+            elif what == "land_on_rover":
+                land_on_rover(session, g, sysid, wait=st.get("wait", False),
+                              offset=st.get("offset_m"), timeout_s=st.get("timeout_s", 120))
+            elif what == "param":
+                from .cli import cmd_param  # noqa: F401  (same semantics as 'gcs param set')
+                from pymavlink.dialects.v20 import common as M
+                g.m.mav.param_set_send(sysid, 1, st["name"].encode(), float(st["value"]),
+                                       M.MAV_PARAM_TYPE_REAL32)
+                if g.recv(["PARAM_VALUE"], 3, sysid, cond=lambda p: p.param_id == st["name"]) \
+                        is None:
+                    raise CliError(f"no answer setting {st['name']}")
+            elif what == "rover_path":
+                from .rover import set_path
+                set_path(g, session["rover_id"], st["name"], st.get("speed_mps", 0.3),
+                         st.get("size_m", 1.2))
+            elif what == "wait":
+                cond = st["until"]
+                limit = st.get("timeout_s", 60.0)
+                t0 = time.monotonic()
+                while True:
+                    g.pump(0.05)
+                    el = (time.monotonic() - t0) * speed
+                    if cond == "time" and el >= st["value"]:
+                        break
+                    if cond != "time" and _holds(session, g, sysid, cond, st):
+                        break
+                    if cond != "time" and el > limit:
+                        raise CliError(f"step {i}: '{cond}' did not hold within {limit:g} s "
+                                       "(vehicle time)")
+        failed = []
+        for c in m.get("check", []):
+            ok, detail = check(session, g, sysid, c)
+            say(f"check {c['kind']} {c.get('value', '')}: {'ok' if ok else 'FAILED'} {detail}")
+            if not ok:
+                failed.append(c["kind"])
+        if failed:
+            raise CliError(f"mission {m.get('name', args.file)}: {len(failed)} check(s) failed: "
+                           f"{', '.join(failed)}")
+        say(f"mission {m.get('name', args.file)}: all {len(m.get('check', []))} checks hold")
+        return 0
+    return _with_link(args, run)
+
+
+def check(session, g, sysid, c) -> tuple[bool, str]:
+    for _ in range(20):
+        g.pump(0.05)
+    k = c["kind"]
+    if k == "landed_on_rover_within_m":
+        st = supervisor_state(session)
+        if st["phase"] != "landed" or not st.get("result"):
+            return False, f"(supervisor: {st['phase']})"
+        e = st["result"]["touchdown_horizontal_error_m"]
+        return e <= c["value"], f"(touchdown {e * 100:.1f} cm from the centre)"
+    return _holds(session, g, sysid, {"landed": "landed", "disarmed": "disarmed",
+                                      "mode": "mode", "near": "near"}[k], c), ""
+
+
+def upload(g, sysid, m, path) -> int:
+    from pymavlink.dialects.v20 import common as M
+    items = m.get("item", [])
+    if not items:
+        raise CliError(f"{path}: no [[item]] to upload")
+    msgs = []
+    for i, it in enumerate(items):
+        kind = it.get("kind")
+        if kind not in MISSION_CMDS:
+            raise CliError(f"{path}: item {i + 1}: kind must be one of {', '.join(MISSION_CMDS)}")
+        x, y, z = it.get("ned_m", [0.0, 0.0, 0.0])
+        msgs.append(M.MAVLink_mission_item_int_message(
+            sysid, 1, i, M.MAV_FRAME_LOCAL_NED, MISSION_CMDS[kind], 0, 1,
+            float(it.get("seconds", it.get("hold_s", 0.0))),
+            2.0 if kind == "land_on_rover" else 0.0, 0.0, math.nan, int(round(x * 1e4)),
+            int(round(y * 1e4)), float(z), 0))
+    g.m.mav.mission_count_send(sysid, 1, len(msgs), 0)
+    for _ in range(len(msgs)):
+        req = g.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 5, sysid)
+        if req is None:
+            raise CliError("mission upload: no request from the vehicle")
+        if req.get_type() == "MISSION_ACK":
+            raise CliError(f"mission upload refused (MAV_MISSION_RESULT {req.type}): "
+                           f"{'; '.join(g.texts[-2:])}")
+        g.m.mav.send(msgs[req.seq])
+    ack = g.recv(["MISSION_ACK"], 5, sysid)
+    if ack is None or ack.type != 0:
+        raise CliError(f"mission upload refused: {ack.type if ack else 'no answer'} "
+                       f"{'; '.join(g.texts[-2:])}")
+    say(f"uploaded {len(msgs)} mission items")
+    return 0

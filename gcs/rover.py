@@ -1,0 +1,60 @@
+"""The rover from the ground station: keyboard teleop through MANUAL_CONTROL, and the
+scripted paths (the rover's custom command 31010, README)."""
+from __future__ import annotations
+
+import select
+import sys
+import time
+
+from .cli import CliError, say
+
+PATHS = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5}
+
+
+def set_path(g, rover_id: int, name: str, speed: float, size: float) -> int:
+    if speed <= 0 or size <= 0:
+        raise CliError("--speed and --size must be positive")
+    res = g.command(31010, PATHS[name], speed, size, sysid=rover_id)
+    if res != 0:
+        raise CliError(f"the rover refused the path: {g.reason or res}")
+    say(f"rover: {name} at {speed:g} m/s, size {size:g} m (AUTO)")
+    return 0
+
+
+def drive(g, rover_id: int, duration: float | None = None) -> int:
+    """w/s: north/south, a/d: west/east, space: stop, q: quit. Keys set the stick;
+    it is sent at 20 Hz (the rover stops 0.5 s after the last message)."""
+    if g.set_mode(1, 0, sysid=rover_id) != 0:
+        raise CliError(f"the rover refused MANUAL: {g.reason}")
+    tty = sys.stdin.isatty()
+    old = None
+    if tty:
+        import termios
+        import tty as tty_mod
+        old = termios.tcgetattr(sys.stdin)
+        tty_mod.setcbreak(sys.stdin.fileno())
+    say("rover teleop: w/s north/south, a/d west/east, space stop, q quit")
+    x = y = 0
+    t0 = time.monotonic()
+    try:
+        while duration is None or time.monotonic() - t0 < duration:
+            r, _, _ = select.select([sys.stdin], [], [], 0.05)
+            if r:
+                ch = sys.stdin.read(1)
+                if ch == "" or ch == "q":
+                    break
+                step = {"w": (500, 0), "s": (-500, 0), "d": (0, 500), "a": (0, -500)}
+                if ch in step:
+                    x = max(-1000, min(1000, x + step[ch][0]))
+                    y = max(-1000, min(1000, y + step[ch][1]))
+                elif ch == " ":
+                    x = y = 0
+            g.m.mav.manual_control_send(rover_id, x, y, 500, 0, 0)
+            g.pump(0.0)
+    finally:
+        if old is not None:
+            import termios
+            termios.tcsetattr(sys.stdin, termios.TCSADRAIN, old)
+        g.set_mode(4, 3, sysid=rover_id)
+    say("rover: HOLD")
+    return 0
