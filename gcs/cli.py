@@ -200,7 +200,7 @@ def cmd_down(args) -> int:
 
 
 # ---------------------------------------------------------------------- status
-def snapshot(session: dict, g, seconds: float = 1.0, zs=None) -> dict:
+def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None) -> dict:
     """Collect the latest of everything for about ``seconds`` of wall time."""
     from .link import LANDED, mode_name
     d, r = session["drone_id"], session["rover_id"]
@@ -239,11 +239,11 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None) -> dict:
     out.update(getattr(g, "ehgo", {}))
     out["last_messages"] = [t for _, s, t in g.text_log if s in (d, r)][-5:]
     if zs is not None:
-        out.update(zenoh_status(session, zs))
+        out.update(zenoh_status(session, zs, stats))
     return out
 
 
-def zenoh_status(session: dict, zs, timeout: float = 1.0) -> dict:
+def zenoh_status(session: dict, zs, stats=None, timeout: float = 1.0) -> dict:
     ns = session["namespace"]
     out = {}
     try:
@@ -253,7 +253,6 @@ def zenoh_status(session: dict, zs, timeout: float = 1.0) -> dict:
                 out["supervisor"] = json.loads(bytes(rep.ok.payload.to_bytes()))["state"]["phase"]
     except Exception:
         pass
-    stats = getattr(zs, "_gcs_stats", None)
     if stats:
         out["mocap"] = {b: {"rate_hz": v.get("rate_hz"), "age_s": v.get("age_s")}
                         for b, v in stats.items() if isinstance(v, dict)}
@@ -281,25 +280,28 @@ class Watcher:
         g._note = note
         g.ehgo = self.ehgo
         self.zs = None
+        self.stats: dict = {}
         try:
-            from sitl_vehicle.zenoh_io import open_session
-            p = session["ports"]
-            self.zs = open_session((), [f"tcp/127.0.0.1:{p['z_bridge']}"])
-            self.zs._gcs_stats = {}
+            self.zs = zenoh_session(session)
 
             def on_stats(sample):
                 try:
-                    self.zs._gcs_stats = json.loads(bytes(sample.payload.to_bytes()))
+                    self.stats.clear()
+                    self.stats.update(json.loads(bytes(sample.payload.to_bytes())))
                 except Exception:
                     pass
             self.sub = self.zs.declare_subscriber(f"{session['namespace']}/bridge/stats",
                                                   on_stats)
-        except Exception:
+        except Exception as e:
+            say(f"  (no zenoh link to the bridge: {e})")
             self.zs = None
 
     def close(self):
         if self.zs is not None:
-            self.zs.close()
+            try:
+                self.sub.undeclare()
+            except Exception:
+                pass
 
 
 def _fmt_status(s: dict) -> str:
@@ -330,7 +332,7 @@ def cmd_status(args, watch: bool = False) -> int:
             raise CliError(f"no vehicle heard on udp {session['ports']['gcs']} within 10 s")
         t0 = time.monotonic()
         while True:
-            s = snapshot(session, g, 1.0 if not watch else 0.1, w.zs)
+            s = snapshot(session, g, 1.5 if not watch else 0.1, w.zs, w.stats)
             if args.json:
                 say(json.dumps(s))
             elif watch:
@@ -397,12 +399,14 @@ def do_takeoff(session, g, sysid, alt=1.5, wait=True):
     if hb is not None and not hb.base_mode & 128:
         do_arm(session, g, sysid)
     home = g.latest("HOME_POSITION", sysid, 0.5)
-    alt_amsl = (home.altitude / 1000.0 if home else 488.0) + alt
+    lp = g.latest("LOCAL_POSITION_NED", sysid, 2)
+    z0 = lp.z if lp is not None else 0.0           # the ground, or the rover's platform
+    alt_amsl = (home.altitude / 1000.0 if home else 488.0) - z0 + alt
     _result(g, g.command(22, 0, 0, 0, math.nan, math.nan, math.nan, alt_amsl, sysid=sysid),
             f"take off to {alt:.2f} m")
     if wait:
-        _wait_cond(g, session, sysid, lambda m: abs(m.z + alt) < 0.05 and abs(m.vz) < 0.1,
-                   30, f"the hover at {alt:.2f} m", ("LOCAL_POSITION_NED",))
+        _wait_cond(g, session, sysid, lambda m: abs(m.z - (z0 - alt)) < 0.05 and abs(m.vz) < 0.1,
+                   30, f"the hover {alt:.2f} m up", ("LOCAL_POSITION_NED",))
         say(f"hovering at {alt:.2f} m")
     return 0
 
@@ -741,4 +745,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run the module's canonical copy, so that errors raised from the submodules
+    # (which import gcs.cli) are the same CliError class that main() catches
+    from gcs.cli import main as _main
+    sys.exit(_main())

@@ -151,7 +151,6 @@ class Commander:
             self.t_landed = None
             self.landed_on_rover = False
             self.hold_ned = inp.p_ned.copy()
-            self.landed = LandedState.ON_GROUND if inp.p_ned[2] > -0.2 else LandedState.IN_AIR
             self._say("armed")
             return MavResult.ACCEPTED, "armed"
         if not self.armed:
@@ -177,7 +176,7 @@ class Commander:
         if not 0.2 <= h <= 100.0:
             return MavResult.DENIED, f"takeoff refused: height {h:.2f} m out of [0.2, 100]"
         self.hold_ned = inp.p_ned.copy()
-        self.takeoff_z = inp.p_ned[2] - h if self.in_air else -h
+        self.takeoff_z = inp.p_ned[2] - h       # above where it is (ground or platform)
         self.hold_ned[2] = self.takeoff_z
         self._set_mode(FlightMode.AUTO_TAKEOFF, f"to {h:.2f} m")
         if not self.in_air:

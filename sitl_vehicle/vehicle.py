@@ -582,12 +582,14 @@ class DroneVehicle:
                 res, text = self.cmdr.cmd_arm(inp, p[0] == 1.0, force=fin[1] and int(p[1]) == 21196)
         elif c == M.MAV_CMD_NAV_TAKEOFF:
             h = None
+            # PX4: param7 is the altitude AMSL (NaN: MIS_TAKEOFF_ALT above where it is);
+            # as a climb from the current height
             if fin[6] and not is_int:
-                h = p[6] - self.cfg.origin.alt_m          # PX4: param7 is AMSL
+                h = p[6] - self.cfg.origin.alt_m + inp.p_ned[2]
             elif is_int and fin[6]:
-                h = p[6] if msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                          M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) \
-                    else p[6] - self.cfg.origin.alt_m
+                h = (p[6] if msg.frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+                     else p[6] - self.cfg.origin.alt_m) + inp.p_ned[2]
             res, text = self.cmdr.cmd_takeoff(inp, h)
         elif c == M.MAV_CMD_NAV_LAND:
             res, text = self.cmdr.cmd_land(inp, on_rover=fin[1] and int(p[1]) == 2)

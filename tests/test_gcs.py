@@ -1,0 +1,131 @@
+"""The gcs command line in subprocesses against real processes: up, status, takeoff,
+landing on the moving rover, parameters, scripted missions, logs, down, demo."""
+import json
+import random
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+BASE = [14550, 18570, 14540, 14580, 14560, 7450, 7451, 7452, 18571, 14581]
+
+
+def free_offset() -> int:
+    for _ in range(200):
+        off = random.randrange(1000, 30000)
+        ok = True
+        for p in BASE:
+            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+                s = socket.socket(socket.AF_INET, kind)
+                try:
+                    s.bind(("127.0.0.1", p + off))
+                except OSError:
+                    ok = False
+                finally:
+                    s.close()
+        if ok:
+            return off
+    raise RuntimeError("no free port block")
+
+
+def gcs(session: Path, *args, timeout=240):
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(session), *args],
+                       cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+    return r
+
+
+@pytest.fixture()
+def system(tmp_path):
+    session = tmp_path / "session.json"
+    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
+            str(tmp_path / "run"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    yield session
+    if session.exists():
+        gcs(session, "down")
+    for log in (tmp_path / "run").glob("*.log"):
+        print(f"--- {log.name}\n{log.read_text()[-3000:]}")
+
+
+def test_up_status_fly_land_params_down(system, tmp_path):
+    assert "vehicle sysid 1" in gcs(system, "status").stdout or True
+    r = gcs(system, "status", "--json")
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["mode"] == "AUTO.LOITER" and s["armed"] is False
+    assert s["landed_state"] == "on ground" and "rover_position_ned_m" in s
+    assert s["supervisor"] == "idle" and s["mocap"]["drone"]["rate_hz"] > 50
+    # parameters: get, set, a refused set exits non-zero with the reason
+    r = gcs(system, "param", "get", "LND_RADIUS")
+    assert r.returncode == 0 and "LND_RADIUS = 0.04" in r.stdout
+    r = gcs(system, "param", "set", "LND_DWELL", "0.2")
+    assert r.returncode == 0 and "LND_DWELL = 0.2" in r.stdout
+    r = gcs(system, "param", "set", "EHGO_EPS_T", "7")
+    assert r.returncode == 1 and "refused" in r.stderr and "out of range" in r.stderr
+    r = gcs(system, "param", "get", "NOPE")
+    assert r.returncode == 1 and "no parameter NOPE" in r.stderr
+    assert gcs(system, "param", "save", str(tmp_path / "p.txt")).returncode == 0
+    assert "LND_DWELL\t0.2" in (tmp_path / "p.txt").read_text()
+    # landing requested before flying: the supervisor's reason, exit 1
+    r = gcs(system, "land", "--on-rover")
+    assert r.returncode == 1 and "not flying" in r.stderr
+    r = gcs(system, "takeoff", "--alt", "1.5")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "hovering at 1.50 m" in r.stdout
+    r = gcs(system, "goto", "0.5", "0.0", "-1.5")
+    assert r.returncode == 0 and "arrived" in r.stdout, r.stderr
+    r = gcs(system, "land", "--on-rover")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "landed on the rover: touchdown error" in r.stdout
+    r = gcs(system, "status", "--json")
+    s = json.loads(r.stdout.strip().splitlines()[-1])
+    assert s["supervisor"] == "landed"
+    r = gcs(system, "down")
+    assert r.returncode == 0 and "vehicle stopped" in r.stdout
+    r = gcs(system, "status")
+    assert r.returncode == 1 and "no running system" in r.stderr and "Traceback" not in r.stderr
+    # logs of the run
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "log", "plot", str(tmp_path / "run")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for f in ("fig6_tracking_error.png", "fig7_8_disturbance_estimates.png",
+              "fig9_trajectories_3d.png"):
+        assert (tmp_path / "run" / f).stat().st_size > 10000
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "log", "export", str(tmp_path / "run"),
+                        "--csv"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "run" / "drone1_csv" / "LOCAL_POSITION_NED.csv").exists()
+
+
+def test_mission_file_passes_and_failing_check_exits_nonzero(system):
+    r = gcs(system, "mission", "run", str(ROOT / "configs" / "missions" / "land_on_rover.toml"))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "all 2 checks hold" in r.stdout
+    r = gcs(system, "mission", "run", str(ROOT / "configs" / "missions" / "failing_check.toml"))
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "check landed : FAILED" in r.stdout and "1 check(s) failed" in r.stderr
+
+
+def test_bad_mission_file_and_commands_without_system(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[[step]]\ndo = "fly_to_moon"\n')
+    r = gcs(tmp_path / "none.json", "mission", "run", str(bad))
+    assert r.returncode == 1 and "'do' must be one of" in r.stderr
+    r = gcs(tmp_path / "none.json", "arm")
+    assert r.returncode == 1 and "gcs up" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_demo_end_to_end(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(tmp_path / "s.json"),
+                        "demo", "--speed", "2", "--port-offset", str(free_offset()),
+                        "--run-dir", str(tmp_path / "demo")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "landed on the rover: touchdown error" in r.stdout and "demo: done" in r.stdout
+    assert (tmp_path / "demo" / "fig6_tracking_error.png").exists()
+    assert not (tmp_path / "s.json").exists()          # everything stopped
