@@ -82,6 +82,7 @@ class Bridge:
         self.parser = M.MAVLink(None)
         self.parser.robust_parsing = True
         self.undecodable_requests = 0
+        self.bad_mavlink = 0
 
     def now(self) -> float:
         return time.monotonic() - self.t0
@@ -135,6 +136,9 @@ class Bridge:
             try:
                 msgs = self.parser.parse_buffer(data) or []
             except Exception:
+                self.bad_mavlink += 1
+                self.parser = M.MAVLink(None)
+                self.parser.robust_parsing = True
                 continue
             for m in msgs:
                 if m.get_srcSystem() != self.cfg["system_id"] or m.get_srcComponent() != 1:
@@ -199,7 +203,8 @@ class Bridge:
 
     def stats(self) -> dict:
         now = time.monotonic()
-        out = {"t_s": self.now(), "undecodable_requests": self.undecodable_requests}
+        out = {"t_s": self.now(), "undecodable_requests": self.undecodable_requests,
+               "bad_mavlink": self.bad_mavlink}
         for body, s in self.relay.stats.items():
             recent = [t for t in s.rx_times if now - t <= 1.0]
             s.rx_times = recent
@@ -217,7 +222,8 @@ class Bridge:
         self.open()
         c = self.cfg
         print(f"READY sitl-bridge namespace={c['namespace']} vehicle=udp:127.0.0.1:"
-              f"{c['vehicle_port']} zenoh listen={','.join(c['zenoh'].listen) or '-'} "
+              f"{c['vehicle_port']} local=udp:127.0.0.1:{self.relay.sock.getsockname()[1]} "
+              f"zenoh listen={','.join(c['zenoh'].listen) or '-'} "
               f"connect={','.join(c['zenoh'].connect) or '-'}", flush=True)
         last_state, next_stats, next_state = None, 0.0, 0.0
         try:

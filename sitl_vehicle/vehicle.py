@@ -199,6 +199,8 @@ class DroneVehicle:
         self.mocap_every = max(1, int(round(cfg.control_hz / cfg.mocap_rate_hz)))
         self.mocap_latency: list[float] = []
         self.battery_j = 0.0
+        self._warn_window, self._warn_count, self._warn_suppressed = 0.0, 0, 0
+        self.zenoh_decode_errors = 0
 
     # ------------------------------------------------------------------ setup
     def open(self) -> None:
@@ -452,6 +454,7 @@ class DroneVehicle:
                 try:
                     s = decode_truth(data)
                 except DecodeError:
+                    self.zenoh_decode_errors += 1
                     continue
                 self.rover_prm[:] = [s.p_ned_m[0], s.p_ned_m[1], s.v_ned_mps[0],
                                      s.v_ned_mps[1], self.t]
@@ -872,6 +875,22 @@ class DroneVehicle:
 
     # ------------------------------------------------------------------ MAVLink out
     def say(self, text: str, severity: str = "info") -> None:
+        """STATUSTEXT to every link (and the console). Warnings are rate-limited to 10
+        a second, so a flood of bad input cannot flood the ground station; what is
+        held back is counted and reported once a second."""
+        if severity == "warning":
+            now = time.monotonic()
+            if now - self._warn_window >= 1.0:
+                if self._warn_suppressed:
+                    n, self._warn_suppressed = self._warn_suppressed, 0
+                    self._warn_window = now
+                    self._warn_count = 0
+                    self.say(f"{n} more warnings suppressed in the last second", "notice")
+                self._warn_window, self._warn_count = now, 0
+            self._warn_count += 1
+            if self._warn_count > 10:
+                self._warn_suppressed += 1
+                return
         text = text[:200]
         print(f"[{self.t:8.2f}] {severity.upper()}: {text}", flush=True)
         if hasattr(self, "links"):
@@ -1052,6 +1071,8 @@ class DroneVehicle:
             out.append(M.MAVLink_named_value_float_message(
                 ms, b"ROVER_AGE", float(min(inp.rover_age_s, 1e6))))
         out.append(M.MAVLink_named_value_float_message(ms, b"MOCAP_REJ", float(self.mocap_rejected)))
+        out.append(M.MAVLink_named_value_float_message(ms, b"ZENOH_BAD",
+                                                       float(self.zenoh_decode_errors)))
         return out
 
     def msg_autopilot_version(self):

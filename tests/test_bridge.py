@@ -155,9 +155,13 @@ def test_end_to_end_landing_requested_over_zenoh(make_stack):
         states = []
         sub = zs.declare_subscriber("sitl/landing/state",
                                     lambda s: states.append(json.loads(bytes(s.payload.to_bytes()))))
-        # refused while on the ground, with the reason
-        time.sleep(1.0)
+        # refused while on the ground, with the reason (once the bridge has heard the
+        # vehicle: until then the reason is that)
+        t0 = time.monotonic()
         r = st.request(zs, {"action": "land"})
+        while r["reason"] == "no vehicle heard" and time.monotonic() - t0 < 10:
+            time.sleep(0.2)
+            r = st.request(zs, {"action": "land"})
         assert r["accepted"] is False and "not flying" in r["reason"]
         r = st.request(zs, {"action": "jump"})
         assert r["accepted"] is False and "unknown action" in r["reason"]
