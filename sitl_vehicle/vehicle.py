@@ -181,6 +181,7 @@ class DroneVehicle:
         self.rover_meas = SampledTrack()
         self.t0_ns = time.monotonic_ns()
         self.mocap_rejected = 0
+        self.mocap_rejected_run = 0
         self.gcs_last: float | None = None
         self.k = 0
         self.t = 0.0
@@ -258,8 +259,10 @@ class DroneVehicle:
             period_ns = int(round(self.dt / self.speed * 1e9))
             t0 = time.monotonic_ns()
             self.t0_ns = t0
+            k0 = 0
+            self.clock_slips = 0
             while not self.stop:
-                deadline = t0 + self.k * period_ns
+                deadline = t0 + (self.k - k0) * period_ns
                 now = time.monotonic_ns()
                 if now < deadline:
                     self._wait(deadline)
@@ -268,6 +271,17 @@ class DroneVehicle:
                 self.jitter_us.append(late / 1e3)
                 if late > period_ns:
                     self.overruns += 1
+                if late > 5 * period_ns:
+                    # A stall (the machine was busy): do not race through the missed ticks,
+                    # whose motion capture would not arrive in time (it goes through the
+                    # bridge in wall time) and leave the observer running blind. Vehicle
+                    # time pauses instead; the slip is counted and reported.
+                    self.clock_slips += 1
+                    t0, k0 = now, self.k
+                    self.t0_ns = now - int(self.k * self.dt / self.speed * 1e9)
+                    if self.clock_slips <= 5 or self.clock_slips % 100 == 0:
+                        self.say(f"loop stalled {late / 1e6:.0f} ms: vehicle time paused "
+                                 f"({self.clock_slips} slips)", "warning")
                 self.tick()
                 if self.run_for_s is not None and self.t >= self.run_for_s:
                     break
@@ -285,7 +299,8 @@ class DroneVehicle:
                 j = np.array(self.jitter_us)
                 print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {n} ticks, "
                       f"{self.overruns} overruns, jitter p50 {np.percentile(j, 50):.0f} us "
-                      f"p99 {np.percentile(j, 99):.0f} us", flush=True)
+                      f"p99 {np.percentile(j, 99):.0f} us, {getattr(self, 'clock_slips', 0)} "
+                      "clock slips", flush=True)
         return 0
 
     def _warm_up(self) -> None:
@@ -542,10 +557,19 @@ class DroneVehicle:
             jump = float(np.linalg.norm(p - self.ap.p_hat()))
             if jump > self.cmdr.settings.max_position_jump_m:
                 self.mocap_rejected += 1
-                if self.mocap_rejected % 50 == 1:
-                    self.say(f"motion capture sample rejected: {jump:.2f} m from the estimate",
-                             "warning")
-                return
+                self.mocap_rejected_run += 1
+                if self.mocap_rejected_run <= 20:
+                    if self.mocap_rejected_run == 1:
+                        self.say(f"motion capture sample rejected: {jump:.2f} m from the "
+                                 "estimate", "warning")
+                    return
+                # 20 in a row: the estimate, not the motion capture, is wrong; take it
+                # (the gate must not lock the observer out of its only position source)
+                if self.mocap_rejected_run == 21:
+                    self.say(f"motion capture accepted again after 20 rejected samples "
+                             f"({jump:.2f} m from the estimate)", "warning")
+            else:
+                self.mocap_rejected_run = 0
         t_cap = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
                  "VISION_POSITION_ESTIMATE": "usec"}[typ]
         tc = getattr(msg, t_cap, 0)

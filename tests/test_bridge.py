@@ -181,9 +181,9 @@ def test_end_to_end_landing_requested_over_zenoh(make_stack):
         assert res["t_request_s"] < res["t_handoff_s"] < res["t_touchdown_s"]
         phases = [s["phase"] for s in states]
         assert phases.index("approach") < phases.index("landing") < phases.index("landed")
-        # the ground station heard the supervisor's reports
-        assert g.wait(lambda m: m.get_srcComponent() == 191, 3, types=("STATUSTEXT",)) \
-            is not None or any("landed on the rover" in t for t in g.texts)
+        # the ground station heard the supervisor's own reports (component 191)
+        g.latest("HEARTBEAT", 1, 1.0)           # reads all that is buffered
+        assert any(t.startswith("handoff:") for t in g.texts), g.texts
         sub.undeclare()
     finally:
         zs.close()

@@ -53,7 +53,6 @@ def system(tmp_path):
 
 
 def test_up_status_fly_land_params_down(system, tmp_path):
-    assert "vehicle sysid 1" in gcs(system, "status").stdout or True
     r = gcs(system, "status", "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
