@@ -170,10 +170,9 @@ def test_end_to_end_landing_requested_over_zenoh(make_stack):
         assert r["accepted"], r
         t0 = time.monotonic()
         while time.monotonic() - t0 < 40:
-            g.heartbeat()
+            g.latest("HEARTBEAT", 1, 0.2)          # keep reading (and heartbeating)
             if states and states[-1]["phase"] in ("landed", "aborted"):
                 break
-            time.sleep(0.2)
         final = states[-1]
         assert final["phase"] == "landed", (final, st.logs()[-3000:])
         res = final["result"]
