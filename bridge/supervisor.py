@@ -81,6 +81,7 @@ class Supervisor:
     t_last_cmd: float = -math.inf
     touchdown_error_m: list | None = None
     reason: str = ""
+    seen_mode: bool = False          # the vehicle has been in the mode this phase asked for
     result: dict | None = None
     events: list = field(default_factory=list)
 
@@ -122,6 +123,7 @@ class Supervisor:
         self.t_request, self.t_handoff, self.t_touchdown = inp.t_s, None, None
         self.touchdown_error_m, self.result, self.reason = None, None, ""
         self.t_last_cmd = -math.inf
+        self.seen_mode = False
         self._say(f"landing requested: tracking the rover {lp.z_offset_m:.2f} m above")
         return True, "accepted"
 
@@ -135,7 +137,10 @@ class Supervisor:
         self.phase = Phase.ABORTED
         self.reason = reason
         self.t_last_cmd = -math.inf
-        self._say(f"landing aborted: {reason}; climbing to a safe height and holding")
+        if reason.startswith("the vehicle left"):
+            self._say(f"landing aborted: {reason}; leaving the vehicle to it")
+        else:
+            self._say(f"landing aborted: {reason}; climbing to a safe height and holding")
 
     # ------------------------------------------------------------------ the step
     def step(self, inp: Inputs) -> list[Action]:
@@ -148,6 +153,15 @@ class Supervisor:
                 self._abort("rover lost")
             elif inp.drone_p is None or inp.drone_age_s > p.lost_timeout_s:
                 self._abort("motion capture of the drone lost")
+        mode = (v.main_mode, v.sub_mode)
+        want = {Phase.APPROACH: FOLLOW_MODE, Phase.LANDING: PRECLAND_MODE}.get(self.phase)
+        if want is not None and self.t_touchdown is None:
+            if mode == want:
+                self.seen_mode = True
+            elif self.seen_mode:
+                # a failsafe or the pilot took the vehicle out of the mode: never fight it
+                self._abort(f"the vehicle left {'FOLLOW_TARGET' if want == FOLLOW_MODE else 'PRECLAND'}"
+                            f" (mode {mode[0]}/{mode[1]})")
         if self.phase is Phase.APPROACH:
             if (v.main_mode, v.sub_mode) != FOLLOW_MODE and due:
                 out.append(Action("follow", (self.z_offset_m,)))
@@ -159,6 +173,7 @@ class Supervisor:
                 self.phase = Phase.LANDING
                 self.t_handoff = inp.t_s
                 self.t_last_cmd = -math.inf
+                self.seen_mode = False
                 self._say(f"handoff: {d * 100:.1f} cm from the rover centre, removing the "
                           "offset and landing on the rover")
         if self.phase is Phase.LANDING:
@@ -181,7 +196,8 @@ class Supervisor:
             elif inp.t_s - self.t_touchdown > p.disarm_wait_s and due:
                 out.append(Action("disarm"))
                 self.t_last_cmd = inp.t_s
-        if self.phase is Phase.ABORTED and v.in_air and self.t_last_cmd == -math.inf:
+        if self.phase is Phase.ABORTED and v.in_air and self.t_last_cmd == -math.inf and \
+                not self.reason.startswith("the vehicle left"):
             ref = inp.drone_p if inp.drone_p is not None else np.zeros(3)
             z_plat = inp.rover_p[2] if inp.rover_p is not None else 0.0
             out.append(Action("hold_at", (float(ref[0]), float(ref[1]),

@@ -115,6 +115,7 @@ class RoverVehicle:
         signal.signal(signal.SIGINT, lambda *a: setattr(self, "stop", True))
         self.open()
         try:
+            self.path.pva(0.0)           # load (or compile) the path code before the clock starts
             c = self.cfg
             print(f"READY sitl-vehicle rover sysid={c.system_id} body={c.namespace}/{c.body} "
                   f"gcs=udp:127.0.0.1:{c.ports['gcs_port']} mode={self.mode} "

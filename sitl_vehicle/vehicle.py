@@ -93,6 +93,9 @@ class SampledTrack:
         self.p = np.zeros((keep, 3))
         self.count = 0
 
+    def reset_offset(self) -> None:
+        self.offset, self.n = None, 0
+
     @property
     def last(self) -> MocapSample | None:
         if self.count == 0:
@@ -105,8 +108,9 @@ class SampledTrack:
             t_v = t_rx_s
         else:
             d = t_rx_s - t_capture_s
-            if self.offset is None or d > self.offset + 1.0:
-                self.offset, self.n = d, 0   # first sample, or the sender restarted
+            if self.offset is None or abs(d - self.offset) > 0.5:
+                # first sample, a restarted sender, or our own clock paused: learn anew
+                self.offset, self.n = d, 0
             elif d < self.offset:
                 # A step in the offset is a step in the resampled position, which the
                 # high-gain observer turns into a jerk: after the warm-up, slew it.
@@ -279,6 +283,9 @@ class DroneVehicle:
                     self.clock_slips += 1
                     t0, k0 = now, self.k
                     self.t0_ns = now - int(self.k * self.dt / self.speed * 1e9)
+                    # other clocks (the rover's) kept running: learn their offsets again
+                    self.mocap.reset_offset()
+                    self.rover_meas.reset_offset()
                     if self.clock_slips <= 5 or self.clock_slips % 100 == 0:
                         self.say(f"loop stalled {late / 1e6:.0f} ms: vehicle time paused "
                                  f"({self.clock_slips} slips)", "warning")
@@ -312,7 +319,8 @@ class DroneVehicle:
         plant_advance(x, cs, np.zeros(6), 0.0, 1, self.h, self.plant.pp, self.plant.alloc,
                       self.plant.dist, self.plant.gusts, EXTERNAL, self.rover_prm)
         offset_filter_step(np.zeros(12), np.zeros(3), np.ones(3), 1.0, 1.0, self.dt)
-        self.rover_est.update(np.zeros(3))
+        for _ in range(3):                    # the third update runs the compiled step
+            self.rover_est.update(np.zeros(3))
         self.rover_est = RoverEstimator(self.model.mats, self.dt)
 
     def now_vehicle_s(self) -> float:

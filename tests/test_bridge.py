@@ -223,3 +223,14 @@ def test_two_pairs_fly_at_once_each_on_its_own_namespace(tmp_path):
     finally:
         a.stop()
         b.stop()
+
+
+def test_supervisor_never_fights_a_failsafe():
+    sup = Supervisor(SupervisorParams(LANDING))
+    assert sup.request(_inp(0.0))[0]
+    sup.step(_inp(0.1, mode=(4, 3)))                  # not in FOLLOW yet: it asks
+    sup.step(_inp(0.2, mode=(4, 8)))                  # now it is
+    acts = sup.step(_inp(0.3, mode=(4, 6)))           # a failsafe switched to LAND
+    assert sup.phase is Phase.ABORTED and "left FOLLOW_TARGET" in sup.reason
+    assert all(a.kind != "follow" for a in acts)
+    assert sup.step(_inp(0.4, mode=(4, 6))) == []     # and does not reposition it either
