@@ -25,7 +25,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.config import CONFIG_DIR, ConfigError, LandingParams, _Table, _read_toml
-from sitl_vehicle.config import _apply_overrides, _guidance, _zenoh
+from sitl_vehicle.config import _apply_overrides, _guidance, _signing_key, _zenoh
 from sitl_vehicle.zenoh_io import open_session
 
 from .relay import COMPANION_COMPONENT, MocapRelay
@@ -59,6 +59,7 @@ def load_bridge_config(path, overrides=None) -> dict:
         "zenoh": _zenoh(_Table({k: zt.data[k] for k in ("listen", "connect") if k in zt.data},
                                f, "zenoh")),
         "landing": _guidance(_Table(tables["guidance"], str(gpath), "")).landing,
+        "signing_key": _signing_key(top),
     }
     zt.seen.update({"listen", "connect"})
     for t in (ident, link, sup, zt):
@@ -92,7 +93,8 @@ class Bridge:
         c = self.cfg
         self.zs = open_session(c["zenoh"].listen, c["zenoh"].connect, c["zenoh_mode"])
         self.relay = MocapRelay(self.zs, c["namespace"], c["vehicle_port"], c["system_id"],
-                                c["rover_id"], c["drone_body"], c["rover_body"], c["max_age_s"])
+                                c["rover_id"], c["drone_body"], c["rover_body"], c["max_age_s"],
+                                signing_key=c["signing_key"])
         ns = c["namespace"]
         self.pub_state = self.zs.declare_publisher(f"{ns}/landing/state")
         self.pub_stats = self.zs.declare_publisher(f"{ns}/bridge/stats")

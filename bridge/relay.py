@@ -36,11 +36,14 @@ class BodyStats:
 class MocapRelay:
     def __init__(self, session, namespace: str, vehicle_port: int, system_id: int = 1,
                  rover_id: int = 2, drone_body: str = "drone", rover_body: str = "rover",
-                 max_age_s: float = 0.2, host: str = "127.0.0.1"):
+                 max_age_s: float = 0.2, host: str = "127.0.0.1", signing_key: bytes | None = None):
         self.addr = (host, vehicle_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, 0))
         self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=COMPANION_COMPONENT)
+        if signing_key is not None:
+            from sitl_vehicle.links import setup_signing
+            setup_signing(self.mav, signing_key, link_id=200, sign_outgoing=True)
         self.lock = threading.Lock()
         self.system_id, self.rover_id = system_id, rover_id
         self.max_age_s = max_age_s

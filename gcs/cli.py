@@ -102,6 +102,15 @@ def start_system(args) -> dict:
               "--gcs-port", str(ports["gcs"]), "--connect", f"tcp/127.0.0.1:{ports['z_drone']}",
               "--connect", f"tcp/127.0.0.1:{ports['z_rover']}",
               "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}"]
+    key = getattr(args, "signing_key", None)
+    if key:
+        from sitl_vehicle.links import parse_key
+        try:
+            parse_key(key)
+        except ValueError as e:
+            raise CliError(f"--signing-key: {e}") from None
+        drone += ["--set", f"security.signing_key={key}"]
+        bridge += ["--set", f"security.signing_key={key}"]
     for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
                         (args.set_bridge, bridge)):
         for kv in extra or []:
@@ -117,7 +126,7 @@ def start_system(args) -> dict:
             procs.append({"name": name, "pid": p.pid, "log": str(log), "popen": p})
             _wait_ready(procs[-1], timeout=120)
         session = {"ports": ports, "speed": speed, "run_dir": str(run_dir), "namespace": "sitl",
-                   "drone_id": 1, "rover_id": 2,
+                   "drone_id": 1, "rover_id": 2, "signing_key": key or "",
                    "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
         _wait_link(session, timeout=15)
         return session
@@ -152,8 +161,14 @@ def _wait_ready(p: dict, timeout: float) -> None:
 
 
 def link_for(session: dict):
+    """The MAVLink link of a session; it signs when the session has a key."""
     from .link import GcsLink
-    return GcsLink(session["ports"]["gcs"], speed=session["speed"])
+    g = GcsLink(session["ports"]["gcs"], speed=session["speed"])
+    if session.get("signing_key"):
+        from sitl_vehicle.links import setup_signing
+        setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]), link_id=9,
+                      sign_outgoing=True)
+    return g
 
 
 def _wait_link(session: dict, timeout: float) -> None:
@@ -661,6 +676,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--set-drone", action="append", metavar="KEY=VALUE")
     up.add_argument("--set-rover", action="append", metavar="KEY=VALUE")
     up.add_argument("--set-bridge", action="append", metavar="KEY=VALUE")
+    up.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits: the "
+                                          "vehicle then takes only signed messages; gcs "
+                                          "and the bridge sign with it (kept in the session)")
     up.set_defaults(func=cmd_up)
     sub.add_parser("down", help="stop what 'gcs up' started").set_defaults(func=cmd_down)
     for name in ("status", "watch"):

@@ -15,7 +15,7 @@ def cmd_demo(args) -> int:
     sess_path = Path(args.session)
     up = argparse.Namespace(speed=args.speed, run_dir=args.run_dir, port_offset=args.port_offset,
                             rover_mode="AUTO", drone_config=None, rover_config=None,
-                            set_drone=None, set_rover=None, set_bridge=None)
+                            set_drone=None, set_rover=None, set_bridge=None, signing_key=None)
     t0 = time.monotonic()
     say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at x{args.speed:g} "
         "speed ...")

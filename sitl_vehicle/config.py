@@ -607,6 +607,22 @@ class DroneSitlConfig:
     settings: "object"           # params.VehicleSettings
     zenoh: ZenohEndpoints
     log_dir: str
+    signing_key: bytes | None = None
+
+
+def _signing_key(top: _Table) -> bytes | None:
+    """[security] signing_key: 64 hex digits, or empty (no signing); the table may be
+    left out."""
+    sec = top.optional_table("security")
+    if sec is None:
+        return None
+    from .links import parse_key
+    text = sec.string("signing_key")
+    sec.done()
+    try:
+        return parse_key(text)
+    except ValueError as e:
+        raise sec._err("signing_key", str(e)) from None
 
 
 def _mocap_faults(t: _Table):
@@ -724,7 +740,7 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
                                             "api_local_port", "bridge_port")),
         rates=_rates(top.table("rates"), RATE_KEYS),
         settings=settings, zenoh=_zenoh(top.table("zenoh")),
-        log_dir=top.table("log").string("dir"))
+        log_dir=top.table("log").string("dir"), signing_key=_signing_key(top))
     for tab in (ident, world, att, moc, fs, fl):
         tab.done()
     top.seen.add("log")

@@ -40,6 +40,34 @@ class Tlog:
         self.f.close()
 
 
+SIGNING_EPOCH = 1420070400     # MAVLink 2 signing timestamps: 10 us units since 2015-01-01
+
+
+def setup_signing(mav, key: bytes, link_id: int, sign_outgoing: bool, allow=None) -> None:
+    if len(key) != 32:
+        raise ValueError("a MAVLink signing key is 32 bytes (64 hex digits)")
+    sg = mav.signing
+    sg.secret_key = bytes(key)
+    sg.link_id = link_id & 0xFF
+    sg.sign_outgoing = sign_outgoing
+    sg.timestamp = int((time.time() - SIGNING_EPOCH) * 1e5)
+    sg.allow_unsigned_callback = allow
+
+
+def parse_key(text: str) -> bytes | None:
+    """A signing key from 64 hex digits ('' means no signing)."""
+    text = (text or "").strip()
+    if not text:
+        return None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise ValueError("the signing key must be 64 hex digits") from None
+    if len(key) != 32:
+        raise ValueError(f"the signing key must be 64 hex digits, got {len(text)}")
+    return key
+
+
 class UdpLink:
     def __init__(self, name: str, local_port: int, remote_port: int | None,
                  system_id: int, component_id: int = 1, tlog: Tlog | None = None,
@@ -59,6 +87,21 @@ class UdpLink:
         self.parser.robust_parsing = True
         self.tlog = tlog
         self.rx_count = self.tx_count = self.rx_errors = 0
+        self.signed = False
+
+    def enable_signing(self, key: bytes, link_id: int, allow_unsigned=frozenset({0})) -> None:
+        """MAVLink 2 signing: everything sent is signed; received messages must carry a
+        valid signature newer than the last from their stream (replays fail), except
+        the message ids in ``allow_unsigned`` (HEARTBEAT by default)."""
+        setup_signing(self.mav, key, link_id, sign_outgoing=True)
+        setup_signing(self.parser, key, link_id, sign_outgoing=False,
+                      allow=lambda mav, msg_id: msg_id in allow_unsigned)
+        self.signed = True
+
+    def signing_counts(self) -> dict:
+        sg = self.parser.signing
+        return {"good": sg.goodsig_count, "bad": sg.badsig_count,
+                "unsigned_allowed": sg.unsigned_count, "rejected": sg.reject_count}
 
     def fileno(self) -> int:
         return self.sock.fileno()

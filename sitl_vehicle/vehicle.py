@@ -217,6 +217,9 @@ class DroneVehicle:
             UdpLink("api", c.ports["api_local_port"], c.ports["api_port"], sysid, tlog=self.tlog),
             UdpLink("bridge", c.ports["bridge_port"], None, sysid, tlog=self.tlog),
         ]
+        if c.signing_key is not None:
+            for i, ln in enumerate(self.links):
+                ln.enable_signing(c.signing_key, link_id=i + 1)
         self.truth_f = open(self.log_dir / f"drone{sysid}_truth.csv", "w", buffering=1 << 16)
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,w1,w2,w3,w4,w5,w6,"
                            "contact,mode,armed\n")
@@ -294,6 +297,11 @@ class DroneVehicle:
                     break
         finally:
             self.close()
+            if self.cfg.signing_key is not None:
+                counts = [ln.signing_counts() for ln in getattr(self, "links", [])]
+                print("signing: " + ", ".join(f"{k} {sum(c[k] for c in counts)}"
+                                              for k in ("good", "bad", "rejected",
+                                                        "unsigned_allowed")), flush=True)
             if self.mocap_latency:
                 lat = np.array(self.mocap_latency) / self.speed * 1e3
                 print(f"motion capture: {len(lat)} samples, capture to arrival p50 "
@@ -1105,6 +1113,12 @@ class DroneVehicle:
         out.append(M.MAVLink_named_value_float_message(ms, b"MOCAP_REJ", float(self.mocap_rejected)))
         out.append(M.MAVLink_named_value_float_message(ms, b"ZENOH_BAD",
                                                        float(self.zenoh_decode_errors)))
+        if self.cfg.signing_key is not None:
+            counts = [ln.signing_counts() for ln in self.links]
+            out.append(M.MAVLink_named_value_float_message(
+                ms, b"SIGN_OK", float(sum(c["good"] for c in counts))))
+            out.append(M.MAVLink_named_value_float_message(
+                ms, b"SIGN_REJ", float(sum(c["bad"] + c["rejected"] for c in counts))))
         return out
 
     def msg_autopilot_version(self):
