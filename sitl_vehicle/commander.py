@@ -195,6 +195,9 @@ class Commander:
                     f"{mode.px4_name} refused: no rover position (LANDING_TARGET)"
             if not self.armed or not self.in_air:
                 return MavResult.TEMPORARILY_REJECTED, f"{mode.px4_name} refused: not flying"
+            if inp.rover_v_ned is not None and float(np.linalg.norm(inp.rover_v_ned)) > 5.0:
+                return MavResult.TEMPORARILY_REJECTED, \
+                    f"{mode.px4_name} refused: the rover estimate is not settled"
         if mode is FlightMode.AUTO_MISSION:
             if not self.mission:
                 return MavResult.DENIED, "mission refused: no mission uploaded"

@@ -94,7 +94,11 @@ class SampledTrack:
         self.count = 0
 
     def reset_offset(self) -> None:
+        """Forget the clock offset and the samples mapped with it (after our own loop
+        stalled and other clocks ran on): mixing two mappings would be a jerk."""
         self.offset, self.n = None, 0
+        self.count = 0
+        self.t[:] = -np.inf
 
     @property
     def last(self) -> MocapSample | None:
@@ -378,9 +382,10 @@ class DroneVehicle:
         rover_age = self.rover_meas.age(t)
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
         if r_meas is None and self.rover_est.n_samples >= 2:
+            # a gap: position and velocity of the estimate only; extrapolating its own
+            # acceleration and jerk open loop would let a kicked estimate run away
             c = self.rover_est.c
-            dt = self.dt
-            r_meas = c[0] + c[1] * dt + c[2] * dt * dt / 2 + c[3] * dt ** 3 / 6
+            r_meas = c[0] + c[1] * self.dt
         self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
                               self.rover_est.n_samples)
         if r_meas is not None:
