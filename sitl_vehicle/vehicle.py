@@ -93,12 +93,11 @@ class SampledTrack:
         self.p = np.zeros((keep, 3))
         self.count = 0
 
-    def reset_offset(self) -> None:
-        """Forget the clock offset and the samples mapped with it (after our own loop
-        stalled and other clocks ran on): mixing two mappings would be a jerk."""
-        self.offset, self.n = None, 0
-        self.count = 0
-        self.t[:] = -np.inf
+    def shift_offset(self, delta_s: float) -> None:
+        """Our clock paused (a stall) while the sender's ran on: move the mapping by
+        the pause, so new samples continue the old ones without a step."""
+        if self.offset is not None:
+            self.offset += delta_s
 
     @property
     def last(self) -> MocapSample | None:
@@ -113,7 +112,7 @@ class SampledTrack:
         else:
             d = t_rx_s - t_capture_s
             if self.offset is None or abs(d - self.offset) > 0.5:
-                # first sample, a restarted sender, or our own clock paused: learn anew
+                # the first sample, or a restarted sender: learn anew
                 self.offset, self.n = d, 0
             elif d < self.offset:
                 # A step in the offset is a step in the resampled position, which the
@@ -290,9 +289,9 @@ class DroneVehicle:
                     self.clock_slips += 1
                     t0, k0 = now, self.k
                     self.t0_ns = now - int(self.k * self.dt / self.speed * 1e9)
-                    # other clocks (the rover's) kept running: learn their offsets again
-                    self.mocap.reset_offset()
-                    self.rover_meas.reset_offset()
+                    # the rover's clock ran on while ours paused: its samples now map
+                    # `late` earlier (our own world's motion capture paused with us)
+                    self.rover_meas.shift_offset(-late / 1e9 * self.speed)
                     if self.clock_slips <= 5 or self.clock_slips % 100 == 0:
                         self.say(f"loop stalled {late / 1e6:.0f} ms: vehicle time paused "
                                  f"({self.clock_slips} slips)", "warning")
