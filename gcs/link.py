@@ -93,14 +93,14 @@ class GcsLink:
     def wait(self, pred, timeout: float, types=("LOCAL_POSITION_NED",), sysid: int = 1):
         return self.recv(list(types), timeout, sysid, cond=pred)
 
-    def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
-        """COMMAND_LONG; returns the MAV_RESULT, or None without an answer. Retries
-        like MAVSDK (every 0.5 s) until the timeout."""
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+    def _until_ack(self, cmd: int, send, sysid: int, timeout: float):
+        """Call ``send()`` every 0.5 s (as MAVSDK retries) until a COMMAND_ACK for
+        ``cmd`` arrives; returns its MAV_RESULT, or None. ``self.reason`` holds the
+        STATUSTEXTs that came with the answer."""
         t0 = time.monotonic()
         n = len(self.texts)
         while time.monotonic() - t0 < timeout:
-            self.m.mav.command_long_send(sysid, 1, cmd, 0, *p)
+            send()
             ack = self.recv(["COMMAND_ACK"], min(0.5, timeout), sysid,
                             cond=lambda a: a.command == cmd)
             if ack is not None:
@@ -109,20 +109,19 @@ class GcsLink:
         self.reason = "no answer"
         return None
 
+    def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
+        """COMMAND_LONG; returns the MAV_RESULT, or None without an answer."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        return self._until_ack(cmd, lambda: self.m.mav.command_long_send(sysid, 1, cmd, 0, *p),
+                               sysid, timeout)
+
     def command_int(self, cmd: int, frame: int, x: int, y: int, z: float, *params,
                     sysid: int = 1, timeout: float = 5.0):
+        """COMMAND_INT; returns the MAV_RESULT, or None without an answer."""
         p = [float(v) for v in params] + [0.0] * (4 - len(params))
-        t0 = time.monotonic()
-        n = len(self.texts)
-        while time.monotonic() - t0 < timeout:
-            self.m.mav.command_int_send(sysid, 1, frame, cmd, 0, 0, *p, x, y, z)
-            ack = self.recv(["COMMAND_ACK"], min(0.5, timeout), sysid,
-                            cond=lambda a: a.command == cmd)
-            if ack is not None:
-                self.reason = "; ".join(self.texts[n:])
-                return ack.result
-        self.reason = "no answer"
-        return None
+        return self._until_ack(
+            cmd, lambda: self.m.mav.command_int_send(sysid, 1, frame, cmd, 0, 0, *p, x, y, z),
+            sysid, timeout)
 
     def set_mode(self, main: int, sub: int = 0, sysid: int = 1):
         return self.command(176, 1, main, sub, sysid=sysid)
