@@ -281,8 +281,8 @@ class DroneVehicle:
                 self.jitter_us.append(late / 1e3)
                 if late > period_ns:
                     self.overruns += 1
-                if late > 5 * period_ns:
-                    # A stall (the machine was busy): do not race through the missed ticks,
+                if late > max(5 * period_ns, 500_000_000):
+                    # A long stall (half a second or more): do not race through the missed ticks,
                     # whose motion capture would not arrive in time (it goes through the
                     # bridge in wall time) and leave the observer running blind. Vehicle
                     # time pauses instead; the slip is counted and reported.
