@@ -452,6 +452,8 @@ def cmd_simple(args) -> int:
                            60, "the position", ("LOCAL_POSITION_NED",))
                 say("arrived")
             return 0
+        if c == "failure":
+            return do_failure(g, session, sysid, args)
         if c == "track":
             res = g.command(32, session["rover_id"], args.offset, sysid=sysid)
             return _result(g, res, f"track the rover {args.offset:.2f} m above")
@@ -637,6 +639,26 @@ def cmd_param(args) -> int:
     return _with_link(args, run)
 
 
+# ---------------------------------------------------------------------- failures
+FAILURE_UNITS = {"mocap": 6, "vio": 6, "motor": 101}
+FAILURE_TYPES = ("ok", "off", "stuck", "garbage", "wrong", "slow", "delayed", "intermittent")
+
+
+def do_failure(g, session, sysid, args) -> int:
+    """MAV_CMD_INJECT_FAILURE, like PX4's ``failure <unit> <type> -i <instance>``."""
+    if args.rover:
+        sysid = session["rover_id"]
+    vals = list(args.value or [])
+    if len(vals) > 3:
+        raise CliError("at most three --value numbers (param5..param7)")
+    vals += [math.nan] * (3 - len(vals))
+    res = g.command(420, FAILURE_UNITS[args.unit], FAILURE_TYPES.index(args.type),
+                    args.instance, args.duration if args.duration is not None else math.nan,
+                    *vals, sysid=sysid)
+    what = f"{args.unit} {args.type}" + (f" -i {args.instance}" if args.instance else "")
+    return _result(g, res, f"inject failure {what}")
+
+
 # ---------------------------------------------------------------------- rover
 def cmd_rover(args) -> int:
     from .rover import drive, set_path
@@ -705,6 +727,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--direct", action="store_true",
                    help="with --on-rover: the vehicle's own PRECLAND, without the supervisor")
     p.add_argument("--no-wait", action="store_true")
+    p.set_defaults(func=cmd_simple)
+    p = with_sysid(sub.add_parser(
+        "failure", help="inject a failure (MAV_CMD_INJECT_FAILURE; SYS_FAILURE_EN must be 1)",
+        description="Inject a failure into the simulated world, as PX4's 'failure' command: "
+                    "'gcs failure mocap off --duration 0.2' drops the drone's motion capture "
+                    "for 0.2 s, 'gcs failure motor wrong -i 1 --value 0.8' leaves rotor 1 "
+                    "at 80 %% thrust, 'gcs failure mocap ok' clears. README, Failure injection."))
+    p.add_argument("unit", choices=tuple(FAILURE_UNITS))
+    p.add_argument("type", choices=FAILURE_TYPES)
+    p.add_argument("-i", "--instance", type=int, default=0, help="motor 1..6 (0: all)")
+    p.add_argument("--duration", type=float, help="seconds of a dropout or freeze "
+                                                  "(default: until 'ok')")
+    p.add_argument("--value", type=float, action="append",
+                   help="param5..7: latency ms, jitter ms; loss fraction; thrust factor; "
+                        "glitch offset x y z (m)")
+    p.add_argument("--rover", action="store_true", help="the rover's motion capture")
     p.set_defaults(func=cmd_simple)
     p = with_sysid(sub.add_parser("param"))
     ps = p.add_subparsers(dest="action", required=True)

@@ -226,6 +226,13 @@ class Autopilot:
         self.chi = rebase(self.chi, c_new)
         self.mem[MEM_YC:MEM_YC + 3] = yc_prev
 
+    def reseat(self, delta: np.ndarray) -> None:
+        """Move the position estimate by ``delta`` (and the first-order hold's last
+        sample with it): after a measurement gap, so the next innovation is a normal
+        one, not the gap's accumulated drift (which would peak the observer)."""
+        self.chi[RHO1:RHO1 + 3] += delta
+        self.mem[MEM_P:MEM_P + 3] += delta
+
     def set_model(self, model: AutopilotModel) -> None:
         """New gains from the next tick on; the estimate is kept, so the motor
         commands do not jump (the discrete matrices are rebuilt here, once)."""

@@ -423,8 +423,12 @@ class Commander:
         if inp.gcs_age_s is not None and inp.gcs_age_s > st.gcs_timeout_s:
             if self.failsafe != "gcs":
                 self.failsafe = "gcs"
-                self._say(f"failsafe: ground station lost, action {st.gcs_action}")
-                self._failsafe_action(inp, st.gcs_action, "ground station lost")
+                if st.gcs_except_mission and self.mode is FlightMode.AUTO_MISSION:
+                    self._say("failsafe: ground station lost; the mission flies on "
+                              "(COM_DLL_EXCEPT)")
+                else:
+                    self._say(f"failsafe: ground station lost, action {st.gcs_action}")
+                    self._failsafe_action(inp, st.gcs_action, "ground station lost")
         elif self.failsafe == "gcs":
             self.failsafe = ""
             self._say("ground station back")

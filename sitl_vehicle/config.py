@@ -65,7 +65,10 @@ class _Table:
             raise self._err(key, f"= {v} is out of range [{lo}, {hi}]")
         return v
 
-    def boolean(self, key: str) -> bool:
+    def boolean(self, key: str, default: bool | None = None) -> bool:
+        if default is not None and key not in self.data:
+            self.seen.add(key)
+            return default
         v = self._get(key)
         if not isinstance(v, bool):
             raise self._err(key, f"must be true or false, got {v!r}")
@@ -718,7 +721,9 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         fence_min_ned_m=fs.vec("fence_min_ned_m", 3, -1e4, 1e4),
         fence_max_ned_m=fs.vec("fence_max_ned_m", 3, -1e4, 1e4),
         max_position_jump_m=fs.num("max_position_jump_m", 0.01, 100.0),
-        rover_timeout_s=fs.num("rover_timeout_s", 0.05, 10.0))
+        rover_timeout_s=fs.num("rover_timeout_s", 0.05, 10.0),
+        gcs_except_mission=fs.boolean("gcs_except_mission", False),
+        failure_injection=fs.boolean("failure_injection", False))
     ns = ident.string("namespace")
     if not ns or any(c in ns for c in "*$?# "):
         raise ident._err("namespace", f"= {ns!r} is not a plain zenoh key segment")
@@ -778,6 +783,7 @@ class RoverSitlConfig:
     rates: dict
     zenoh: ZenohEndpoints
     log_dir: str
+    failure_injection: bool = False
 
 
 ROVER_MODES = ("MANUAL", "AUTO", "HOLD")
@@ -800,6 +806,7 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
         platform_z_m=traj.platform_z_m,
         max_speed_mps=rv.num("max_speed_mps", 0.01, 20.0),
         start_mode=rv.string("start_mode", ROVER_MODES),
+        failure_injection=rv.boolean("failure_injection", False),
         path=traj, mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
         mocap=_mocap_faults(moc),
         origin=_origin(top.table("origin")),

@@ -86,7 +86,7 @@ class UdpLink:
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.tlog = tlog
-        self.rx_count = self.tx_count = self.rx_errors = 0
+        self.rx_count = self.tx_count = self.rx_errors = self.tx_errors = 0
         self.signed = False
 
     def enable_signing(self, key: bytes, link_id: int, allow_unsigned=frozenset({0})) -> None:
@@ -143,7 +143,13 @@ class UdpLink:
         return t
 
     def send(self, msg, addr: tuple[str, int] | None = None) -> None:
-        buf = msg.pack(self.mav)
+        try:
+            buf = msg.pack(self.mav)
+        except (struct.error, OverflowError, ValueError, TypeError):
+            # a field out of its wire range (a diverged estimate, say): drop and count,
+            # never take the vehicle down over telemetry
+            self.tx_errors += 1
+            return
         if self.tlog:
             self.tlog.write(buf)
         for a in ([addr] if addr else self.targets()):

@@ -43,8 +43,10 @@ class VehicleSettings:
     fence_action: str = "land"
     fence_min_ned_m: tuple[float, float, float] = (-50.0, -50.0, -30.0)
     fence_max_ned_m: tuple[float, float, float] = (50.0, 50.0, 1.0)
-    max_position_jump_m: float = 1.0
+    max_position_jump_m: float = 0.2
     rover_timeout_s: float = 0.5
+    gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
+    failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
 
 
 SPECS: list[ParamSpec] = [
@@ -96,6 +98,8 @@ SPECS: list[ParamSpec] = [
     ParamSpec("FS_MOCAP_HOLD", FLOAT, 0.0, 30.0, "hold on the prediction this long, then land (s)"),
     ParamSpec("FS_GCS_TO", FLOAT, 0.5, 600.0, "ground station lost after this (s)"),
     ParamSpec("FS_GCS_ACT", INT, 0, 3, "on GCS loss: 0 none, 1 hold, 2 land, 3 RTL"),
+    ParamSpec("COM_DLL_EXCEPT", INT, 0, 1, "GCS loss exceptions: bit 0 a mission flies on"),
+    ParamSpec("SYS_FAILURE_EN", INT, 0, 1, "1: failure injection (MAV_CMD_INJECT_FAILURE) on"),
     ParamSpec("GF_ACTION", INT, 0, 3, "on geofence breach: 0 none, 1 hold, 2 land, 3 RTL"),
     ParamSpec("GF_X_MIN", FLOAT, -1e4, 1e4, "geofence box, north min (m)"),
     ParamSpec("GF_X_MAX", FLOAT, -1e4, 1e4, "geofence box, north max (m)"),
@@ -145,6 +149,8 @@ class ParamStore:
             "COM_DISARM_PRFLT": st.disarm_preflight_s, "FLW_TGT_HT": st.follow_height_m,
             "FS_MOCAP_TO": st.mocap_timeout_s, "FS_MOCAP_HOLD": st.mocap_hold_s,
             "FS_GCS_TO": st.gcs_timeout_s, "FS_GCS_ACT": FS_ACTIONS.index(st.gcs_action),
+            "COM_DLL_EXCEPT": int(st.gcs_except_mission),
+            "SYS_FAILURE_EN": int(st.failure_injection),
             "GF_ACTION": FS_ACTIONS.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
@@ -240,7 +246,9 @@ class ParamStore:
             fence_action=FS_ACTIONS[int(v["GF_ACTION"])],
             fence_min_ned_m=(v["GF_X_MIN"], v["GF_Y_MIN"], v["GF_Z_MIN"]),
             fence_max_ned_m=(v["GF_X_MAX"], v["GF_Y_MAX"], v["GF_Z_MAX"]),
-            max_position_jump_m=v["FS_POS_JUMP"], rover_timeout_s=v["FS_ROVER_TO"])
+            max_position_jump_m=v["FS_POS_JUMP"], rover_timeout_s=v["FS_ROVER_TO"],
+            gcs_except_mission=bool(int(v["COM_DLL_EXCEPT"]) & 1),
+            failure_injection=bool(v["SYS_FAILURE_EN"]))
 
     # --- files
     def save(self, path: str | Path) -> None:

@@ -225,6 +225,8 @@ class RoverVehicle:
         elif msg.command == M.MAV_CMD_COMPONENT_ARM_DISARM:
             self.armed = msg.param1 == 1
             res = M.MAV_RESULT_ACCEPTED
+        elif msg.command == M.MAV_CMD_INJECT_FAILURE:
+            res = self._inject_failure(msg)
         elif msg.command == M.MAV_CMD_REQUEST_MESSAGE:
             res = M.MAV_RESULT_ACCEPTED if int(msg.param1) in (0, 32, 33) else \
                 M.MAV_RESULT_UNSUPPORTED
@@ -232,6 +234,27 @@ class RoverVehicle:
                 link.send(self.msg_local_position_ned(), addr)
         link.send(M.MAVLink_command_ack_message(msg.command, res, 0, 0, msg.get_srcSystem(),
                                                 msg.get_srcComponent()), addr)
+
+    def _inject_failure(self, msg) -> int:
+        """MAV_CMD_INJECT_FAILURE: the rover's motion capture (failures.py)."""
+        from .failures import UNIT_VIO, inject_mocap
+        p = [float(getattr(msg, f"param{i}", math.nan)) for i in range(1, 5)]
+        if msg.get_type() == "COMMAND_INT":
+            p += [float(msg.x), float(msg.y), float(msg.z)]
+        else:
+            p += [msg.param5, msg.param6, msg.param7]
+        if not self.cfg.failure_injection:
+            self.say("rover: failure injection is off (rover.failure_injection)")
+            return M.MAV_RESULT_DENIED
+        if p[0] != UNIT_VIO:
+            self.say(f"rover: inject failure: unit {p[0]:g} not simulated (6 motion capture)")
+            return M.MAV_RESULT_UNSUPPORTED
+        faults, res, text = inject_mocap(self.emulator.faults, self.cfg.mocap, self.t, p)
+        if int(res) == M.MAV_RESULT_ACCEPTED:
+            self.emulator.faults = faults
+            text = f"failure injected: {text}"
+        self.say(f"rover: {text}")
+        return int(res)
 
     def say(self, text: str) -> None:
         print(f"[{self.t:8.2f}] {text}", flush=True)

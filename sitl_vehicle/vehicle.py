@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .autopilot import Autopilot, RoverEstimator, make_model
+from .autopilot import MEM_URHO, Autopilot, RoverEstimator, make_model
 from .codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
 from .commander import (MISSION_COMMANDS, Commander, Inputs, MavResult, MissionItem, Motors,
                         RefSource)
@@ -42,6 +42,7 @@ from .px4 import FlightMode, LandedState, pack_int_param, unpack_int_param
 from .rover import EXTERNAL
 
 EARTH_R = 6378137.0
+REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
 M = mavlink
 MSG_IDS = {"heartbeat": 0, "sys_status": 1, "system_time": 2, "attitude": 30,
            "attitude_quaternion": 31, "local_position_ned": 32, "global_position_int": 33,
@@ -66,6 +67,14 @@ def global_to_local(origin, lat_deg, lon_deg, alt_m):
     return np.array([n, e, -(alt_m - origin.alt_m)])
 
 
+def _i16(x: float) -> int:
+    return int(min(32767, max(-32768, x))) if math.isfinite(x) else 0
+
+
+def _i32(x: float) -> int:
+    return int(min(2**31 - 1, max(-2**31, x))) if math.isfinite(x) else 0
+
+
 @dataclass
 class MocapSample:
     t_s: float
@@ -88,6 +97,7 @@ class SampledTrack:
     def __init__(self, horizon_s: float = 0.025, keep: int = 64):
         self.horizon_s = horizon_s
         self.offset: float | None = None
+        self.lag = 0.0
         self.n = 0
         self.t = np.full(keep, -np.inf)
         self.p = np.zeros((keep, 3))
@@ -120,12 +130,29 @@ class SampledTrack:
                 self.offset = d if self.n < self.WARMUP else max(d, self.offset - self.SLEW_S)
             self.n += 1
             t_v = t_capture_s + self.offset
+            # how late samples arrive past their mapped time (a latency that grew after
+            # the offset was learned): the extrapolation horizon stretches by it
+            # (slowly, and clipped: the burst of late samples after a stall is not latency)
+            lag = min(max(t_rx_s - t_v, 0.0), 0.1)
+            self.lag += 0.02 * (lag - self.lag)
         last = self.last
         if last is not None and t_v <= last.t_s:
             return                       # out of order or repeated
         i = self.count % len(self.t)
         self.t[i], self.p[i] = t_v, p
         self.count += 1
+
+    def expected(self, t_capture_s: float | None, t_rx_s: float) -> np.ndarray | None:
+        """Where the stream's own last samples put a sample captured at t_capture_s
+        (None without a recent basis): the reference of the jump gate."""
+        if t_capture_s is None or self.offset is None:
+            return self.at(t_rx_s)
+        return self.at(t_capture_s + self.offset)
+
+    def clear(self) -> None:
+        """Forget the samples (not the clock mapping): the stream jumped for good."""
+        self.t[:] = -np.inf
+        self.count = 0
 
     def age(self, t: float) -> float:
         last = self.last
@@ -137,7 +164,7 @@ class SampledTrack:
             return None
         idx = [(self.count - n + j) % len(self.t) for j in range(n)]
         ts, ps = self.t[idx], self.p[idx]
-        if t - ts[-1] > self.horizon_s:
+        if t - ts[-1] > self.horizon_s + min(max(self.lag, 0.0), 0.2):
             return None
         if n == 1:
             return ps[-1].copy()
@@ -149,6 +176,31 @@ class SampledTrack:
             return ps[0].copy()
         w = (t - ts[j - 1]) / (ts[j] - ts[j - 1])
         return ps[j - 1] + w * (ps[j] - ps[j - 1])
+
+
+class JumpGate:
+    """The innovation gate of a sample stream: a sample further than the limit from
+    where the stream's own last samples put it is a glitch and is dropped (fed to a
+    high-gain observer, one 0.5 m outlier is a kick of metres per second). After
+    ``run_max`` rejections in a row it is the stream that has moved, not a glitch:
+    the samples are taken again (a gate must never lock an observer out of its only
+    source), and the caller restarts its estimate from them."""
+
+    def __init__(self, run_max: int = 20):
+        self.run_max = run_max
+        self.run = 0
+        self.rejected = 0
+
+    def check(self, jump_m: float, limit_m: float) -> str:
+        """'ok', 'reject' (the first of a run is 'reject_first') or 'reopen'."""
+        if not jump_m > limit_m:
+            self.run = 0
+            return "ok"
+        self.rejected += 1
+        self.run += 1
+        if self.run <= self.run_max:
+            return "reject_first" if self.run == 1 else "reject"
+        return "reopen" if self.run == self.run_max + 1 else "ok"
 
 
 class DroneVehicle:
@@ -188,7 +240,15 @@ class DroneVehicle:
         self.rover_meas = SampledTrack()
         self.t0_ns = time.monotonic_ns()
         self.mocap_rejected = 0
-        self.mocap_rejected_run = 0
+        self.rover_gap_ticks = 0
+        self.rover_reacquired = 0
+        self.mocap_gap_ticks = 0
+        self.mocap_reseats = 0
+        self.mocap_frozen = 0
+        self.ap_started = False
+        self._rover_c_at_gap = np.zeros((4, 3))
+        self.mocap_gate = JumpGate()
+        self.rover_gate = JumpGate()
         self.gcs_last: float | None = None
         self.k = 0
         self.t = 0.0
@@ -373,18 +433,38 @@ class DroneVehicle:
         st = self.cmdr.settings
         p_now = self.mocap.at(t) if mocap_age <= st.mocap_timeout_s else None
         if p_now is not None:
+            if self.mocap_gap_ticks > 0 and self.ap_started:
+                self._reseat(p_now)
+            self.mocap_gap_ticks = 0
             self.p_meas = p_now
         else:
-            # a gap: the observer's own prediction (zero innovation), as on a lost feed
-            self.p_meas = self.ap.p_hat() + (self.ap.chi[RHO2:RHO2 + 3] +
-                                             self.ap.chi[PC2:PC2 + 3]) * self.dt
+            self.mocap_gap_ticks += 1
+            # a gap: the observer's own prediction (next to no innovation), as on a lost
+            # feed. It must carry the acceleration the observer believes in (its model
+            # input u_rho and disturbance sigma_rho, (30)): a constant-velocity guess
+            # says "no acceleration happened", the disturbance estimate then grows to
+            # cancel what the controller asks for, and a blind descent accelerates
+            # into the ground (2.4 m/s, measured, before this was so).
+            c = self.ap.chi
+            acc = self.ap.mem[MEM_URHO:MEM_URHO + 3] + c[SIG_RHO:SIG_RHO + 3]
+            self.p_meas = self.ap.p_hat() + (c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]) * self.dt + \
+                0.5 * acc * self.dt ** 2
         rover_age = self.rover_meas.age(t)
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
+        reacquired = False
         if r_meas is None and self.rover_est.n_samples >= 2:
             # a gap: position and velocity of the estimate only; extrapolating its own
             # acceleration and jerk open loop would let a kicked estimate run away
+            if self.rover_gap_ticks == 0:
+                self._rover_c_at_gap = self.rover_est.c.copy()
+            self.rover_gap_ticks += 1
             c = self.rover_est.c
             r_meas = c[0] + c[1] * self.dt
+        elif r_meas is not None:
+            if self.rover_gap_ticks >= REACQUIRE_GAP_TICKS and self.rover_est.n_samples >= 2:
+                self._reacquire_rover(t)
+                reacquired = True
+            self.rover_gap_ticks = 0
         self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
                               self.rover_est.n_samples)
         if r_meas is not None:
@@ -404,6 +484,9 @@ class DroneVehicle:
         self._inputs = inp
         was_armed, was_mode = self.cmdr.armed, self.cmdr.mode
         gd = self.cmdr.tick(inp)
+        if reacquired and self.source is RefSource.ROVER:
+            # the rover estimate was restarted: a change of coordinates for the EHGO
+            self._rebase(*self._rover_before[0:2])
         self._switch_source(gd.source, r_meas)
         yc = r_meas if self.source is RefSource.ROVER and r_meas is not None else np.zeros(3)
         if gd.motors is Motors.FLY:
@@ -413,6 +496,7 @@ class DroneVehicle:
             offset_filter_step(self.off, gd.target, gd.vmax, self.cmdr.guidance.max_accel_mps2,
                                self.cmdr.guidance.bandwidth_radps, self.dt)
             w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off).copy()
+            self.ap_started = True
             if os.environ.get("SITL_DEBUG") and (self.k % 40 == 0 or
                                                  abs(self.k - getattr(self, "_k_switch", -99)) < 6):
                 print(f"DBG t={t:.2f} src={self.source.value} tgt={np.round(gd.target, 2)} "
@@ -430,6 +514,7 @@ class DroneVehicle:
             # offset on the drone, the rotors at idle (armed) or stopped
             w0 = self.cfg.vehicle.motor_speed_min_radps if gd.motors is Motors.IDLE else 0.0
             self._rest(yc, w0)
+            self.ap_started = False
             w_des = np.full(6, w0)
         plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
                       self.plant.alloc, self.plant.dist, self.plant.gusts, EXTERNAL,
@@ -461,18 +546,66 @@ class DroneVehicle:
         c_before, y_before, n_before = self._rover_before
         if source is RefSource.ROVER and (r_meas is None or n_before < 2):
             return
-        c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
         if source is RefSource.ROVER:
             # the rover estimate at the previous tick, like the EHGO state it joins
-            c_new, y_prev = c_before.copy(), y_before.copy()
+            self._rebase(c_before, y_before)
         else:
-            c_new = np.zeros((4, 3))
-            y_prev = np.zeros(3)
+            self._rebase(np.zeros((4, 3)), np.zeros(3))
+        self.source = source
+
+    def _rebase(self, c_new: np.ndarray, y_prev: np.ndarray) -> None:
+        """A new reference system for the EHGO (ehgo.rebase), with the offset shifted
+        by the difference, so that the reference in the world does not jump: the offset
+        filter then takes the drone to the new reference at its speed limits."""
+        c_new = np.array(c_new, float)
+        c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
         self._k_switch = self.k
-        self.ap.rebase(c_new, y_prev)
+        self.ap.rebase(c_new, np.array(y_prev, float))
         for j in range(3):
             self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
-        self.source = source
+
+    def _reseat(self, p_now: np.ndarray) -> None:
+        """Motion capture is back after a gap flown on the observer's prediction.
+        The difference between the prediction and the sample is real (the drone
+        drifted), but fed to the high-gain observer as one step it peaks: a 2 cm step
+        estimates a disturbance of hundreds of m/s^2 and the drone is kicked by a metre
+        (measured). The estimate is moved onto the sample instead (with the
+        first-order hold's previous sample, so the innovation is that of one normal
+        tick), and the controller sees the drift as a position error, which (51)
+        bounds."""
+        v = self.ap.chi[RHO2:RHO2 + 3] + self.ap.chi[PC2:PC2 + 3]
+        delta = p_now - (self.ap.p_hat() + v * self.dt)
+        self.ap.reseat(delta)
+        self.mocap_reseats += 1
+        if self.mocap_reseats <= 5 or self.mocap_reseats % 100 == 0:
+            self.say(f"motion capture back after {self.mocap_gap_ticks * self.dt:.2f} s: "
+                     f"estimate moved {100 * float(np.linalg.norm(delta)):.1f} cm onto it",
+                     "notice")
+
+    def _reacquire_rover(self, t: float) -> None:
+        """The rover's samples are back after a gap bridged by prediction. Where the
+        rover really is now differs from the prediction by a step, which the high-gain
+        rover block (lightly damped, PAPER_NOTES item 8) would turn into a jerk estimate
+        of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
+        samples, as at the first contact: position and velocity at the previous tick
+        from the track (interpolated across the gap where it has no samples), the
+        acceleration it had when the gap began, no jerk. If the drone is tracking the
+        rover, the EHGO is rebased onto it (a change of coordinates, no kick)."""
+        tp, w = t - self.dt, 0.05
+        p1, p0 = self.rover_meas.at(tp), self.rover_meas.at(tp - w)
+        c = np.zeros((4, 3))
+        c[0] = p1 if p1 is not None else self.rover_est.c[0]
+        if p1 is not None and p0 is not None:
+            c[1] = (p1 - p0) / w
+        else:
+            c[1] = self._rover_c_at_gap[1]
+        c[2] = self._rover_c_at_gap[2]
+        self.rover_est.c[:] = c
+        self.rover_est.y_prev = c[0].copy()
+        self.rover_reacquired += 1
+        if self.rover_reacquired <= 5 or self.rover_reacquired % 100 == 0:
+            self.say(f"rover track back after {self.rover_gap_ticks * self.dt:.2f} s: rover "
+                     f"estimate restarted ({self.rover_reacquired} times)", "notice")
 
     def _apply_params(self) -> None:
         self._params_version = self.params.version
@@ -537,8 +670,24 @@ class DroneVehicle:
             if msg.position_valid == 1 and msg.frame == M.MAV_FRAME_LOCAL_NED:
                 p = np.array([msg.x, msg.y, msg.z], float)
                 if np.all(np.isfinite(p)) and np.all(np.abs(p) < 1e4):
-                    self.rover_meas.add(msg.time_usec / 1e6 if msg.time_usec else None,
-                                        self.now_vehicle_s(), p)
+                    tc = msg.time_usec / 1e6 if msg.time_usec else None
+                    now = self.now_vehicle_s()
+                    ref = self.rover_meas.expected(tc, now)
+                    jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
+                    verdict = self.rover_gate.check(jump, self.cmdr.settings.max_position_jump_m)
+                    if verdict.startswith("reject"):
+                        self.mocap_rejected += 1
+                        if verdict == "reject_first":
+                            self.say(f"rover sample rejected: {jump:.2f} m from the stream",
+                                     "warning")
+                        return
+                    if verdict == "reopen":
+                        self.say("rover samples accepted again after "
+                                 f"{self.rover_gate.run_max} rejected: estimate restarted",
+                                 "warning")
+                        self.rover_meas.clear()
+                        self.rover_gap_ticks = max(self.rover_gap_ticks, REACQUIRE_GAP_TICKS)
+                    self.rover_meas.add(tc, now, p)
                 else:
                     self.mocap_rejected += 1
         elif typ in ("COMMAND_LONG", "COMMAND_INT"):
@@ -573,27 +722,37 @@ class DroneVehicle:
         if not np.all(np.isfinite(p)) or np.any(np.abs(p) > 1e4):
             self.mocap_rejected += 1
             return
-        if self.mocap.count and self.cmdr.armed:
-            jump = float(np.linalg.norm(p - self.ap.p_hat()))
-            if jump > self.cmdr.settings.max_position_jump_m:
-                self.mocap_rejected += 1
-                self.mocap_rejected_run += 1
-                if self.mocap_rejected_run <= 20:
-                    if self.mocap_rejected_run == 1:
-                        self.say(f"motion capture sample rejected: {jump:.2f} m from the "
-                                 "estimate", "warning")
-                    return
-                # 20 in a row: the estimate, not the motion capture, is wrong; take it
-                # (the gate must not lock the observer out of its only position source)
-                if self.mocap_rejected_run == 21:
-                    self.say(f"motion capture accepted again after 20 rejected samples "
-                             f"({jump:.2f} m from the estimate)", "warning")
-            else:
-                self.mocap_rejected_run = 0
         t_cap = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
                  "VISION_POSITION_ESTIMATE": "usec"}[typ]
         tc = getattr(msg, t_cap, 0)
         now = self.now_vehicle_s()
+        last = self.mocap.last
+        if self.cmdr.in_air and last is not None and np.array_equal(p, last.p):
+            # a frozen tracker repeats the same pose with fresh timestamps; a real one
+            # never repeats to the last bit in flight. Stale data is a gap (flown on the
+            # prediction, then reseated), not a drone that stopped dead
+            self.mocap_frozen += 1
+            if self.mocap_frozen == 2:
+                self.say("motion capture frozen (the same pose repeated): ignored", "warning")
+            if self.mocap_frozen >= 2:
+                return
+        else:
+            self.mocap_frozen = 0
+        if self.cmdr.armed:
+            ref = self.mocap.expected(tc / 1e6 if tc else None, now)
+            jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
+            verdict = self.mocap_gate.check(jump, self.cmdr.settings.max_position_jump_m)
+            if verdict.startswith("reject"):
+                self.mocap_rejected += 1
+                if verdict == "reject_first":
+                    self.say(f"motion capture sample rejected: {jump:.2f} m from the "
+                             "stream", "warning")
+                return
+            if verdict == "reopen":
+                self.say(f"motion capture accepted again after {self.mocap_gate.run_max} "
+                         f"rejected samples ({jump:.2f} m off): estimate moved to it",
+                         "warning")
+                self.mocap.clear()
         if tc and len(self.mocap_latency) < 200000:
             # capture (our own world's clock) to arrival, and to the tick that uses it
             self.mocap_latency.append((now - tc / 1e6, self.k * self.dt - tc / 1e6))
@@ -677,9 +836,32 @@ class DroneVehicle:
             res, text = MavResult.ACCEPTED, ""
         elif c == M.MAV_CMD_PREFLIGHT_STORAGE:
             res, text = self._storage(p)
+        elif c == M.MAV_CMD_INJECT_FAILURE:
+            res, text = self._inject_failure(p)
         if res is MavResult.UNSUPPORTED and c != M.MAV_CMD_REQUEST_MESSAGE:
             text = text or f"command {c} is not supported"
         self._ack(link, addr, msg, res, text)
+
+    def _inject_failure(self, p):
+        """MAV_CMD_INJECT_FAILURE on the world side (failures.py): this drone's motion
+        capture or one of its rotors."""
+        from .failures import UNIT_MOTOR, UNIT_VIO, inject_mocap, inject_motor
+        if not self.cmdr.settings.failure_injection:
+            return MavResult.DENIED, "failure injection is off: set SYS_FAILURE_EN to 1"
+        if p[0] == UNIT_VIO:
+            faults, res, text = inject_mocap(self.emulator.faults, self.cfg.mocap, self.t, p)
+            if res is MavResult.ACCEPTED:
+                self.emulator.faults = faults
+        elif p[0] == UNIT_MOTOR:
+            eff, res, text = inject_motor(self.plant.dist[27:33], p)
+            if res is MavResult.ACCEPTED:
+                self.plant.dist[27:33] = eff
+        else:
+            return MavResult.UNSUPPORTED, (f"inject failure: unit {p[0]:g} not simulated "
+                                           "(6 motion capture, 101 motor)")
+        if res is MavResult.ACCEPTED:
+            self.say(f"failure injected: {text}", "warning")
+        return res, text
 
     def _reposition_target(self, msg, p, is_int, inp):
         cur = inp.p_ned
@@ -800,6 +982,7 @@ class DroneVehicle:
             elif msg.param_type not in (M.MAV_PARAM_TYPE_REAL32, 0):
                 raise ParamError(f"{name} is REAL32, got type {msg.param_type}")
             self.params.set(name, float(value))
+            self._apply_params()          # in force for whatever comes next, not next tick
             self.say(f"param {name} = {self.params.values[name]:g}", "info")
         except ParamError as e:
             link.send(M.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(),
@@ -1063,8 +1246,8 @@ class DroneVehicle:
         lat, lon, alt = local_to_global(self.cfg.origin, p)
         hdg = int(round(math.degrees(self.eul_meas[2]) % 360 * 100)) % 36000
         return M.MAVLink_global_position_int_message(
-            self._time_ms(), int(lat * 1e7), int(lon * 1e7), int(alt * 1000), int(-p[2] * 1000),
-            int(v[0] * 100), int(v[1] * 100), int(v[2] * 100), hdg)
+            self._time_ms(), int(lat * 1e7), int(lon * 1e7), _i32(alt * 1000), _i32(-p[2] * 1000),
+            _i16(v[0] * 100), _i16(v[1] * 100), _i16(v[2] * 100), hdg)
 
     def msg_home(self):
         o = self.cfg.origin
