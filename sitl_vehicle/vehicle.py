@@ -673,8 +673,11 @@ class DroneVehicle:
                     tc = msg.time_usec / 1e6 if msg.time_usec else None
                     now = self.now_vehicle_s()
                     ref = self.rover_meas.expected(tc, now)
+                    limit = self.cmdr.settings.max_position_jump_m
+                    if ref is None and self.rover_est.n_samples >= 2:
+                        ref, limit = self.rover_est.c[0], max(1.0, 5.0 * limit)
                     jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
-                    verdict = self.rover_gate.check(jump, self.cmdr.settings.max_position_jump_m)
+                    verdict = self.rover_gate.check(jump, limit)
                     if verdict.startswith("reject"):
                         self.mocap_rejected += 1
                         if verdict == "reject_first":
@@ -740,8 +743,13 @@ class DroneVehicle:
             self.mocap_frozen = 0
         if self.cmdr.armed:
             ref = self.mocap.expected(tc / 1e6 if tc else None, now)
-            jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
-            verdict = self.mocap_gate.check(jump, self.cmdr.settings.max_position_jump_m)
+            limit = self.cmdr.settings.max_position_jump_m
+            if ref is None:
+                # no recent samples around its time (a gap, or a timestamp from
+                # elsewhere): against the estimate, with a coarser limit
+                ref, limit = self.ap.p_hat(), max(1.0, 5.0 * limit)
+            jump = float(np.linalg.norm(p - ref))
+            verdict = self.mocap_gate.check(jump, limit)
             if verdict.startswith("reject"):
                 self.mocap_rejected += 1
                 if verdict == "reject_first":
