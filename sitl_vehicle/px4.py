@@ -74,3 +74,11 @@ def pack_int_param(value: int) -> float:
 
 def unpack_int_param(value: float) -> int:
     return struct.unpack("<i", struct.pack("<f", float(value)))[0]
+
+
+def command_params(msg) -> list[float]:
+    """param1..param7 of a COMMAND_LONG, or of a COMMAND_INT (x, y, z as 5..7)."""
+    p = [msg.param1, msg.param2, msg.param3, msg.param4]
+    if msg.get_type() == "COMMAND_INT":
+        return p + [msg.x, msg.y, msg.z]
+    return p + [msg.param5, msg.param6, msg.param7]

@@ -238,11 +238,8 @@ class RoverVehicle:
     def _inject_failure(self, msg) -> int:
         """MAV_CMD_INJECT_FAILURE: the rover's motion capture (failures.py)."""
         from .failures import UNIT_VIO, inject_mocap
-        p = [float(getattr(msg, f"param{i}", math.nan)) for i in range(1, 5)]
-        if msg.get_type() == "COMMAND_INT":
-            p += [float(msg.x), float(msg.y), float(msg.z)]
-        else:
-            p += [msg.param5, msg.param6, msg.param7]
+        from .px4 import command_params
+        p = [float(v) for v in command_params(msg)]
         if not self.cfg.failure_injection:
             self.say("rover: failure injection is off (rover.failure_injection)")
             return M.MAV_RESULT_DENIED

@@ -38,7 +38,8 @@ from .guidance import offset_filter_step
 from .links import Tlog, UdpLink
 from .params import BY_NAME, INT, ParamError, ParamStore
 from .plant import N_CS, make_plant, plant_advance
-from .px4 import FlightMode, LandedState, pack_int_param, unpack_int_param
+from .px4 import (FlightMode, LandedState, command_params, pack_int_param,
+                  unpack_int_param)
 from .rover import EXTERNAL
 
 EARTH_R = 6378137.0
@@ -164,7 +165,7 @@ class SampledTrack:
             return None
         idx = [(self.count - n + j) % len(self.t) for j in range(n)]
         ts, ps = self.t[idx], self.p[idx]
-        if t - ts[-1] > self.horizon_s + min(max(self.lag, 0.0), 0.2):
+        if t - ts[-1] > self.horizon_s + self.lag:
             return None
         if n == 1:
             return ps[-1].copy()
@@ -189,14 +190,12 @@ class JumpGate:
     def __init__(self, run_max: int = 20):
         self.run_max = run_max
         self.run = 0
-        self.rejected = 0
 
     def check(self, jump_m: float, limit_m: float) -> str:
         """'ok', 'reject' (the first of a run is 'reject_first') or 'reopen'."""
         if not jump_m > limit_m:
             self.run = 0
             return "ok"
-        self.rejected += 1
         self.run += 1
         if self.run <= self.run_max:
             return "reject_first" if self.run == 1 else "reject"
@@ -445,10 +444,7 @@ class DroneVehicle:
             # says "no acceleration happened", the disturbance estimate then grows to
             # cancel what the controller asks for, and a blind descent accelerates
             # into the ground (2.4 m/s, measured, before this was so).
-            c = self.ap.chi
-            acc = self.ap.mem[MEM_URHO:MEM_URHO + 3] + c[SIG_RHO:SIG_RHO + 3]
-            self.p_meas = self.ap.p_hat() + (c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]) * self.dt + \
-                0.5 * acc * self.dt ** 2
+            self.p_meas = self._predicted_position()
         rover_age = self.rover_meas.age(t)
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
         reacquired = False
@@ -564,6 +560,14 @@ class DroneVehicle:
         for j in range(3):
             self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
 
+    def _predicted_position(self) -> np.ndarray:
+        """The observer's own position one tick ahead: velocity and the acceleration
+        it believes in (model input u_rho plus sigma_rho, (30))."""
+        c = self.ap.chi
+        acc = self.ap.mem[MEM_URHO:MEM_URHO + 3] + c[SIG_RHO:SIG_RHO + 3]
+        return self.ap.p_hat() + (c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]) * self.dt + \
+            0.5 * acc * self.dt ** 2
+
     def _reseat(self, p_now: np.ndarray) -> None:
         """Motion capture is back after a gap flown on the observer's prediction.
         The difference between the prediction and the sample is real (the drone
@@ -573,8 +577,7 @@ class DroneVehicle:
         first-order hold's previous sample, so the innovation is that of one normal
         tick), and the controller sees the drift as a position error, which (51)
         bounds."""
-        v = self.ap.chi[RHO2:RHO2 + 3] + self.ap.chi[PC2:PC2 + 3]
-        delta = p_now - (self.ap.p_hat() + v * self.dt)
+        delta = p_now - self._predicted_position()
         self.ap.reseat(delta)
         self.mocap_reseats += 1
         if self.mocap_reseats <= 5 or self.mocap_reseats % 100 == 0:
@@ -672,23 +675,12 @@ class DroneVehicle:
                 if np.all(np.isfinite(p)) and np.all(np.abs(p) < 1e4):
                     tc = msg.time_usec / 1e6 if msg.time_usec else None
                     now = self.now_vehicle_s()
-                    ref = self.rover_meas.expected(tc, now)
-                    limit = self.cmdr.settings.max_position_jump_m
-                    if ref is None and self.rover_est.n_samples >= 2:
-                        ref, limit = self.rover_est.c[0], max(1.0, 5.0 * limit)
-                    jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
-                    verdict = self.rover_gate.check(jump, limit)
-                    if verdict.startswith("reject"):
-                        self.mocap_rejected += 1
-                        if verdict == "reject_first":
-                            self.say(f"rover sample rejected: {jump:.2f} m from the stream",
-                                     "warning")
+                    est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
+                    verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, tc,
+                                          now, est)
+                    if verdict == "reject":
                         return
-                    if verdict == "reopen":
-                        self.say("rover samples accepted again after "
-                                 f"{self.rover_gate.run_max} rejected: estimate restarted",
-                                 "warning")
-                        self.rover_meas.clear()
+                    if verdict == "reopen":      # restart the rover estimate from them
                         self.rover_gap_ticks = max(self.rover_gap_ticks, REACQUIRE_GAP_TICKS)
                     self.rover_meas.add(tc, now, p)
                 else:
@@ -741,30 +733,38 @@ class DroneVehicle:
                 return
         else:
             self.mocap_frozen = 0
-        if self.cmdr.armed:
-            ref = self.mocap.expected(tc / 1e6 if tc else None, now)
-            limit = self.cmdr.settings.max_position_jump_m
-            if ref is None:
-                # no recent samples around its time (a gap, or a timestamp from
-                # elsewhere): against the estimate, with a coarser limit
-                ref, limit = self.ap.p_hat(), max(1.0, 5.0 * limit)
-            jump = float(np.linalg.norm(p - ref))
-            verdict = self.mocap_gate.check(jump, limit)
-            if verdict.startswith("reject"):
-                self.mocap_rejected += 1
-                if verdict == "reject_first":
-                    self.say(f"motion capture sample rejected: {jump:.2f} m from the "
-                             "stream", "warning")
-                return
-            if verdict == "reopen":
-                self.say(f"motion capture accepted again after {self.mocap_gate.run_max} "
-                         f"rejected samples ({jump:.2f} m off): estimate moved to it",
-                         "warning")
-                self.mocap.clear()
+        if self.cmdr.armed and self._gated("motion capture", self.mocap, self.mocap_gate, p,
+                                           tc / 1e6 if tc else None, now,
+                                           self.ap.p_hat()) == "reject":
+            return
         if tc and len(self.mocap_latency) < 200000:
             # capture (our own world's clock) to arrival, and to the tick that uses it
             self.mocap_latency.append((now - tc / 1e6, self.k * self.dt - tc / 1e6))
         self.mocap.add(tc / 1e6 if tc else None, now, p)
+
+    def _gated(self, what: str, track: SampledTrack, gate: JumpGate, p: np.ndarray,
+               t_capture_s: float | None, now: float, estimate: np.ndarray | None) -> str:
+        """The jump gate of one sample stream: 'ok', 'reject' (counted, the first of a
+        run reported) or 'reopen' (the track forgotten, so it restarts from the new
+        samples). Where the stream has no recent samples around the sample's time (a
+        gap, or a timestamp from elsewhere) the reference is the estimate, with a
+        coarser limit."""
+        limit = self.cmdr.settings.max_position_jump_m
+        ref = track.expected(t_capture_s, now)
+        if ref is None:
+            ref, limit = estimate, max(1.0, 5.0 * limit)
+        jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
+        verdict = gate.check(jump, limit)
+        if verdict.startswith("reject"):
+            self.mocap_rejected += 1
+            if verdict == "reject_first":
+                self.say(f"{what} sample rejected: {jump:.2f} m from the stream", "warning")
+            return "reject"
+        if verdict == "reopen":
+            self.say(f"{what} accepted again after {gate.run_max} rejected samples "
+                     f"({jump:.2f} m off): estimate restarted on it", "warning")
+            track.clear()
+        return verdict
 
     # ------------------------------------------------------------------ commands
     def _ack(self, link, addr, msg, result: MavResult, text: str = "") -> None:
@@ -778,11 +778,7 @@ class DroneVehicle:
     def _command(self, msg, link, addr) -> None:
         c = msg.command
         is_int = msg.get_type() == "COMMAND_INT"
-        p = [msg.param1, msg.param2, msg.param3, msg.param4]
-        if is_int:
-            p += [msg.x, msg.y, msg.z]
-        else:
-            p += [msg.param5, msg.param6, msg.param7]
+        p = command_params(msg)
         inp = self._inputs if hasattr(self, "_inputs") else None
         if inp is None:
             self._ack(link, addr, msg, MavResult.TEMPORARILY_REJECTED, "vehicle starting")

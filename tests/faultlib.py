@@ -27,8 +27,8 @@ from sitl_vehicle.codecs import decode_truth
 HOME_ALT = 488.0
 NAN = math.nan
 PLATFORM_Z = -0.3
-VIO, MOTOR = 6, 101
-OK, OFF, STUCK, WRONG, DELAYED, INTERMITTENT = 0, 1, 2, 4, 6, 7
+from sitl_vehicle.failures import (DELAYED, INTERMITTENT, OFF, OK, STUCK,  # noqa: E402,F401
+                                   UNIT_MOTOR as MOTOR, UNIT_VIO as VIO, WRONG)
 
 
 @dataclass
@@ -200,8 +200,8 @@ class Flight:
         g = self.g
         kind = MAV.MAV_PARAM_TYPE_INT32 if isinstance(value, int) else MAV.MAV_PARAM_TYPE_REAL32
         if isinstance(value, int):
-            import struct
-            value = struct.unpack("<f", struct.pack("<i", value))[0]
+            from sitl_vehicle.px4 import pack_int_param
+            value = pack_int_param(value)
         for _ in range(5):
             g.m.mav.param_set_send(self.st.drone_id, 1, name.encode(), float(value), kind)
             m = g.recv(["PARAM_VALUE"], 1.0, self.st.drone_id,

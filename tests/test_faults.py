@@ -222,7 +222,6 @@ def test_bridge_killed_mid_track_then_restarted(flight):
 def test_ground_station_lost_mid_mission(flight, tmp_path):
     """Item 4: the link lost mid-mission. With COM_DLL_EXCEPT = 1 the mission flies on
     and lands on the rover; with 0 the vehicle runs FS_GCS_ACT (hold)."""
-    from gcs.cli import CliError  # noqa: F401
     from gcs.mission import upload
     from harness import Gcs
     f = flight(speed=2.0)
