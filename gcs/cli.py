@@ -500,14 +500,11 @@ def close_zenoh() -> None:
 
 
 def supervisor_request(session: dict, payload: dict, timeout: float = 5.0) -> dict:
-    zs = zenoh_session(session)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        for rep in zs.get(f"{session['namespace']}/landing/request",
-                          payload=json.dumps(payload).encode(), timeout=2.0):
-            if rep.ok is not None:
-                return json.loads(bytes(rep.ok.payload.to_bytes()))
-        time.sleep(0.2)
+    from sitl_vehicle.zenoh_io import query_json
+    r = query_json(zenoh_session(session), f"{session['namespace']}/landing/request",
+                   payload, timeout)
+    if r is not None:
+        return r
     raise CliError("no answer from the landing supervisor (is sitl-bridge running?)")
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 from collections import deque
 
 import zenoh
@@ -18,7 +19,27 @@ def open_session(listen=(), connect=(), mode: str = "peer"):
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    # Reconnect quickly to a peer that restarts (zenoh's default backoff is 1 s,
+    # doubling to 4 s): a restarted bridge is back on the network within ~0.5 s.
+    cfg.insert_json5("connect/retry", json.dumps(
+        {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}))
     return zenoh.open(cfg)
+
+
+def query_json(zs, key: str, payload: dict, timeout: float = 5.0):
+    """A JSON request to a zenoh queryable, retried until ``timeout`` (wall s): a get
+    issued while the route to a (re)starting peer is not up yet returns no reply at
+    once, so one try is not enough. Returns the decoded reply, or None."""
+    t_end = time.monotonic() + timeout
+    body = json.dumps(payload).encode()
+    while True:
+        left = t_end - time.monotonic()
+        for rep in zs.get(key, payload=body, timeout=max(0.1, min(2.0, left))):
+            if rep.ok is not None:
+                return json.loads(bytes(rep.ok.payload.to_bytes()))
+        if time.monotonic() + 0.1 > t_end:
+            return None
+        time.sleep(0.1)
 
 
 class Inbox:

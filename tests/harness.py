@@ -138,13 +138,11 @@ class Stack:
                                  f"tcp/127.0.0.1:{p['z_bridge']}"))
 
     def request(self, zs, payload: dict, timeout: float = 5.0) -> dict:
-        import json
-        ns = self.ns
-        for r in zs.get(f"{ns}/landing/request", payload=json.dumps(payload).encode(),
-                        timeout=timeout):
-            if r.ok is not None:
-                return json.loads(bytes(r.ok.payload.to_bytes()).decode())
-        raise TimeoutError("no reply from the landing supervisor")
+        from sitl_vehicle.zenoh_io import query_json
+        r = query_json(zs, f"{self.ns}/landing/request", payload, timeout)
+        if r is None:
+            raise TimeoutError("no reply from the landing supervisor")
+        return r
 
     def stop(self) -> None:
         for p in reversed(self.procs):
