@@ -28,8 +28,9 @@ MEM_P, MEM_YC, MEM_URHO, MEM_YXI, MEM_UXI, MEM_F, MEM_DEFICIT, MEM_VTARGET = (
     0, 3, 6, 9, 12, 15, 18, 19)
 N_MEM = 20
 # diagnostics vector written by each tick
-D_THETA_R, D_THETA_R_DOT, D_VFD, D_UT, D_E1, D_TAU, D_NSAT, D_WHAT = 0, 3, 6, 7, 10, 13, 16, 17
-N_DIAG = 23
+D_THETA_R, D_THETA_R_DOT, D_VFD, D_UT, D_E1, D_TAU, D_NSAT, D_WHAT, D_URHO1 = (
+    0, 3, 6, 7, 10, 13, 16, 17, 23)
+N_DIAG = 26
 
 
 @dataclass(frozen=True)
@@ -174,6 +175,7 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
             n += 1
     diag[16] = n
     diag[17:23] = w_hat
+    diag[23:26] = u_rho_end          # the model input at the end of the period
 
 
 class Autopilot:
@@ -212,11 +214,15 @@ class Autopilot:
         self.mem = mem
 
     def tick(self, p_meas: np.ndarray, eul_meas: np.ndarray, yc_meas: np.ndarray,
-             offset: np.ndarray) -> np.ndarray:
+             offset: np.ndarray, predict: bool = False) -> np.ndarray:
+        """One period. ``predict``: the drone's position measurement of this tick has
+        not arrived (it is late): blocks 1 and 3 run as the predictor (ehgo.
+        predictor_system), and ``p_meas`` only fills the first-order hold's memory."""
         m = self.model
         mt = m.mats
+        phi, q0, q1 = (mt.phi_p, mt.q0_p, mt.q1_p) if predict else (mt.phi_t, mt.q0_t, mt.q1_t)
         autopilot_tick(self.chi, self.w_hat, self.w_des, self.mem, p_meas, eul_meas,
-                       yc_meas, offset, mt.phi_t, mt.q0_t, mt.q1_t, mt.phi_r, mt.q0_r,
+                       yc_meas, offset, phi, q0, q1, mt.phi_r, mt.q0_r,
                        mt.q1_r, m.alloc, m.alloc_pinv, m.inertia, m.sat, m.sc, self.diag)
         return self.w_des
 

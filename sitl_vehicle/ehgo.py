@@ -91,6 +91,25 @@ def translational_rover_system(alpha3, alpha4, eps_t: float, eps_c: float):
     return f, g
 
 
+def predictor_system(alpha3, alpha4, eps_t: float, eps_c: float):
+    """The translational + rover block with its measurements taken out, for the
+    ticks whose motion capture has not arrived yet (fusion.DelayedFusion): the
+    innovation terms of y_rho and y_c are zero, the drone runs on its model (30a-c:
+    u_rho and the held disturbance sigma_rho), and the reference at constant
+    velocity. Its acceleration and jerk estimates (the lightly damped block,
+    PAPER_NOTES item 8) are held, not integrated: open loop over 150 ms they moved a
+    stalled rover's estimate by 10+ cm (measured). The -p_c3 coupling of (30d) goes
+    with them, so the drone's own prediction p = rho1 + p_c1 still accelerates at
+    u_rho + sigma_rho exactly."""
+    f, g = translational_rover_system(alpha3, alpha4, eps_t, eps_c)
+    f[0:3, 0] = 0.0          # no drone innovation
+    f[3:7, 3] = 0.0          # no rover innovation
+    g[:, 0:2] = 0.0
+    f[1, 5] = 0.0            # rho2_dot without -p_c3 ...
+    f[4, 5] = f[5, 6] = 0.0  # ... and p_c2, p_c3 held
+    return f, g
+
+
 def rotational_system(alpha3, eps_r: float):
     """Continuous (F, G) of the rotational block, per axis."""
     h = hgo_gains(alpha3, eps_r)
@@ -124,6 +143,9 @@ class EhgoMatrices:
     phi_c: np.ndarray
     q0_c: np.ndarray
     q1_c: np.ndarray
+    phi_p: np.ndarray       # the predictor (block 1 without the drone's measurement)
+    q0_p: np.ndarray
+    q1_p: np.ndarray
 
 
 def discretize(alpha3, alpha4, eps_t: float, eps_r: float, eps_c: float,
@@ -131,7 +153,8 @@ def discretize(alpha3, alpha4, eps_t: float, eps_r: float, eps_c: float,
     t = foh_discretize(*translational_rover_system(alpha3, alpha4, eps_t, eps_c), dt_s)
     r = foh_discretize(*rotational_system(alpha3, eps_r), dt_s)
     c = foh_discretize(*rover_system(alpha4, eps_c), dt_s)
-    return EhgoMatrices(*t, *r, *c)
+    p = foh_discretize(*predictor_system(alpha3, alpha4, eps_t, eps_c), dt_s)
+    return EhgoMatrices(*t, *r, *c, *p)
 
 
 def spectral_radius(m: np.ndarray) -> float:

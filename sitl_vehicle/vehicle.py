@@ -27,12 +27,13 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .autopilot import MEM_URHO, Autopilot, RoverEstimator, make_model
+from .autopilot import D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot, RoverEstimator, make_model
 from .codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
 from .commander import (MISSION_COMMANDS, Commander, Inputs, MavResult, MissionItem, Motors,
                         RefSource)
 from .config import DroneSitlConfig
 from .ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA
+from .fusion import BLOCK13, DelayedFusion
 from .geometry import euler_to_quaternion, quaternion_to_euler
 from .guidance import offset_filter_step
 from .links import Tlog, UdpLink
@@ -44,6 +45,10 @@ from .rover import EXTERNAL
 
 EARTH_R = 6378137.0
 REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
+# Drone samples older than this at a tick are fused at their own time and the estimate
+# predicted to now (fusion.DelayedFusion); back to plain interpolation below LATE_LEAVE_S.
+# Older than LATE_MAX_S is a gap (flown on the prediction, reseated after).
+LATE_ENTER_S, LATE_LEAVE_S, LATE_MAX_S = 0.025, 0.015, 0.15
 M = mavlink
 MSG_IDS = {"heartbeat": 0, "sys_status": 1, "system_time": 2, "attitude": 30,
            "attitude_quaternion": 31, "local_position_ned": 32, "global_position_int": 33,
@@ -244,9 +249,12 @@ class DroneVehicle:
         self.mocap_gap_ticks = 0
         self.mocap_reseats = 0
         self.mocap_frozen = 0
+        self.frozen_runs = {"motion capture": 0, "rover": 0}
         self.ap_started = False
         self._rover_c_at_gap = np.zeros((4, 3))
         self.mocap_gate = JumpGate()
+        self.fusion = DelayedFusion()
+        self.late_ticks = 0
         self.rover_gate = JumpGate()
         self.gcs_last: float | None = None
         self.k = 0
@@ -430,25 +438,51 @@ class DroneVehicle:
             self.rng.normal(0.0, math.radians(self.cfg.attitude_noise_std_deg), 3)
         mocap_age = self.mocap.age(t)
         st = self.cmdr.settings
-        p_now = self.mocap.at(t) if mocap_age <= st.mocap_timeout_s else None
-        if p_now is not None:
-            if self.mocap_gap_ticks > 0 and self.ap_started:
-                self._reseat(p_now)
-            self.mocap_gap_ticks = 0
-            self.p_meas = p_now
-        else:
-            self.mocap_gap_ticks += 1
-            # a gap: the observer's own prediction (next to no innovation), as on a lost
-            # feed. It must carry the acceleration the observer believes in (its model
-            # input u_rho and disturbance sigma_rho, (30)): a constant-velocity guess
-            # says "no acceleration happened", the disturbance estimate then grows to
-            # cancel what the controller asks for, and a blind descent accelerates
-            # into the ground (2.4 m/s, measured, before this was so).
-            self.p_meas = self._predicted_position()
+        fz = self.fusion
         rover_age = self.rover_meas.age(t)
+        late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
+        rover_late = self.source is RefSource.ROVER and \
+            late_s < rover_age <= min(LATE_MAX_S, st.rover_timeout_s)
+        late = self.ap_started and mocap_age <= min(LATE_MAX_S, st.mocap_timeout_s) and \
+            (mocap_age > late_s or rover_late)
+        if late:
+            self._fuse_late()
+        else:
+            if fz.active:
+                self._leave_late()
+            p_now = self.mocap.at(t) if mocap_age <= st.mocap_timeout_s else None
+            if p_now is not None:
+                if self.mocap_gap_ticks > 0 and self.ap_started:
+                    self._reseat(p_now)
+                self.mocap_gap_ticks = 0
+                self.p_meas = p_now
+            else:
+                self.mocap_gap_ticks += 1
+                # a gap: the observer's own prediction (next to no innovation), as on a
+                # lost feed. It must carry the acceleration the observer believes in (its
+                # model input u_rho and disturbance sigma_rho, (30)): a constant-velocity
+                # guess says "no acceleration happened", the disturbance estimate then
+                # grows to cancel what the controller asks for, and a blind descent
+                # accelerates into the ground (2.4 m/s, measured, before this was so).
+                self.p_meas = self._predicted_position()
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
         reacquired = False
-        if r_meas is None and self.rover_est.n_samples >= 2:
+        rover_fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
+            and rover_age <= LATE_MAX_S and self.rover_est.n_samples >= 2
+        if rover_fused:
+            # fused with the drone's samples at their own time (fusion.DelayedFusion):
+            # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
+            # on the same samples (fed the late samples as current, or counting them as
+            # a gap and restarting on them, it would be off by centimetres). After a
+            # real gap (past LATE_MAX_S) the estimate restarts on the samples as before.
+            self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
+                                  self.rover_est.n_samples)
+            c = self.ap.chi[PC1:PC1 + 12].reshape(4, 3)
+            self.rover_est.c[:] = c
+            self.rover_est.y_prev = c[0].copy()
+            self.rover_gap_ticks = 0
+            r_meas = c[0] + c[1] * self.dt
+        elif r_meas is None and self.rover_est.n_samples >= 2:
             # a gap: position and velocity of the estimate only; extrapolating its own
             # acceleration and jerk open loop would let a kicked estimate run away
             if self.rover_gap_ticks == 0:
@@ -461,13 +495,15 @@ class DroneVehicle:
                 self._reacquire_rover(t)
                 reacquired = True
             self.rover_gap_ticks = 0
-        self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
-                              self.rover_est.n_samples)
-        if r_meas is not None:
-            self.rover_est.update(r_meas)
+        if not rover_fused:
+            self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
+                                  self.rover_est.n_samples)
+            if r_meas is not None:
+                self.rover_est.update(r_meas)
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
         rel = self.ap.chi[RHO1:RHO1 + 3]
-        resid = float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
+        resid = fz.horizon_residual() if late else \
+            float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
         inp = Inputs(
             t_s=t, p_ned=self.ap.p_hat().copy(),
             v_ned=self.ap.chi[RHO2:RHO2 + 3] + self.ap.chi[PC2:PC2 + 3],
@@ -491,7 +527,9 @@ class DroneVehicle:
                 self.off[5] = self.off[8] = self.off[11] = 0.0
             offset_filter_step(self.off, gd.target, gd.vmax, self.cmdr.guidance.max_accel_mps2,
                                self.cmdr.guidance.bandwidth_radps, self.dt)
-            w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off).copy()
+            u0 = self.ap.mem[MEM_URHO:MEM_URHO + 3].copy()
+            w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off, predict=late).copy()
+            fz.record(self.k, u0, self.ap.diag[D_URHO1:D_URHO1 + 3])
             self.ap_started = True
             if os.environ.get("SITL_DEBUG") and (self.k % 40 == 0 or
                                                  abs(self.k - getattr(self, "_k_switch", -99)) < 6):
@@ -512,6 +550,10 @@ class DroneVehicle:
             self._rest(yc, w0)
             self.ap_started = False
             w_des = np.full(6, w0)
+        if late:
+            fz.active = True
+        else:
+            fz.follow(self.ap.chi, self.k, self.p_meas, yc)
         plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
                       self.plant.alloc, self.plant.dist, self.plant.gusts, EXTERNAL,
                       self.rover_prm)
@@ -557,8 +599,62 @@ class DroneVehicle:
         c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
         self._k_switch = self.k
         self.ap.rebase(c_new, np.array(y_prev, float))
+        if self.fusion.active:
+            self.fusion.resync(self.ap.chi, self.k - 1)
         for j in range(3):
             self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
+
+    def _fuse_late(self) -> None:
+        """This tick's motion capture (of the drone, or of the rover it tracks) has not
+        arrived: it is LATE_ENTER_S late or more. The samples that have are fused at
+        their own ticks, and blocks 1 and 3 of the estimate are predicted from there
+        to now (fusion.DelayedFusion)."""
+        fz, dt = self.fusion, self.dt
+        if self.mocap_gap_ticks > 0:
+            fz.reseat_pending = True        # a gap ended with late samples
+            self.mocap_gap_ticks = 0
+        k_to = min(self.k - 1, int(math.floor(self.mocap.last.t_s / dt + 1e-9)))
+        if self.source is RefSource.ROVER and self.rover_meas.last is not None:
+            k_to = min(k_to, int(math.floor(self.rover_meas.last.t_s / dt + 1e-9)))
+        moved = fz.catch_up(self._sample_at, k_to, self.ap.model.mats, dt)
+        if moved is not None:
+            self._note_reseat(moved)
+        self.ap.chi[BLOCK13] = fz.predict(self.k, self.ap.model.mats)[BLOCK13]
+        self.p_meas = self.ap.p_hat().copy()      # only the first-order hold's memory
+        self.late_ticks += 1
+        if self.late_ticks == 1 or self.late_ticks % 6000 == 0:
+            self.say(f"motion capture late (drone {1000 * self.mocap.age(self.t):.0f} ms, rover "
+                     f"{1000 * self.rover_meas.age(self.t):.0f} ms): fused at its own time, "
+                     f"estimate predicted to now", "notice")
+
+    def _sample_at(self, j: int):
+        """The measurements of tick j as they are known now: the drone's, and the
+        reference's (the rover's, interpolated; None where its track has nothing, for
+        the fusion's own prediction; zero for the anchor)."""
+        tj = j * self.dt
+        p = self.mocap.at(tj)
+        if p is None:
+            return None
+        if self.source is not RefSource.ROVER:
+            return p, np.zeros(3)
+        return p, self.rover_meas.at(tj)
+
+    def _leave_late(self) -> None:
+        """Samples are current again: the horizon is brought up to the last tick and
+        the estimate taken from it (no prediction left), then the tick runs normally."""
+        fz = self.fusion
+        fz.catch_up(self._sample_at, self.k - 1, self.ap.model.mats, self.dt)
+        if fz.k == self.k - 1:
+            self.ap.chi[BLOCK13] = fz.z[BLOCK13]
+            self.ap.mem[MEM_P:MEM_P + 3] = fz.p
+            self.ap.mem[MEM_YC:MEM_YC + 3] = fz.p_c
+        if self.source is RefSource.ROVER and self.rover_est.n_samples >= 2:
+            # the standalone rover estimate was the EHGO's block 3: it goes on from it
+            # (into a rover gap, its prediction then matches the block's)
+            c = self.ap.chi[PC1:PC1 + 12].reshape(4, 3)
+            self.rover_est.c[:] = c
+            self.rover_est.y_prev = c[0].copy()   # its own, at the same tick: no step
+        fz.active = False
 
     def _predicted_position(self) -> np.ndarray:
         """The observer's own position one tick ahead: velocity and the acceleration
@@ -579,6 +675,9 @@ class DroneVehicle:
         bounds."""
         delta = p_now - self._predicted_position()
         self.ap.reseat(delta)
+        self._note_reseat(delta)
+
+    def _note_reseat(self, delta: np.ndarray) -> None:
         self.mocap_reseats += 1
         if self.mocap_reseats <= 5 or self.mocap_reseats % 100 == 0:
             self.say(f"motion capture back after {self.mocap_gap_ticks * self.dt:.2f} s: "
@@ -591,17 +690,19 @@ class DroneVehicle:
         rover block (lightly damped, PAPER_NOTES item 8) would turn into a jerk estimate
         of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
         samples, as at the first contact: position and velocity at the previous tick
-        from the track (interpolated across the gap where it has no samples), the
-        acceleration it had when the gap began, no jerk. If the drone is tracking the
+        from the newest samples, the acceleration it had when the gap began, no jerk. If the drone is tracking the
         rover, the EHGO is rebased onto it (a change of coordinates, no kick)."""
         tp, w = t - self.dt, 0.05
-        p1, p0 = self.rover_meas.at(tp), self.rover_meas.at(tp - w)
+        # from the samples at their own time (the newest, and 50 ms before it), then
+        # on to the previous tick at that velocity: after a stall the first samples
+        # back are a burst from the past, and the track's own two-sample extrapolation
+        # over that age put the restart centimetres off (a kick of metres, measured)
+        last = self.rover_meas.last
+        p1 = last.p.copy()
+        p0 = self.rover_meas.at(last.t_s - w)
         c = np.zeros((4, 3))
-        c[0] = p1 if p1 is not None else self.rover_est.c[0]
-        if p1 is not None and p0 is not None:
-            c[1] = (p1 - p0) / w
-        else:
-            c[1] = self._rover_c_at_gap[1]
+        c[1] = (p1 - p0) / w if p0 is not None else self._rover_c_at_gap[1]
+        c[0] = p1 + c[1] * (tp - last.t_s)
         c[2] = self._rover_c_at_gap[2]
         self.rover_est.c[:] = c
         self.rover_est.y_prev = c[0].copy()
@@ -676,6 +777,9 @@ class DroneVehicle:
                     tc = msg.time_usec / 1e6 if msg.time_usec else None
                     now = self.now_vehicle_s()
                     est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
+                    moving = est is not None and float(np.linalg.norm(self.rover_est.c[1])) > 0.02
+                    if self._frozen("rover", self.rover_meas, p, moving):
+                        return
                     verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, tc,
                                           now, est)
                     if verdict == "reject":
@@ -721,18 +825,8 @@ class DroneVehicle:
                  "VISION_POSITION_ESTIMATE": "usec"}[typ]
         tc = getattr(msg, t_cap, 0)
         now = self.now_vehicle_s()
-        last = self.mocap.last
-        if self.cmdr.in_air and last is not None and np.array_equal(p, last.p):
-            # a frozen tracker repeats the same pose with fresh timestamps; a real one
-            # never repeats to the last bit in flight. Stale data is a gap (flown on the
-            # prediction, then reseated), not a drone that stopped dead
-            self.mocap_frozen += 1
-            if self.mocap_frozen == 2:
-                self.say("motion capture frozen (the same pose repeated): ignored", "warning")
-            if self.mocap_frozen >= 2:
-                return
-        else:
-            self.mocap_frozen = 0
+        if self._frozen("motion capture", self.mocap, p, self.cmdr.in_air):
+            return
         if self.cmdr.armed and self._gated("motion capture", self.mocap, self.mocap_gate, p,
                                            tc / 1e6 if tc else None, now,
                                            self.ap.p_hat()) == "reject":
@@ -741,6 +835,25 @@ class DroneVehicle:
             # capture (our own world's clock) to arrival, and to the tick that uses it
             self.mocap_latency.append((now - tc / 1e6, self.k * self.dt - tc / 1e6))
         self.mocap.add(tc / 1e6 if tc else None, now, p)
+
+    def _frozen(self, what: str, track: SampledTrack, p: np.ndarray, moving: bool) -> bool:
+        """A frozen tracker repeats the same pose with fresh timestamps; a real one
+        never repeats to the last bit a body that moves (the drone in flight, the
+        rover at speed). Such a sample is dropped: stale data is a gap (flown on the
+        prediction, then reseated), not a body that stopped dead. Even the first
+        repeat is: one 10 ms standstill in the samples reads as a 50 m/s^2
+        deceleration to the high-gain observer (it kicked the drone by 0.5-0.9 m, and
+        a frozen rover by metres). Returns True to drop."""
+        last = track.last
+        if not (moving and last is not None and np.array_equal(p, last.p)):
+            self.frozen_runs[what] = 0
+            return False
+        self.frozen_runs[what] += 1
+        if self.frozen_runs[what] == 1:
+            self.mocap_frozen += 1
+            if self.mocap_frozen <= 5 or self.mocap_frozen % 100 == 0:
+                self.say(f"{what} frozen (the same pose repeated): ignored", "warning")
+        return True
 
     def _gated(self, what: str, track: SampledTrack, gate: JumpGate, p: np.ndarray,
                t_capture_s: float | None, now: float, estimate: np.ndarray | None) -> str:

@@ -144,48 +144,45 @@ def test_mocap_dropouts_while_tracking_and_in_the_descent(flight):
     assert final.get("phase") == "landed" and rest["where"].startswith("platform"), f.logs()
 
 
-def test_mocap_latency_jitter_glitch_and_loss(flight):
-    """Item 2: tracking error under each fault, then a landing under 10 ms latency,
-    0-5 ms jitter and 10 % rover loss together."""
+def test_mocap_latency_jitter_glitch_freeze_and_loss(flight):
+    """Item 2: tracking error under each fault (latency up to 100 ms is fused at the
+    samples' own time, fusion.DelayedFusion), then a landing under 50 ms latency of
+    both bodies, 0-10 ms jitter and 10 % rover loss together."""
     f = flight(speed=2.0)
     f.takeoff(1.5)
     f.follow(1.0)
     base, _ = _track_case(f, "2 quality", "none (reference)", lambda: f.inject(VIO, OK))
     cases = [("drone latency 20 ms", lambda: f.inject(VIO, DELAYED, 0, NAN, 20.0, 0.0)),
+             ("drone latency 50 ms", lambda: f.inject(VIO, DELAYED, 0, NAN, 50.0, 0.0)),
+             ("drone latency 100 ms", lambda: f.inject(VIO, DELAYED, 0, NAN, 100.0, 0.0)),
+             ("rover latency 50 ms", lambda: f.inject(VIO, DELAYED, 0, NAN, 50.0, 0.0,
+                                                      rover=True)),
+             ("both latency 50 ms", lambda: (f.inject(VIO, DELAYED, 0, NAN, 50.0, 0.0) or
+                                             f.inject(VIO, DELAYED, 0, NAN, 50.0, 0.0,
+                                                      rover=True))),   # ACC is 0
              ("drone jitter 0-20 ms", lambda: f.inject(VIO, DELAYED, 0, NAN, 0.001, 20.0)),
+             ("drone 50 ms + jitter 0-20 ms", lambda: f.inject(VIO, DELAYED, 0, NAN, 50.0, 20.0)),
              ("drone glitch 0.5 m, one sample", lambda: f.inject(VIO, WRONG, 0, NAN, 0.5, 0, 0)),
              ("rover glitch 0.5 m, one sample",
               lambda: f.inject(VIO, WRONG, 0, NAN, 0.5, 0, 0, rover=True)),
+             ("drone frozen pose 0.1 s", lambda: f.inject(VIO, STUCK, 0, 0.1)),
+             ("rover frozen pose 0.1 s", lambda: f.inject(VIO, STUCK, 0, 0.1, rover=True)),
              ("drone 10 % loss", lambda: f.inject(VIO, INTERMITTENT, 0, NAN, 0.1)),
              ("rover 10 % loss", lambda: f.inject(VIO, INTERMITTENT, 0, NAN, 0.1, rover=True))]
     for name, inject in cases:
         rms, _ = _track_case(f, "2 quality", name, inject)
         assert f.inject(VIO, OK) == ACC and f.inject(VIO, OK, rover=True) == ACC
         assert rms < base + 0.03, f.logs()
-    assert f.inject(VIO, DELAYED, 0, NAN, 10.0, 5.0) == ACC
+    assert f.inject(VIO, DELAYED, 0, NAN, 50.0, 10.0) == ACC
+    assert f.inject(VIO, DELAYED, 0, NAN, 50.0, 10.0, rover=True) == ACC
     assert f.inject(VIO, INTERMITTENT, 0, NAN, 0.1, rover=True) == ACC
     assert f.request_landing(1.0)["accepted"], f.logs()
     final = f.wait_landing(60.0)
     rest = f.truth.rest()
     err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
-    report("2 quality", "landing: 10+0-5 ms, 10 % rover loss", f"{final.get('phase')} on "
-           f"the {rest['where']}", touchdown=err)
+    report("2 quality", "landing: 50+0-10 ms both, 10 % rover loss", f"{final.get('phase')} "
+           f"on the {rest['where']}", touchdown=err)
     assert final.get("phase") == "landed" and err < 0.15, f.logs()
-
-
-@pytest.mark.xfail(reason="known limit: the high-gain observer (eps 0.02) does not survive "
-                          "50 ms of motion-capture latency or a frozen pose (README)",
-                   strict=False)
-@pytest.mark.parametrize("case", ["latency 50 ms", "frozen pose 0.1 s"])
-def test_mocap_latency_and_freeze_beyond_the_observer(flight, case):
-    f = flight(speed=2.0)
-    f.takeoff(1.5)
-    f.follow(1.0)
-    base, _ = _track_case(f, "2 quality", "none (reference)", lambda: f.inject(VIO, OK))
-    inject = (lambda: f.inject(VIO, DELAYED, 0, NAN, 50.0, 0.0)) if case.startswith("lat") \
-        else (lambda: f.inject(VIO, STUCK, 0, 0.1))
-    rms, _ = _track_case(f, "2 quality", f"drone {case} (known limit)", inject)
-    assert rms < base + 0.03
 
 
 def test_bridge_killed_mid_track_then_restarted(flight):
