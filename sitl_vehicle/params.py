@@ -47,6 +47,7 @@ class VehicleSettings:
     rover_timeout_s: float = 0.5
     gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
     failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
+    late_fusion: bool = True              # late motion capture fused at its own time
 
 
 SPECS: list[ParamSpec] = [
@@ -58,6 +59,8 @@ SPECS: list[ParamSpec] = [
     ParamSpec("EHGO_ALPHA3", FLOAT, 1e-3, 1e3, "observer gain alpha3"),
     ParamSpec("EHGO_ALPHA4", FLOAT, 1e-3, 1e3, "observer gain alpha4 (rover block)"),
     ParamSpec("EHGO_ACT_MDL", INT, 0, 1, "1: rotor model (17) in the observer; 0: w_hat = w_des"),
+    ParamSpec("EHGO_LATE_FUSE", INT, 0, 1, "1: late motion capture fused at its own time, "
+              "estimate predicted to now; 0: extrapolated and fed as current"),
     ParamSpec("EHGO_TAU_M", FLOAT, 1e-3, 1.0, "observer's ESC time constant (s)"),
     ParamSpec("CTL_BETA1", FLOAT, 1e-3, 1e3, "rotational gain beta1"),
     ParamSpec("CTL_BETA2", FLOAT, 1e-3, 1e3, "rotational gain beta2"),
@@ -151,6 +154,7 @@ class ParamStore:
             "FS_GCS_TO": st.gcs_timeout_s, "FS_GCS_ACT": FS_ACTIONS.index(st.gcs_action),
             "COM_DLL_EXCEPT": int(st.gcs_except_mission),
             "SYS_FAILURE_EN": int(st.failure_injection),
+            "EHGO_LATE_FUSE": int(st.late_fusion),
             "GF_ACTION": FS_ACTIONS.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
@@ -248,7 +252,8 @@ class ParamStore:
             fence_max_ned_m=(v["GF_X_MAX"], v["GF_Y_MAX"], v["GF_Z_MAX"]),
             max_position_jump_m=v["FS_POS_JUMP"], rover_timeout_s=v["FS_ROVER_TO"],
             gcs_except_mission=bool(int(v["COM_DLL_EXCEPT"]) & 1),
-            failure_injection=bool(v["SYS_FAILURE_EN"]))
+            failure_injection=bool(v["SYS_FAILURE_EN"]),
+            late_fusion=bool(v["EHGO_LATE_FUSE"]))
 
     # --- files
     def save(self, path: str | Path) -> None:

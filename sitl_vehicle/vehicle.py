@@ -443,7 +443,8 @@ class DroneVehicle:
         late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
         rover_late = self.source is RefSource.ROVER and \
             late_s < rover_age <= min(LATE_MAX_S, st.rover_timeout_s)
-        late = self.ap_started and mocap_age <= min(LATE_MAX_S, st.mocap_timeout_s) and \
+        late = st.late_fusion and self.ap_started and \
+            mocap_age <= min(LATE_MAX_S, st.mocap_timeout_s) and \
             (mocap_age > late_s or rover_late)
         if late:
             self._fuse_late()
