@@ -311,8 +311,13 @@ class Commander:
 
     def _landed_detect(self, inp: Inputs, target_z_rel: float) -> bool:
         """Landed: on the surface (within 3 cm of it, descending slowly or stopped), or
-        asked to go lower than it is and not moving, for 0.5 s."""
-        if target_z_rel > inp.rel_z_m and inp.rel_z_m > -0.03 and abs(inp.rel_vz_mps) < 1.0:
+        asked to go lower than it is and not moving, for 0.5 s. Without motion capture
+        the first does not apply: a dead-reckoned height is centimetres off, and the
+        motors cut 5 cm up drop the drone at 1 m/s (measured); the second, like PX4's
+        land detector, needs only that the vehicle stopped while asked to go lower."""
+        blind = inp.mocap_age_s > self.settings.mocap_timeout_s
+        if not blind and target_z_rel > inp.rel_z_m and inp.rel_z_m > -0.03 and \
+                abs(inp.rel_vz_mps) < 1.0:
             return True
         if target_z_rel > inp.rel_z_m + 0.1 and abs(inp.rel_vz_mps) < 0.15:
             if self.t_still is None:

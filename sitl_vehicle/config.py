@@ -602,6 +602,8 @@ class DroneSitlConfig:
     disturbance: DisturbanceParams
     attitude_noise_std_deg: float
     attitude_bias_deg: tuple[float, float, float]
+    accel_noise_std_mps2: float
+    accel_bias_mps2: tuple[float, float, float]
     mocap_rate_hz: float
     mocap: "object"              # mocap.MocapFaults
     origin: Origin
@@ -739,6 +741,8 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         disturbance=_disturbance(top.table("disturbance")),
         attitude_noise_std_deg=att.num("noise_std_deg", 0.0, 20.0),
         attitude_bias_deg=att.vec("bias_deg", 3, -20.0, 20.0),
+        accel_noise_std_mps2=att.num("accel_noise_std_mps2", 0.0, 10.0),
+        accel_bias_mps2=att.vec("accel_bias_mps2", 3, -5.0, 5.0),
         mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
         mocap=_mocap_faults(moc),
         origin=_origin(top.table("origin")),

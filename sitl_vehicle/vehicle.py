@@ -252,6 +252,7 @@ class DroneVehicle:
         self.frozen_runs = {"motion capture": 0, "rover": 0}
         self.ap_started = False
         self._rover_c_at_gap = np.zeros((4, 3))
+        self._rover_gap_since = 0.0
         self.mocap_gate = JumpGate()
         self.fusion = DelayedFusion()
         self.late_ticks = 0
@@ -269,6 +270,9 @@ class DroneVehicle:
         self.statustext_queue: list[tuple[str, str]] = []
         self.p_meas = np.array(cfg.initial_position_ned_m, float)
         self.eul_meas = np.zeros(3)
+        self.acc_meas = np.zeros(3)
+        self._dr = None              # dead reckoning through a gap: (position, velocity)
+        self._v_prev = self.x[3:6].copy()
         from .mocap import MocapEmulator
         self.emulator = MocapEmulator(cfg.mocap, np.random.default_rng(seed + 500))
         self.mocap_every = max(1, int(round(cfg.control_hz / cfg.mocap_rate_hz)))
@@ -436,6 +440,11 @@ class DroneVehicle:
         # measurements as the autopilot sees them
         self.eul_meas = self.x[6:9] + np.radians(self.cfg.attitude_bias_deg) + \
             self.rng.normal(0.0, math.radians(self.cfg.attitude_noise_std_deg), 3)
+        # the IMU's acceleration over the last period (NED), as the EKF would give it
+        self.acc_meas = (self.x[3:6] - self._v_prev) / self.dt + \
+            np.asarray(self.cfg.accel_bias_mps2) + \
+            self.rng.normal(0.0, self.cfg.accel_noise_std_mps2, 3)
+        self._v_prev = self.x[3:6].copy()
         mocap_age = self.mocap.age(t)
         st = self.cmdr.settings
         fz = self.fusion
@@ -455,17 +464,13 @@ class DroneVehicle:
             if p_now is not None:
                 if self.mocap_gap_ticks > 0 and self.ap_started:
                     self._reseat(p_now)
+                self._dr = None
                 self.mocap_gap_ticks = 0
                 self.p_meas = p_now
             else:
                 self.mocap_gap_ticks += 1
-                # a gap: the observer's own prediction (next to no innovation), as on a
-                # lost feed. It must carry the acceleration the observer believes in (its
-                # model input u_rho and disturbance sigma_rho, (30)): a constant-velocity
-                # guess says "no acceleration happened", the disturbance estimate then
-                # grows to cancel what the controller asks for, and a blind descent
-                # accelerates into the ground (2.4 m/s, measured, before this was so).
-                self.p_meas = self._predicted_position()
+                # a gap: dead-reckoned on the IMU (next to no innovation)
+                self.p_meas = self._dead_reckon()
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
         reacquired = False
         rover_fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
@@ -488,11 +493,15 @@ class DroneVehicle:
             # acceleration and jerk open loop would let a kicked estimate run away
             if self.rover_gap_ticks == 0:
                 self._rover_c_at_gap = self.rover_est.c.copy()
+                self._rover_gap_since = t - rover_age      # its newest sample's time
             self.rover_gap_ticks += 1
             c = self.rover_est.c
             r_meas = c[0] + c[1] * self.dt
         elif r_meas is not None:
-            if self.rover_gap_ticks >= REACQUIRE_GAP_TICKS and self.rover_est.n_samples >= 2:
+            # unseen for REACQUIRE_GAP_TICKS or more, counting the time it was late
+            # before the gap (predicted then, not fed): a restart, not a step
+            if self.rover_gap_ticks > 0 and self.rover_est.n_samples >= 2 and \
+                    t - self._rover_gap_since >= REACQUIRE_GAP_TICKS * self.dt - 1e-9:
                 self._reacquire_rover(t)
                 reacquired = True
             self.rover_gap_ticks = 0
@@ -614,6 +623,7 @@ class DroneVehicle:
         if self.mocap_gap_ticks > 0:
             fz.reseat_pending = True        # a gap ended with late samples
             self.mocap_gap_ticks = 0
+            self._dr = None
         k_to = min(self.k - 1, int(math.floor(self.mocap.last.t_s / dt + 1e-9)))
         if self.source is RefSource.ROVER and self.rover_meas.last is not None:
             k_to = min(k_to, int(math.floor(self.rover_meas.last.t_s / dt + 1e-9)))
@@ -657,13 +667,23 @@ class DroneVehicle:
             self.rover_est.y_prev = c[0].copy()   # its own, at the same tick: no step
         fz.active = False
 
-    def _predicted_position(self) -> np.ndarray:
-        """The observer's own position one tick ahead: velocity and the acceleration
-        it believes in (model input u_rho plus sigma_rho, (30))."""
-        c = self.ap.chi
-        acc = self.ap.mem[MEM_URHO:MEM_URHO + 3] + c[SIG_RHO:SIG_RHO + 3]
-        return self.ap.p_hat() + (c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]) * self.dt + \
-            0.5 * acc * self.dt ** 2
+    def _dead_reckon(self) -> np.ndarray:
+        """Where the drone is at this tick, dead-reckoned through a motion-capture gap:
+        from the estimate when the gap began, integrating the IMU's acceleration (as
+        PX4's EKF propagates on the IMU alone). Fed to the observer as its measurement,
+        this keeps the innovation near zero while the estimate follows the real motion.
+        The model's acceleration instead (u_rho plus sigma_rho, (30)) let the model's
+        error in a blind descent integrate twice: the drone hit the ground at 2.8-5.4
+        m/s (measured); a constant velocity was worse (the disturbance estimate learned
+        to cancel the commanded acceleration)."""
+        if self._dr is None:
+            c = self.ap.chi
+            self._dr = (self.ap.p_hat().copy(), c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3])
+        p, v = self._dr
+        a, dt = self.acc_meas, self.dt
+        p += v * dt + 0.5 * a * dt * dt
+        v += a * dt
+        return p.copy()
 
     def _reseat(self, p_now: np.ndarray) -> None:
         """Motion capture is back after a gap flown on the observer's prediction.
@@ -674,7 +694,8 @@ class DroneVehicle:
         first-order hold's previous sample, so the innovation is that of one normal
         tick), and the controller sees the drift as a position error, which (51)
         bounds."""
-        delta = p_now - self._predicted_position()
+        delta = p_now - self._dead_reckon()
+        self._dr = None
         self.ap.reseat(delta)
         self._note_reseat(delta)
 
@@ -787,6 +808,7 @@ class DroneVehicle:
                         return
                     if verdict == "reopen":      # restart the rover estimate from them
                         self.rover_gap_ticks = max(self.rover_gap_ticks, REACQUIRE_GAP_TICKS)
+                        self._rover_gap_since = -math.inf
                     self.rover_meas.add(tc, now, p)
                 else:
                     self.mocap_rejected += 1

@@ -54,7 +54,7 @@ def test_failure_injection_is_refused_unless_enabled_and_checks_its_parameters(t
 def test_drone_mocap_dropouts_in_hover(flight):
     """Item 1, the drone in hover: 50 ms and 200 ms gaps are flown on the observer's
     prediction, 1 s trips the failsafe (hold), and a permanent loss lands in place
-    after FS_MOCAP_HOLD."""
+    after FS_MOCAP_HOLD, dead-reckoned on the IMU, below the gear's 1 m/s."""
     f = flight(speed=2.0)
     f.takeoff(1.5)
     for dur, bound in ((0.05, 0.03), (0.2, 0.05), (1.0, 0.2)):
@@ -77,11 +77,10 @@ def test_drone_mocap_dropouts_in_hover(flight):
     dxy, _ = f.truth.excursion(t0, time.monotonic(), ref)
     report("1 dropout", "drone, hover, permanent", f"landed blind on the {rest['where']}",
            max_xy=dxy, impact=f"{rest['vz_max']:.2f} m/s")
-    # blind, the attitude estimate's errors integrate twice: it drifts, and lands
-    assert rest["where"] == "ground" and dxy < 1.5, f.logs()
-    if rest["vz_max"] >= 1.0:
-        pytest.xfail(f"known limit: a blind landing (no motion capture, no barometer) hit the "
-                     f"ground at {rest['vz_max']:.1f} m/s, above the 1 m/s gear limit")
+    # blind, dead-reckoned on the IMU: it lands where it was, at the landing speed
+    # (the gear takes 1 m/s), and the land detector does not trust the blind height
+    assert rest["where"] == "ground" and dxy < 0.3, f.logs()
+    assert rest["vz_max"] < 1.0, f.logs()
 
 
 def _track_case(f, item, case, inject, settle_s=4.0, expect_mode="AUTO.FOLLOW_TARGET"):
@@ -325,7 +324,8 @@ def test_process_stalls_while_tracking_and_landing(flight):
     f = flight(speed=1.0)
     f.takeoff(1.5)
     f.follow(1.0, settle_s=4.0)
-    for name, ms in (("drone", 30), ("drone", 300), ("rover", 300)):
+    # the bridge for 170 ms: both streams late past the fusion's 150 ms, then a gap
+    for name, ms in (("drone", 30), ("drone", 300), ("rover", 300), ("bridge", 170)):
         t0 = time.monotonic()
         for _ in range(3):
             f.stall(name, ms / 1e3)
