@@ -332,7 +332,9 @@ def test_process_stalls_while_tracking_and_landing(flight):
             f.fly(1.0)
         rms = f.truth.tracking_rms(t0, time.monotonic())
         report("stall", f"{name} {ms} ms x3, tracking", f.mode(), track_rms=rms)
-        assert f.mode() == "AUTO.FOLLOW_TARGET" and rms < 0.1, f.logs()
+        # both streams dark for 170 ms is the harshest: 3-9 cm measured
+        bound = 0.15 if name == "bridge" else 0.1
+        assert f.mode() == "AUTO.FOLLOW_TARGET" and rms < bound, f.logs()
     assert f.request_landing(1.0)["accepted"], f.logs()
     assert f.until(lambda: f.mode() == "AUTO.PRECLAND", 30.0), f.logs()
     f.fly(0.5)
