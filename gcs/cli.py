@@ -109,8 +109,8 @@ def start_system(args) -> dict:
             parse_key(key)
         except ValueError as e:
             raise CliError(f"--signing-key: {e}") from None
-        drone += ["--set", f"security.signing_key={key}"]
-        bridge += ["--set", f"security.signing_key={key}"]
+        for argv in (drone, rover, bridge):     # the rover is commanded too
+            argv += ["--set", f"security.signing_key={key}"]
     for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
                         (args.set_bridge, bridge)):
         for kv in extra or []:

@@ -789,6 +789,7 @@ class RoverSitlConfig:
     zenoh: ZenohEndpoints
     log_dir: str
     failure_injection: bool = False
+    signing_key: bytes | None = None
 
 
 ROVER_MODES = ("MANUAL", "AUTO", "HOLD")
@@ -819,7 +820,8 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
                                             "api_local_port")),
         rates=_rates(top.table("rates"), ("heartbeat", "local_position_ned",
                                           "global_position_int")),
-        zenoh=_zenoh(top.table("zenoh")), log_dir=top.table("log").string("dir"))
+        zenoh=_zenoh(top.table("zenoh")), log_dir=top.table("log").string("dir"),
+        signing_key=_signing_key(top))
     for tab in (ident, rv, moc):
         tab.done()
     top.seen.add("log")

@@ -161,3 +161,11 @@ class UdpLink:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def sign_links(links, key: bytes | None) -> None:
+    """MAVLink 2 signing on every link of a vehicle process (a link id each), or none
+    without a key."""
+    if key is not None:
+        for i, ln in enumerate(links):
+            ln.enable_signing(key, link_id=i + 1)

@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as M
 
 from .codecs import TruthState, encode_pose, encode_truth
 from .config import RoverSitlConfig
-from .links import Tlog, UdpLink
+from .links import Tlog, UdpLink, sign_links
 from .rover import make_path
 from .vehicle import local_to_global
 
@@ -90,6 +90,7 @@ class RoverVehicle:
                               c.system_id, tlog=self.tlog),
                       UdpLink("api", c.ports["api_local_port"], c.ports["api_port"],
                               c.system_id, tlog=self.tlog)]
+        sign_links(self.links, c.signing_key)
         from .zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
         self.pub_mocap = self.zs.declare_publisher(f"{c.namespace}/mocap/{c.body}/pose")

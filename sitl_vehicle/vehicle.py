@@ -36,7 +36,7 @@ from .ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA
 from .fusion import BLOCK13, DelayedFusion
 from .geometry import euler_to_quaternion, quaternion_to_euler
 from .guidance import offset_filter_step
-from .links import Tlog, UdpLink
+from .links import Tlog, UdpLink, sign_links
 from .params import BY_NAME, INT, ParamError, ParamStore
 from .plant import N_CS, make_plant, plant_advance
 from .px4 import (FlightMode, LandedState, command_params, pack_int_param,
@@ -291,9 +291,7 @@ class DroneVehicle:
             UdpLink("api", c.ports["api_local_port"], c.ports["api_port"], sysid, tlog=self.tlog),
             UdpLink("bridge", c.ports["bridge_port"], None, sysid, tlog=self.tlog),
         ]
-        if c.signing_key is not None:
-            for i, ln in enumerate(self.links):
-                ln.enable_signing(c.signing_key, link_id=i + 1)
+        sign_links(self.links, c.signing_key)
         self.truth_f = open(self.log_dir / f"drone{sysid}_truth.csv", "w", buffering=1 << 16)
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,w1,w2,w3,w4,w5,w6,"
                            "contact,mode,armed\n")

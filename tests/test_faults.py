@@ -332,8 +332,9 @@ def test_process_stalls_while_tracking_and_landing(flight):
             f.fly(1.0)
         rms = f.truth.tracking_rms(t0, time.monotonic())
         report("stall", f"{name} {ms} ms x3, tracking", f.mode(), track_rms=rms)
-        # both streams dark for 170 ms is the harshest: 3-9 cm measured
-        bound = 0.15 if name == "bridge" else 0.1
+        # a rover or both streams dark for 170-300 ms: 3-9.4 cm measured (the rover's
+        # prediction at constant velocity over the gap, then its restart)
+        bound = 0.1 if name == "drone" else 0.15
         assert f.mode() == "AUTO.FOLLOW_TARGET" and rms < bound, f.logs()
     assert f.request_landing(1.0)["accepted"], f.logs()
     assert f.until(lambda: f.mode() == "AUTO.PRECLAND", 30.0), f.logs()

@@ -128,3 +128,35 @@ def test_demo_end_to_end(tmp_path):
     assert "landed on the rover: touchdown error" in r.stdout and "demo: done" in r.stdout
     assert (tmp_path / "demo" / "fig6_tracking_error.png").exists()
     assert not (tmp_path / "s.json").exists()          # everything stopped
+
+
+def test_signed_session_signs_every_command_and_an_unsigned_one_is_dropped(tmp_path):
+    """Issue 6 item 10, the ground station's side: `gcs up --signing-key` keeps the key
+    in the session and every later `gcs` command signs with it (pymavlink): a
+    parameter set, a takeoff and a landing are accepted. The same parameter set from a
+    session without the key is dropped by the vehicle: exit 1 with a reason, no
+    traceback, and the value stays."""
+    key = "ab" * 32
+    session = tmp_path / "s.json"
+    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
+            str(tmp_path / "run"), "--signing-key", key)
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        r = gcs(session, "param", "set", "LND_DWELL", "0.3")
+        assert r.returncode == 0 and "LND_DWELL = 0.3" in r.stdout, r.stdout + r.stderr
+        plain = tmp_path / "plain.json"
+        d = json.loads(session.read_text())
+        d["signing_key"] = ""
+        plain.write_text(json.dumps(d))
+        r = gcs(plain, "param", "set", "LND_DWELL", "0.5", timeout=120)
+        assert r.returncode == 1 and "Traceback" not in r.stderr, r.stdout + r.stderr
+        r = gcs(session, "param", "get", "LND_DWELL")
+        assert r.returncode == 0 and "LND_DWELL = 0.3" in r.stdout, r.stdout + r.stderr
+        r = gcs(session, "takeoff", "--alt", "1.0")
+        assert r.returncode == 0 and "hovering at 1.00 m" in r.stdout, r.stdout + r.stderr
+        r = gcs(session, "land")
+        assert r.returncode == 0, r.stdout + r.stderr
+    finally:
+        gcs(session, "down")
+        for log in (tmp_path / "run").glob("*.log"):
+            print(f"--- {log.name}\n{log.read_text()[-2000:]}")
