@@ -726,7 +726,8 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         rover_timeout_s=fs.num("rover_timeout_s", 0.05, 10.0),
         gcs_except_mission=fs.boolean("gcs_except_mission", False),
         failure_injection=fs.boolean("failure_injection", False),
-        late_fusion=fs.boolean("late_fusion", True))
+        late_fusion=fs.boolean("late_fusion", True),
+        mocap_delay_s=fs.num("mocap_delay_ms", 0.0, 150.0) / 1000.0)
     ns = ident.string("namespace")
     if not ns or any(c in ns for c in "*$?# "):
         raise ident._err("namespace", f"= {ns!r} is not a plain zenoh key segment")

@@ -48,6 +48,7 @@ class VehicleSettings:
     gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
     failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
     late_fusion: bool = True              # late motion capture fused at its own time
+    mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
 
 
 SPECS: list[ParamSpec] = [
@@ -61,6 +62,8 @@ SPECS: list[ParamSpec] = [
     ParamSpec("EHGO_ACT_MDL", INT, 0, 1, "1: rotor model (17) in the observer; 0: w_hat = w_des"),
     ParamSpec("EHGO_LATE_FUSE", INT, 0, 1, "1: late motion capture fused at its own time, "
               "estimate predicted to now; 0: extrapolated and fed as current"),
+    ParamSpec("EHGO_EV_DELAY", FLOAT, 0.0, 150.0, "motion-capture latency known a priori (ms, "
+              "as EKF2_EV_DELAY), on top of what is measured"),
     ParamSpec("EHGO_TAU_M", FLOAT, 1e-3, 1.0, "observer's ESC time constant (s)"),
     ParamSpec("CTL_BETA1", FLOAT, 1e-3, 1e3, "rotational gain beta1"),
     ParamSpec("CTL_BETA2", FLOAT, 1e-3, 1e3, "rotational gain beta2"),
@@ -155,6 +158,7 @@ class ParamStore:
             "COM_DLL_EXCEPT": int(st.gcs_except_mission),
             "SYS_FAILURE_EN": int(st.failure_injection),
             "EHGO_LATE_FUSE": int(st.late_fusion),
+            "EHGO_EV_DELAY": 1000.0 * st.mocap_delay_s,
             "GF_ACTION": FS_ACTIONS.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
@@ -253,7 +257,8 @@ class ParamStore:
             max_position_jump_m=v["FS_POS_JUMP"], rover_timeout_s=v["FS_ROVER_TO"],
             gcs_except_mission=bool(int(v["COM_DLL_EXCEPT"]) & 1),
             failure_injection=bool(v["SYS_FAILURE_EN"]),
-            late_fusion=bool(v["EHGO_LATE_FUSE"]))
+            late_fusion=bool(v["EHGO_LATE_FUSE"]),
+            mocap_delay_s=v["EHGO_EV_DELAY"] / 1000.0)
 
     # --- files
     def save(self, path: str | Path) -> None:

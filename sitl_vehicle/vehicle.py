@@ -91,7 +91,8 @@ class SampledTrack:
     """Position samples that arrive out of step with the 100 Hz loop, resampled to
     the tick times. Capture timestamps (the sender's clock) are mapped to vehicle
     time by the smallest receive-minus-capture offset seen (the least delayed
-    sample). The value at a tick is interpolated between the samples around it (the
+    sample), which is taken to be ``delay_s`` late (EHGO_EV_DELAY, as PX4's
+    EKF2_EV_DELAY: a latency there from the first sample on cannot be measured). The value at a tick is interpolated between the samples around it (the
     loop may run late, after a stall, and then be behind its newest samples), or
     extrapolated from the last two at most ``horizon_s`` ahead; past that it is a gap
     (None), which the caller bridges with the observer's prediction. A held or
@@ -102,6 +103,7 @@ class SampledTrack:
 
     def __init__(self, horizon_s: float = 0.025, keep: int = 64):
         self.horizon_s = horizon_s
+        self.delay_s = 0.0            # latency known a priori (EHGO_EV_DELAY)
         self.offset: float | None = None
         self.lag = 0.0
         self.n = 0
@@ -135,7 +137,7 @@ class SampledTrack:
                 # high-gain observer turns into a jerk: after the warm-up, slew it.
                 self.offset = d if self.n < self.WARMUP else max(d, self.offset - self.SLEW_S)
             self.n += 1
-            t_v = t_capture_s + self.offset
+            t_v = t_capture_s + self.offset - self.delay_s
             # how late samples arrive past their mapped time (a latency that grew after
             # the offset was learned): the extrapolation horizon stretches by it
             # (slowly, and clipped: the burst of late samples after a stall is not latency)
@@ -153,7 +155,7 @@ class SampledTrack:
         (None without a recent basis): the reference of the jump gate."""
         if t_capture_s is None or self.offset is None:
             return self.at(t_rx_s)
-        return self.at(t_capture_s + self.offset)
+        return self.at(t_capture_s + self.offset - self.delay_s)
 
     def clear(self) -> None:
         """Forget the samples (not the clock mapping): the stream jumped for good."""
@@ -242,6 +244,7 @@ class DroneVehicle:
         self.source = RefSource.ANCHOR
         self.mocap = SampledTrack()
         self.rover_meas = SampledTrack()
+        self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
         self.t0_ns = time.monotonic_ns()
         self.mocap_rejected = 0
         self.rover_gap_ticks = 0
@@ -738,6 +741,7 @@ class DroneVehicle:
         self.rover_est.mats = self.model.mats
         self.cmdr.settings = self.params.settings()
         self.cmdr.guidance = self.params.guidance()
+        self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
 
     # ------------------------------------------------------------------ world side
     def _drain_zenoh(self) -> None:

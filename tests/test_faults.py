@@ -184,6 +184,32 @@ def test_mocap_latency_jitter_glitch_freeze_and_loss(flight):
     assert final.get("phase") == "landed" and err < 0.15, f.logs()
 
 
+def test_latency_from_the_first_sample_with_ev_delay(flight):
+    """Item 2, a latency the vehicle cannot measure: 50 ms on both bodies from the
+    first sample on (the clock mapping takes the least delay as zero). Told by
+    EHGO_EV_DELAY = 50 (failsafe.mocap_delay_ms), as PX4's EKF2_EV_DELAY, the samples
+    are fused at their time: it takes off, tracks and lands on the rover. (Without
+    it the vehicle does not even settle after takeoff: measured, not tested.)"""
+    f = flight(speed=2.0, drone=("--set", "mocap.latency_ms=50",
+                                 "--set", "failsafe.mocap_delay_ms=50"),
+               rover=("--set", "mocap.latency_ms=50"))
+    f.takeoff(1.5)
+    f.follow(1.0, settle_s=6.0)
+    t0 = time.monotonic()
+    f.fly(4.0)
+    rms = f.truth.tracking_rms(t0, time.monotonic())
+    report("2 quality", "50 ms from the first sample, EHGO_EV_DELAY 50", f"mode: {f.mode()}",
+           track_rms=rms)
+    assert f.mode() == "AUTO.FOLLOW_TARGET" and rms < 0.05, f.logs()
+    assert f.request_landing(1.0)["accepted"], f.logs()
+    final = f.wait_landing(60.0)
+    rest = f.truth.rest()
+    err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
+    report("2 quality", "landing, 50 ms from the first sample", f"{final.get('phase')} on "
+           f"the {rest['where']}", touchdown=err)
+    assert final.get("phase") == "landed" and err < 0.05, f.logs()
+
+
 def test_bridge_killed_mid_track_then_restarted(flight):
     """Item 3: SIGKILL of the bridge while tracking; the vehicle holds on its failsafe
     within FS_MOCAP_TO; a restarted bridge resynchronises and a new landing works."""
