@@ -39,7 +39,7 @@ from .guidance import offset_filter_step
 from .links import Tlog, UdpLink, sign_links
 from .params import BY_NAME, INT, ParamError, ParamStore
 from .plant import N_CS, make_plant, plant_advance
-from .px4 import (FlightMode, LandedState, command_params, pack_int_param,
+from .px4 import (FlightMode, LandedState, command_params, ftp_reply, pack_int_param,
                   unpack_int_param)
 from .rover import EXTERNAL
 
@@ -835,6 +835,12 @@ class DroneVehicle:
                 link.send(M.MAVLink_timesync_message(int(time.time() * 1e9), msg.ts1), addr)
         elif typ == "SET_MESSAGE_INTERVAL":
             pass
+        elif typ == "FILE_TRANSFER_PROTOCOL":
+            if msg.target_system in (0, self.cfg.system_id):
+                reply = ftp_reply(bytes(msg.payload))
+                if reply is not None:
+                    link.send(M.MAVLink_file_transfer_protocol_message(
+                        0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)), addr)
 
     def _mocap_in(self, msg) -> None:
         typ = msg.get_type()

@@ -112,3 +112,32 @@ def test_ground_station_loss_runs_the_configured_action(make_stack):
             break
     assert mode is not None
     assert mode.system_status == MAV.MAV_STATE_CRITICAL
+
+
+def test_mavlink_ftp_is_answered_at_once_so_clients_fall_back(make_stack):
+    """MAVProxy and QGroundControl first ask for @PARAM/param.pck over MAVLink FTP;
+    without a file system the vehicle NAKs it at once (FileNotFound), so they fall
+    back to PARAM_REQUEST_LIST instead of timing out; session resets are ACKed."""
+    from sitl_vehicle.px4 import FTP_ACK, FTP_ERR_FILE_NOT_FOUND, FTP_NAK
+    st = make_stack(rover=False, bridge=False)
+    g = Gcs(st)
+    assert g.recv(["HEARTBEAT"], 10) is not None
+
+    def ask(seq, opcode, data=b""):
+        p = bytearray(251)
+        p[0:2] = seq.to_bytes(2, "little")
+        p[3], p[4] = opcode, len(data)
+        p[12:12 + len(data)] = data
+        g.m.mav.file_transfer_protocol_send(0, 1, 1, list(p))
+        return g.recv(["FILE_TRANSFER_PROTOCOL"], 3.0)
+
+    r = ask(7, 4, b"@PARAM/param.pck?withdefaults=1")          # OpenFileRO
+    assert r is not None, "no FTP answer"
+    b = bytes(r.payload)
+    assert int.from_bytes(b[0:2], "little") == 8 and b[3] == FTP_NAK and b[5] == 4
+    assert b[4] == 1 and b[12] == FTP_ERR_FILE_NOT_FOUND
+    r = ask(9, 2)                                                  # ResetSessions
+    assert r is not None and bytes(r.payload)[3] == FTP_ACK
+    # and the fallback works
+    g.m.mav.param_request_list_send(1, 1)
+    assert g.recv(["PARAM_VALUE"], 3.0) is not None
