@@ -487,7 +487,6 @@ class DroneVehicle:
             c = self.ap.chi[PC1:PC1 + 12].reshape(4, 3)
             self.rover_est.c[:] = c
             self.rover_est.y_prev = c[0].copy()
-            self.rover_gap_ticks = 0
             r_meas = c[0] + c[1] * self.dt
         elif r_meas is None and self.rover_est.n_samples >= 2:
             # a gap: position and velocity of the estimate only; extrapolating its own
