@@ -265,6 +265,12 @@ class RoverEstimator:
         self.y_prev = np.zeros(3)
         self.n_samples = 0
 
+    def restart(self, c: np.ndarray) -> None:
+        """Take ``c`` (4, 3: p, v, a, jerk) as the estimate, its position as the
+        first-order hold's last sample, so the next update has no step in it."""
+        self.c[:] = c
+        self.y_prev = self.c[0].copy()
+
     def update(self, y: np.ndarray) -> None:
         y = np.asarray(y, float)
         if self.n_samples < 2:

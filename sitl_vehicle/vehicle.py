@@ -484,9 +484,8 @@ class DroneVehicle:
             # real gap (past LATE_MAX_S) the estimate restarts on the samples as before.
             self._rover_before = (self.rover_est.c.copy(), self.rover_est.y_prev.copy(),
                                   self.rover_est.n_samples)
-            c = self.ap.chi[PC1:PC1 + 12].reshape(4, 3)
-            self.rover_est.c[:] = c
-            self.rover_est.y_prev = c[0].copy()
+            self.rover_est.restart(self.ap.chi[PC1:PC1 + 12].reshape(4, 3))
+            c = self.rover_est.c
             r_meas = c[0] + c[1] * self.dt
         elif r_meas is None and self.rover_est.n_samples >= 2:
             # a gap: position and velocity of the estimate only; extrapolating its own
@@ -662,9 +661,7 @@ class DroneVehicle:
         if self.source is RefSource.ROVER and self.rover_est.n_samples >= 2:
             # the standalone rover estimate was the EHGO's block 3: it goes on from it
             # (into a rover gap, its prediction then matches the block's)
-            c = self.ap.chi[PC1:PC1 + 12].reshape(4, 3)
-            self.rover_est.c[:] = c
-            self.rover_est.y_prev = c[0].copy()   # its own, at the same tick: no step
+            self.rover_est.restart(self.ap.chi[PC1:PC1 + 12].reshape(4, 3))
         fz.active = False
 
     def _dead_reckon(self) -> np.ndarray:
@@ -726,8 +723,7 @@ class DroneVehicle:
         c[1] = (p1 - p0) / w if p0 is not None else self._rover_c_at_gap[1]
         c[0] = p1 + c[1] * (tp - last.t_s)
         c[2] = self._rover_c_at_gap[2]
-        self.rover_est.c[:] = c
-        self.rover_est.y_prev = c[0].copy()
+        self.rover_est.restart(c)
         self.rover_reacquired += 1
         if self.rover_reacquired <= 5 or self.rover_reacquired % 100 == 0:
             self.say(f"rover track back after {self.rover_gap_ticks * self.dt:.2f} s: rover "

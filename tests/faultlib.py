@@ -236,6 +236,18 @@ class Flight:
         self.until(lambda: self.phase() in ("landed", "aborted"), vehicle_s)
         return self.states[-1] if self.states else {}
 
+    def landing_outcome(self, item: str, case: str, vehicle_s=60.0):
+        """Wait for the landing's end and report it (the fault report): the
+        supervisor's phase, where the drone came to rest (truth), the touchdown error
+        and the truth's distance to the rover. Returns (phase, rest, touchdown error)."""
+        final = self.wait_landing(vehicle_s)
+        rest = self.truth.rest()
+        err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
+        phase = final.get("phase", "?")
+        report(item, case, f"{phase} on the {rest['where']}", touchdown=err,
+               truth_dist=rest.get("rover_dist_m", math.nan))
+        return phase, rest, err
+
     def wait_disarmed(self, vehicle_s=30.0) -> bool:
         return self.until(lambda: not self.armed(), vehicle_s)
 

@@ -135,12 +135,8 @@ def test_mocap_dropouts_while_tracking_and_in_the_descent(flight):
     assert f.inject(VIO, OFF, 0, 0.05) == ACC
     f.fly(0.3)
     assert f.inject(VIO, OFF, 0, 0.1, rover=True) == ACC
-    final = f.wait_landing(40.0)
-    rest = f.truth.rest()
-    err = final.get("result", {}) or {}
-    report("1 dropout", "descent, drone 50 ms + rover 100 ms", f"{final.get('phase')} on the "
-           f"{rest['where']}", touchdown=err.get("touchdown_horizontal_error_m", math.nan))
-    assert final.get("phase") == "landed" and rest["where"].startswith("platform"), f.logs()
+    phase, rest, _ = f.landing_outcome("1 dropout", "descent, drone 50 ms + rover 100 ms", 40.0)
+    assert phase == "landed" and rest["where"].startswith("platform"), f.logs()
 
 
 def test_mocap_latency_jitter_glitch_freeze_and_loss(flight):
@@ -176,12 +172,8 @@ def test_mocap_latency_jitter_glitch_freeze_and_loss(flight):
     assert f.inject(VIO, DELAYED, 0, NAN, 50.0, 10.0, rover=True) == ACC
     assert f.inject(VIO, INTERMITTENT, 0, NAN, 0.1, rover=True) == ACC
     assert f.request_landing(1.0)["accepted"], f.logs()
-    final = f.wait_landing(60.0)
-    rest = f.truth.rest()
-    err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
-    report("2 quality", "landing: 50+0-10 ms both, 10 % rover loss", f"{final.get('phase')} "
-           f"on the {rest['where']}", touchdown=err)
-    assert final.get("phase") == "landed" and err < 0.15, f.logs()
+    phase, _, err = f.landing_outcome("2 quality", "landing: 50+0-10 ms both, 10 % rover loss")
+    assert phase == "landed" and err < 0.15, f.logs()
 
 
 def test_latency_from_the_first_sample_with_ev_delay(flight):
@@ -202,12 +194,8 @@ def test_latency_from_the_first_sample_with_ev_delay(flight):
            track_rms=rms)
     assert f.mode() == "AUTO.FOLLOW_TARGET" and rms < 0.05, f.logs()
     assert f.request_landing(1.0)["accepted"], f.logs()
-    final = f.wait_landing(60.0)
-    rest = f.truth.rest()
-    err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
-    report("2 quality", "landing, 50 ms from the first sample", f"{final.get('phase')} on "
-           f"the {rest['where']}", touchdown=err)
-    assert final.get("phase") == "landed" and err < 0.05, f.logs()
+    phase, _, err = f.landing_outcome("2 quality", "landing, 50 ms from the first sample")
+    assert phase == "landed" and err < 0.05, f.logs()
 
 
 def test_bridge_killed_mid_track_then_restarted(flight):
@@ -235,10 +223,8 @@ def test_bridge_killed_mid_track_then_restarted(flight):
            f"restarted in {t_back:.1f} s", max_xy=dxy, max_z=dz)
     assert f.mode() == "AUTO.LOITER" and dxy < 0.3, f.logs()
     assert f.request_landing(1.0)["accepted"], f.logs()
-    final = f.wait_landing(60.0)
-    err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
-    report("3 bridge", "new landing after the restart", final.get("phase", "?"), touchdown=err)
-    assert final.get("phase") == "landed", f.logs()
+    phase, _, _ = f.landing_outcome("3 bridge", "new landing after the restart")
+    assert phase == "landed", f.logs()
 
 
 def test_ground_station_lost_mid_mission(flight, tmp_path):
@@ -368,10 +354,6 @@ def test_process_stalls_while_tracking_and_landing(flight):
     f.stall("drone", 0.03)
     f.fly(0.3)
     f.stall("rover", 0.2)
-    final = f.wait_landing(40.0)
-    rest = f.truth.rest()
-    err = (final.get("result") or {}).get("touchdown_horizontal_error_m", math.nan)
-    report("stall", "descent: drone 30 ms + rover 200 ms", f"{final.get('phase')} on the "
-           f"{rest['where']}", touchdown=err, truth_dist=rest["rover_dist_m"])
-    assert final.get("phase") == "landed" and rest["where"].startswith("platform"), f.logs()
+    phase, rest, _ = f.landing_outcome("stall", "descent: drone 30 ms + rover 200 ms", 40.0)
+    assert phase == "landed" and rest["where"].startswith("platform"), f.logs()
     assert rest["rover_dist_m"] < 0.1, f.logs()
