@@ -20,11 +20,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from sitl_vehicle.autopilot import Autopilot, make_model  # noqa: E402
+from sitl_vehicle.core.autopilot import Autopilot, make_model  # noqa: E402
 from sitl_vehicle.config import load_scenario  # noqa: E402
-from sitl_vehicle.plant import N_CS, plant_advance, plant_from_scenario  # noqa: E402
-from sitl_vehicle.rover import make_path  # noqa: E402
-from sitl_vehicle.sim import run  # noqa: E402
+from sitl_vehicle.world.plant import N_CS, plant_advance, plant_from_scenario  # noqa: E402
+from sitl_vehicle.world.rover import make_path  # noqa: E402
+from sitl_vehicle.lockstep.sim import run  # noqa: E402
 
 SCENARIO = Path(__file__).resolve().parent.parent / "configs" / "scenarios" / "paper_sec5.toml"
 
@@ -96,7 +96,7 @@ def main() -> int:
         import os
         import subprocess
         code = ("import sys; sys.path.insert(0, %r); from sitl_vehicle.config import "
-                "load_scenario; from sitl_vehicle.sim import run; "
+                "load_scenario; from sitl_vehicle.lockstep.sim import run; "
                 "m = run(load_scenario(%r, ['sim.duration_s=3']), 1).metrics; "
                 "print(m['realtime_factor'])" % (str(SCENARIO.parent.parent.parent), str(SCENARIO)))
         env = dict(os.environ, NUMBA_DISABLE_JIT="1")

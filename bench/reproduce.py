@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 
 from sitl_vehicle.cli import _seeds  # noqa: E402
 from sitl_vehicle.config import load_scenario  # noqa: E402
-from sitl_vehicle.sim import run  # noqa: E402
+from sitl_vehicle.lockstep.sim import run  # noqa: E402
 
 PAPER = "configs/gains/paper.toml"
 NOISE_1MM = ["noise.position_std_m=1e-3", "noise.rover_position_std_m=1e-3",

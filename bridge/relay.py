@@ -42,7 +42,7 @@ class MocapRelay:
         self.sock.bind((host, 0))
         self.mav = M.MAVLink(None, srcSystem=system_id, srcComponent=COMPANION_COMPONENT)
         if signing_key is not None:
-            from sitl_vehicle.links import setup_signing
+            from sitl_vehicle.mavlink.links import setup_signing
             setup_signing(self.mav, signing_key, link_id=200, sign_outgoing=True)
         self.lock = threading.Lock()
         self.system_id, self.rover_id = system_id, rover_id

@@ -3,7 +3,7 @@
 On a landing request it has the vehicle track the rover from above with the z-offset
 (DO_FOLLOW), watches the horizontal distance between drone and rover from motion
 capture, and hands off with the same rule as the lockstep runner
-(``sitl_vehicle.guidance.landing_step``: within the radius, with its dwell) by
+(``sitl_vehicle.core.guidance.landing_step``: within the radius, with its dwell) by
 commanding the landing on the rover (NAV_LAND, param2 = 2), then waits for the
 touchdown (the vehicle's landed state), sees the vehicle disarm and reports the
 result with the touchdown error measured by motion capture. It aborts on request, or
@@ -19,7 +19,7 @@ from enum import Enum
 import numpy as np
 
 from sitl_vehicle.config import LandingParams
-from sitl_vehicle.guidance import LandingPhase, landing_start, landing_step
+from sitl_vehicle.core.guidance import LandingPhase, landing_start, landing_step
 
 
 class Phase(Enum):

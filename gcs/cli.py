@@ -104,7 +104,7 @@ def start_system(args) -> dict:
               "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}"]
     key = getattr(args, "signing_key", None)
     if key:
-        from sitl_vehicle.links import parse_key
+        from sitl_vehicle.mavlink.links import parse_key
         try:
             parse_key(key)
         except ValueError as e:
@@ -165,7 +165,7 @@ def link_for(session: dict):
     from .link import GcsLink
     g = GcsLink(session["ports"]["gcs"], speed=session["speed"])
     if session.get("signing_key"):
-        from sitl_vehicle.links import setup_signing
+        from sitl_vehicle.mavlink.links import setup_signing
         setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]), link_id=9,
                       sign_outgoing=True)
     return g
@@ -550,7 +550,7 @@ def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeo
 # ---------------------------------------------------------------------- parameters
 def cmd_param(args) -> int:
     from pymavlink.dialects.v20 import common as M
-    from sitl_vehicle.px4 import pack_int_param, unpack_int_param
+    from sitl_vehicle.mavlink.px4 import pack_int_param, unpack_int_param
 
     def value_of(m):
         return unpack_int_param(m.param_value) if m.param_type == M.MAV_PARAM_TYPE_INT32 \

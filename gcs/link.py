@@ -22,7 +22,7 @@ LANDED = {0: "undefined", 1: "on ground", 2: "in air", 3: "taking off", 4: "land
 
 
 def mode_name(custom_mode: int) -> str:
-    from sitl_vehicle.px4 import FlightMode
+    from sitl_vehicle.core.modes import FlightMode
     try:
         return FlightMode.from_custom_mode(custom_mode).px4_name
     except ValueError:

@@ -35,8 +35,8 @@ def _seeds(text: str) -> list[int]:
 
 
 def _write_run(res, out: Path, plots: bool) -> None:
-    from .plots import plot_run
-    from .sim import COLUMNS
+    from sitl_vehicle.lockstep.plots import plot_run
+    from sitl_vehicle.lockstep.sim import COLUMNS
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
     np.savez_compressed(out / "series.npz", series=res.series.astype(np.float32),
@@ -51,8 +51,8 @@ def _fmt(v, scale=1.0, unit=""):
 
 
 def cmd_sim(args) -> int:
-    from .config import ConfigError, load_scenario
-    from .sim import run
+    from sitl_vehicle.config import ConfigError, load_scenario
+    from sitl_vehicle.lockstep.sim import run
     try:
         sc = load_scenario(args.scenario, args.set, {"gains": args.gains,
                                                       "vehicle": args.vehicle,
@@ -101,7 +101,7 @@ def cmd_sim(args) -> int:
 
 
 def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
-    from .config import CONFIG_DIR
+    from sitl_vehicle.config import CONFIG_DIR
     p.add_argument("--config", default=str(CONFIG_DIR / "sitl" / default_config),
                    help=f"process config (default configs/sitl/{default_config})")
     p.add_argument("--speed", type=float, default=1.0,
@@ -118,7 +118,7 @@ def cmd_drone(args) -> int:
     if not 0.05 <= args.speed <= 50:
         print("error: --speed must be within [0.05, 50]", file=sys.stderr)
         return 2
-    from .vehicle import main_drone
+    from sitl_vehicle.processes.drone import main_drone
     return main_drone(args)
 
 
@@ -126,7 +126,7 @@ def cmd_rover(args) -> int:
     if not 0.05 <= args.speed <= 50:
         print("error: --speed must be within [0.05, 50]", file=sys.stderr)
         return 2
-    from .rover_process import main_rover
+    from sitl_vehicle.processes.rover import main_rover
     return main_rover(args)
 
 

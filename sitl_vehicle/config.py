@@ -621,7 +621,7 @@ def _signing_key(top: _Table) -> bytes | None:
     sec = top.optional_table("security")
     if sec is None:
         return None
-    from .links import parse_key
+    from sitl_vehicle.mavlink.links import parse_key
     text = sec.string("signing_key")
     sec.done()
     try:
@@ -632,7 +632,7 @@ def _signing_key(top: _Table) -> bytes | None:
 
 def _mocap_faults(t: _Table):
     """The [mocap] table of a vehicle process: the emulator's noise and faults."""
-    from .mocap import Glitch, MocapFaults, Window
+    from sitl_vehicle.world.mocap import Glitch, MocapFaults, Window
 
     def windows(key):
         out = []
@@ -700,7 +700,7 @@ def _load_refs(path: Path, top: _Table, overrides):
 
 def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> DroneSitlConfig:
     """Load the configuration of the ``sitl-vehicle`` drone process."""
-    from .params import VehicleSettings
+    from sitl_vehicle.params import VehicleSettings
     path = Path(path)
     f = str(path)
     top = _Table(_read_toml(path), f, "")

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from .config import GainParams, GuidanceParams, LANDING_RULES, SaturationBounds
+from sitl_vehicle.config import GainParams, GuidanceParams, LANDING_RULES, SaturationBounds
 
 FLOAT, INT = "REAL32", "INT32"
 FS_ACTIONS = ("none", "hold", "land", "rtl")

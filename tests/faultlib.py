@@ -27,7 +27,7 @@ from sitl_vehicle.codecs import decode_truth
 HOME_ALT = 488.0
 NAN = math.nan
 PLATFORM_Z = -0.3
-from sitl_vehicle.failures import (DELAYED, INTERMITTENT, OFF, OK, STUCK,  # noqa: E402,F401
+from sitl_vehicle.world.failures import (DELAYED, INTERMITTENT, OFF, OK, STUCK,  # noqa: E402,F401
                                    UNIT_MOTOR as MOTOR, UNIT_VIO as VIO, WRONG)
 
 
@@ -200,7 +200,7 @@ class Flight:
         g = self.g
         kind = MAV.MAV_PARAM_TYPE_INT32 if isinstance(value, int) else MAV.MAV_PARAM_TYPE_REAL32
         if isinstance(value, int):
-            from sitl_vehicle.px4 import pack_int_param
+            from sitl_vehicle.mavlink.px4 import pack_int_param
             value = pack_int_param(value)
         for _ in range(5):
             g.m.mav.param_set_send(self.st.drone_id, 1, name.encode(), float(value), kind)

@@ -5,11 +5,11 @@ import math
 import numpy as np
 from numpy.testing import assert_allclose
 
-from sitl_vehicle.autopilot import make_model
+from sitl_vehicle.core.autopilot import make_model
 from sitl_vehicle.config import load_scenario
-from sitl_vehicle.controller import allocate, rotational_control, translational_control
-from sitl_vehicle.ehgo import RHO1, RHO2, XI1, XI2, saturate
-from sitl_vehicle.geometry import psi_dot, psi_matrix, r3
+from sitl_vehicle.core.controller import allocate, rotational_control, translational_control
+from sitl_vehicle.core.ehgo import RHO1, RHO2, XI1, XI2, saturate
+from sitl_vehicle.core.geometry import psi_dot, psi_matrix, r3
 
 from conftest import SCENARIOS
 

@@ -4,7 +4,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from sitl_vehicle.config import load_scenario
-from sitl_vehicle.ehgo import (PC1, PC2, RHO1, RHO2, discretize, expm, foh_discretize,
+from sitl_vehicle.core.ehgo import (PC1, PC2, RHO1, RHO2, discretize, expm, foh_discretize,
                                rebase, rotational_system, rover_system, spectral_radius,
                                translational_rover_system, update_rover_estimator)
 
@@ -49,7 +49,7 @@ def _track(y_of_t, n=400, hold=False):
     f, g = rover_system(G.alpha4, G.eps_rover)
     phi, q0, q1 = foh_discretize(f, g, DT)
     if hold:   # zero-order hold of the newest sample, for comparison (P2)
-        from sitl_vehicle.ehgo import expm as _e
+        from sitl_vehicle.core.ehgo import expm as _e
         aug = np.zeros((5, 5))
         aug[:4, :4], aug[:4, 4:] = f * DT, g * DT
         e = _e(aug)
@@ -95,7 +95,7 @@ def test_rebase_keeps_the_drone_estimate():
 
 
 def test_observer_converges_to_truth_in_closed_loop():
-    from sitl_vehicle.sim import cols, run
+    from sitl_vehicle.lockstep.sim import cols, run
     sc = load_scenario(SCENARIOS / "paper_sec5.toml",
                        ["noise.position_std_m=0", "noise.attitude_std_deg=0",
                         "noise.rover_position_std_m=0"])

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from sitl_vehicle.config import load_scenario
-from sitl_vehicle.ehgo import PC1, RHO1, discretize, update_translational_rover
-from sitl_vehicle.fusion import BLOCK13, DelayedFusion
+from sitl_vehicle.core.ehgo import PC1, RHO1, discretize, update_translational_rover
+from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 
 from conftest import SCENARIOS
 

@@ -4,7 +4,7 @@ import math
 import numpy as np
 from numpy.testing import assert_allclose
 
-from sitl_vehicle.geometry import (allocation_matrix, euler_to_quaternion, psi_dot,
+from sitl_vehicle.core.geometry import (allocation_matrix, euler_to_quaternion, psi_dot,
                                    psi_inverse, psi_matrix, pseudo_inverse,
                                    quaternion_to_euler, r3)
 

@@ -5,7 +5,7 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from sitl_vehicle.config import load_guidance
-from sitl_vehicle.guidance import (LandingPhase, LandingState, landing_start, landing_step,
+from sitl_vehicle.core.guidance import (LandingPhase, LandingState, landing_start, landing_step,
                                    offset_filter_step)
 
 from conftest import ROOT

@@ -5,9 +5,9 @@ import numpy as np
 from numpy.testing import assert_allclose
 
 from sitl_vehicle.config import load_scenario
-from sitl_vehicle.plant import (CS_EVENT, CS_EVENT_REL, CS_MODE, N_CS, TouchdownEvent,
+from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_MODE, N_CS, TouchdownEvent,
                                 plant_advance, plant_deriv, plant_from_scenario)
-from sitl_vehicle.rover import make_path
+from sitl_vehicle.world.rover import make_path
 
 from conftest import SCENARIOS
 

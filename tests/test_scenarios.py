@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from sitl_vehicle.config import load_scenario
-from sitl_vehicle.sim import ExitReason, run
+from sitl_vehicle.lockstep.sim import ExitReason, run
 
 from conftest import SCENARIOS
 

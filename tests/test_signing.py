@@ -6,7 +6,7 @@ import time
 
 from harness import Gcs
 from pymavlink.dialects.v20 import common as M
-from sitl_vehicle.links import setup_signing
+from sitl_vehicle.mavlink.links import setup_signing
 from test_vehicle_mavlink import make_stack  # noqa: F401
 
 KEY = bytes(range(32))

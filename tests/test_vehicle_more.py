@@ -118,7 +118,7 @@ def test_mavlink_ftp_is_answered_at_once_so_clients_fall_back(make_stack):
     """MAVProxy and QGroundControl first ask for @PARAM/param.pck over MAVLink FTP;
     without a file system the vehicle NAKs it at once (FileNotFound), so they fall
     back to PARAM_REQUEST_LIST instead of timing out; session resets are ACKed."""
-    from sitl_vehicle.px4 import FTP_ACK, FTP_ERR_FILE_NOT_FOUND, FTP_NAK
+    from sitl_vehicle.mavlink.px4 import FTP_ACK, FTP_ERR_FILE_NOT_FOUND, FTP_NAK
     st = make_stack(rover=False, bridge=False)
     g = Gcs(st)
     assert g.recv(["HEARTBEAT"], 10) is not None

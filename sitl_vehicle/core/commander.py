@@ -11,34 +11,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import Enum, IntEnum
 
 import numpy as np
 
-from .config import GuidanceParams
-from .guidance import LandingPhase, LandingState, landing_start, landing_step
-from .params import VehicleSettings
-from .px4 import FlightMode, LandedState
-
-
-class MavResult(IntEnum):
-    ACCEPTED = 0
-    TEMPORARILY_REJECTED = 1
-    DENIED = 2
-    UNSUPPORTED = 3
-    FAILED = 4
-    IN_PROGRESS = 5
-
-
-class RefSource(Enum):
-    ANCHOR = "anchor"
-    ROVER = "rover"
-
-
-class Motors(Enum):
-    OFF = "off"
-    IDLE = "idle"
-    FLY = "fly"
+from sitl_vehicle.config import GuidanceParams
+from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
+from sitl_vehicle.params import VehicleSettings
+from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 
 
 @dataclass

@@ -27,7 +27,7 @@ from typing import Callable
 
 import numpy as np
 
-from .ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_RHO, EhgoMatrices, update_translational_rover
+from sitl_vehicle.core.ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_RHO, EhgoMatrices, update_translational_rover
 
 # the states of blocks 1 and 3 in chi: rho1, rho2, sigma_rho | p_c1..p_c3, sigma_pc
 BLOCK13 = np.r_[0:9, 18:30]

@@ -14,13 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .config import GainParams, VehicleParams
-from .controller import (N_SC, SC_ACT_MODEL, SC_DEFICIT_T, SC_AOBS, SC_B1, SC_B2, SC_CT, SC_DRHO, SC_DT,
+from sitl_vehicle.config import GainParams, VehicleParams
+from sitl_vehicle.core.controller import (N_SC, SC_ACT_MODEL, SC_DEFICIT_T, SC_AOBS, SC_B1, SC_B2, SC_CT, SC_DRHO, SC_DT,
                          SC_G, SC_G1, SC_G2, SC_LAG_TAU, SC_M, SC_TAU_OBS, SC_TILT, SC_WMAX,
                          SC_WMIN, allocate, rotational_control, translational_control)
-from .ehgo import (PC1, RHO1, XI1, EhgoMatrices, discretize, rebase, saturate,
+from sitl_vehicle.core.ehgo import (PC1, RHO1, XI1, EhgoMatrices, discretize, rebase, saturate,
                    update_rotational, update_rover_estimator, update_translational_rover)
-from .geometry import (allocation_matrix, euler_rate_drift, mv, psi_matrix, pseudo_inverse, r3,
+from sitl_vehicle.core.geometry import (allocation_matrix, euler_rate_drift, mv, psi_matrix, pseudo_inverse, r3,
                        wrap_pi)
 
 # memory vector: previous samples and the input at the start of the current interval

@@ -29,7 +29,7 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
-from .config import LandingParams
+from sitl_vehicle.config import LandingParams
 
 
 @njit(cache=True)

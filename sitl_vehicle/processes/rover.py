@@ -19,11 +19,11 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from .codecs import TruthState, encode_pose, encode_truth
-from .config import RoverSitlConfig
-from .links import Tlog, UdpLink, sign_links
-from .rover import make_path
-from .vehicle import local_to_global
+from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
+from sitl_vehicle.config import RoverSitlConfig
+from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
+from sitl_vehicle.world.rover import make_path
+from sitl_vehicle.processes.drone import local_to_global
 
 MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}
 CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 speed, param3 size
@@ -34,7 +34,7 @@ def path_params(name: str, speed: float, size: float, platform_z: float, half: f
                 heading_deg: float = 0.0):
     """A scripted path by name with a mean speed (m/s) and a size (m)."""
     from dataclasses import replace as _r
-    from .config import RoverParams
+    from sitl_vehicle.config import RoverParams
     speed = max(speed, 0.01)
     shape = {"paper": {}, "static": {"position_ned_m": (0.0, 0.0)},
              "line": {"start_ned_m": (0.0, 0.0), "heading_deg": heading_deg,
@@ -72,7 +72,7 @@ class RoverVehicle:
         self.seq = 0
         self.next_send = {k: 0.0 for k in cfg.rates}
         self.armed = False
-        from .mocap import MocapEmulator
+        from sitl_vehicle.world.mocap import MocapEmulator
         self.emulator = MocapEmulator(cfg.mocap, np.random.default_rng(seed + 700))
         self.mocap_every = max(1, int(round(100.0 / cfg.mocap_rate_hz)))
         if self.mode == "AUTO":
@@ -91,7 +91,7 @@ class RoverVehicle:
                       UdpLink("api", c.ports["api_local_port"], c.ports["api_port"],
                               c.system_id, tlog=self.tlog)]
         sign_links(self.links, c.signing_key)
-        from .zenoh_io import open_session
+        from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
         self.pub_mocap = self.zs.declare_publisher(f"{c.namespace}/mocap/{c.body}/pose")
         self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
@@ -238,8 +238,8 @@ class RoverVehicle:
 
     def _inject_failure(self, msg) -> int:
         """MAV_CMD_INJECT_FAILURE: the rover's motion capture (failures.py)."""
-        from .failures import UNIT_VIO, inject_mocap
-        from .px4 import command_params
+        from sitl_vehicle.world.failures import UNIT_VIO, inject_mocap
+        from sitl_vehicle.mavlink.px4 import command_params
         p = [float(v) for v in command_params(msg)]
         if not self.cfg.failure_injection:
             self.say("rover: failure injection is off (rover.failure_injection)")
@@ -290,7 +290,7 @@ class RoverVehicle:
 
 
 def main_rover(args) -> int:
-    from .config import ConfigError, load_rover_sitl
+    from sitl_vehicle.config import ConfigError, load_rover_sitl
     try:
         cfg = load_rover_sitl(args.config, args.set)
     except ConfigError as e:

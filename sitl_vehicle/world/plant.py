@@ -14,9 +14,9 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
-from .config import DisturbanceParams, Scenario, VehicleParams
-from .geometry import allocation_matrix, mv
-from .rover import rover_pva
+from sitl_vehicle.config import DisturbanceParams, Scenario, VehicleParams
+from sitl_vehicle.core.geometry import allocation_matrix, mv
+from sitl_vehicle.world.rover import rover_pva
 
 N_STATE = 18
 IX_P, IX_V, IX_EUL, IX_OMEGA, IX_W = 0, 3, 6, 9, 12

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .codecs import MocapPose
-from .geometry import euler_to_quaternion
+from sitl_vehicle.codecs import MocapPose
+from sitl_vehicle.core.geometry import euler_to_quaternion
 
 
 @dataclass(frozen=True)

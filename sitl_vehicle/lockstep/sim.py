@@ -14,14 +14,14 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
-from .autopilot import N_DIAG, Autopilot, RoverEstimator, make_model
-from .config import Scenario
-from .ehgo import PC1
-from .guidance import (LandingPhase, LandingState, horizontal_distance, landing_start,
+from sitl_vehicle.core.autopilot import N_DIAG, Autopilot, RoverEstimator, make_model
+from sitl_vehicle.config import Scenario
+from sitl_vehicle.core.ehgo import PC1
+from sitl_vehicle.core.guidance import (LandingPhase, LandingState, horizontal_distance, landing_start,
                        landing_step, offset_filter_step)
-from .plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ, N_CS, N_STATE,
+from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ, N_CS, N_STATE,
                     TouchdownEvent, disturbance_eval, plant_advance, plant_from_scenario)
-from .rover import make_path, rover_pva
+from sitl_vehicle.world.rover import make_path, rover_pva
 
 
 class ExitReason(Enum):
@@ -193,7 +193,7 @@ def run(sc: Scenario, seed: int, progress=None) -> SimResult:
             progress(t)
     series = series[:k_end]
     _lumped_model_error(series, plant, v)
-    from .metrics import compute_metrics
+    from sitl_vehicle.lockstep.metrics import compute_metrics
     metrics = compute_metrics(sc, seed, series, cs, exit_reason, t_request, land,
                               event_tick, dt_ctrl, model)
     est_err = metrics.pop("_series_estimation_errors")

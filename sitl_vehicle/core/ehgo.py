@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .geometry import mm
+from sitl_vehicle.core.geometry import mm
 
 RHO1, RHO2, SIG_RHO, XI1, XI2, VARSIGMA, PC1, PC2, PC3, SIG_PC = range(0, 30, 3)
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .config import RoverParams
+from sitl_vehicle.config import RoverParams
 
 CODES = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5,
          "external": 6}

@@ -11,8 +11,8 @@ import math
 import numpy as np
 from numba import njit
 
-from .ehgo import PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA, XI1, XI2
-from .geometry import euler_rate_drift, mv, psi_inverse, r3
+from sitl_vehicle.core.ehgo import PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA, XI1, XI2
+from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_inverse, r3
 
 # scalar parameter vector of the autopilot
 SC_M, SC_G, SC_CT, SC_B1, SC_B2, SC_G1, SC_G2, SC_DRHO, SC_TILT = range(9)

@@ -27,21 +27,20 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from .autopilot import D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot, RoverEstimator, make_model
-from .codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
-from .commander import (MISSION_COMMANDS, Commander, Inputs, MavResult, MissionItem, Motors,
-                        RefSource)
-from .config import DroneSitlConfig
-from .ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA
-from .fusion import BLOCK13, DelayedFusion
-from .geometry import euler_to_quaternion, quaternion_to_euler
-from .guidance import offset_filter_step
-from .links import Tlog, UdpLink, sign_links
-from .params import BY_NAME, INT, ParamError, ParamStore
-from .plant import N_CS, make_plant, plant_advance
-from .px4 import (FlightMode, LandedState, command_params, ftp_reply, pack_int_param,
-                  unpack_int_param)
-from .rover import EXTERNAL
+from sitl_vehicle.core.autopilot import D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot, RoverEstimator, make_model
+from sitl_vehicle.codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
+from sitl_vehicle.core.commander import MISSION_COMMANDS, Commander, Inputs, MissionItem
+from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
+from sitl_vehicle.config import DroneSitlConfig
+from sitl_vehicle.core.ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA
+from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
+from sitl_vehicle.core.geometry import euler_to_quaternion, quaternion_to_euler
+from sitl_vehicle.core.guidance import offset_filter_step
+from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
+from sitl_vehicle.params import BY_NAME, INT, ParamError, ParamStore
+from sitl_vehicle.world.plant import N_CS, make_plant, plant_advance
+from sitl_vehicle.mavlink.px4 import command_params, ftp_reply, pack_int_param, unpack_int_param
+from sitl_vehicle.world.rover import EXTERNAL
 
 EARTH_R = 6378137.0
 REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
@@ -276,7 +275,7 @@ class DroneVehicle:
         self.acc_meas = np.zeros(3)
         self._dr = None              # dead reckoning through a gap: (position, velocity)
         self._v_prev = self.x[3:6].copy()
-        from .mocap import MocapEmulator
+        from sitl_vehicle.world.mocap import MocapEmulator
         self.emulator = MocapEmulator(cfg.mocap, np.random.default_rng(seed + 500))
         self.mocap_every = max(1, int(round(cfg.control_hz / cfg.mocap_rate_hz)))
         self.mocap_latency: list[float] = []
@@ -298,7 +297,7 @@ class DroneVehicle:
         self.truth_f = open(self.log_dir / f"drone{sysid}_truth.csv", "w", buffering=1 << 16)
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,w1,w2,w3,w4,w5,w6,"
                            "contact,mode,armed\n")
-        from .zenoh_io import Inbox, open_session
+        from sitl_vehicle.zenoh_io import Inbox, open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
         ns = c.namespace
         self.pub_mocap = self.zs.declare_publisher(f"{ns}/mocap/drone/pose")
@@ -988,7 +987,7 @@ class DroneVehicle:
     def _inject_failure(self, p):
         """MAV_CMD_INJECT_FAILURE on the world side (failures.py): this drone's motion
         capture or one of its rotors."""
-        from .failures import UNIT_MOTOR, UNIT_VIO, inject_mocap, inject_motor
+        from sitl_vehicle.world.failures import UNIT_MOTOR, UNIT_VIO, inject_mocap, inject_motor
         if not self.cmdr.settings.failure_injection:
             return MavResult.DENIED, "failure injection is off: set SYS_FAILURE_EN to 1"
         if p[0] == UNIT_VIO:
@@ -1463,7 +1462,7 @@ class DroneVehicle:
 
 
 def main_drone(args) -> int:
-    from .config import ConfigError, load_drone_sitl
+    from sitl_vehicle.config import ConfigError, load_drone_sitl
     try:
         cfg = load_drone_sitl(args.config, args.set)
     except ConfigError as e:
