@@ -36,7 +36,7 @@ def _seeds(text: str) -> list[int]:
 
 def _write_run(res, out: Path, plots: bool) -> None:
     from sitl_vehicle.lockstep.plots import plot_run
-    from sitl_vehicle.lockstep.sim import COLUMNS
+    from sitl_vehicle.lockstep.record import COLUMNS
     out.mkdir(parents=True, exist_ok=True)
     (out / "metrics.json").write_text(json.dumps(res.metrics, indent=2) + "\n")
     np.savez_compressed(out / "series.npz", series=res.series.astype(np.float32),
@@ -112,6 +112,9 @@ def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
                    help="override a config key, e.g. identity.system_id=3")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--duration", type=float, help="stop after this much vehicle time (s)")
+    p.add_argument("--scenario", help="fly in a scenario's world (configs/scenarios/*.toml): "
+                                      "its vehicle, gains, initial state, disturbances, rover "
+                                      "path and motion capture")
 
 
 def cmd_drone(args) -> int:
@@ -138,6 +141,8 @@ def build_parser() -> argparse.ArgumentParser:
     _process_args(d, "drone.toml")
     d.add_argument("--params", help="parameter file to load at start; PREFLIGHT_STORAGE "
                                     "saves to it (default: params.txt in the run folder)")
+    d.add_argument("--record-core", metavar="FILE",
+                   help="record every input and output of the flight core (for replay)")
     d.set_defaults(func=cmd_drone)
     r = sub.add_parser("rover", help="the ground rover")
     _process_args(r, "rover.toml")

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from sitl_vehicle.config import load_scenario
-from sitl_vehicle.lockstep.sim import ExitReason, run
+from sitl_vehicle.lockstep.record import ExitReason
+from sitl_vehicle.lockstep.sim import run
 
 from conftest import SCENARIOS
 

@@ -1,4 +1,4 @@
-"""Metrics of a lockstep run, from its time series (see sim.COLUMNS).
+"""Metrics of a lockstep run, from its time series (see record.COLUMNS).
 
 Windows (stated in metrics.json as ``*_window_s``):
 * tracking: the 3-D error to the commanded reference (rover + the filtered offset),
@@ -21,6 +21,7 @@ from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA, XI2
 from numba import njit
 
 from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_matrix
+from sitl_vehicle.lockstep.record import COL, ExitReason, cols
 from sitl_vehicle.world.plant import CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ
 
 
@@ -37,7 +38,6 @@ def _rms(a: np.ndarray) -> float | None:
 
 
 def varsigma_truth(series: np.ndarray, dt: float, inertia: np.ndarray) -> np.ndarray:
-    from sitl_vehicle.lockstep.sim import cols
     th_r = series[:, cols("diag", 3)]
     th_r_dot_hat = series[:, slice(cols("diag", 6).start + 3, cols("diag", 6).start + 6)]
     th_r_dot = np.gradient(_smooth(th_r), dt, axis=0)
@@ -63,7 +63,6 @@ def _varsigma_loop(xs, th_r_dot, th_r_ddot, th_r_dot_hat, sig_xi, dtau, inertia)
 
 def compute_metrics(sc, seed, series, cs, exit_reason, t_request, land, event_tick,
                     dt, model) -> dict:
-    from sitl_vehicle.lockstep.sim import COL, ExitReason, cols
     t = series[:, 0]
     p = series[:, cols("x", 3)]
     rover = series[:, cols("rover", 3)]

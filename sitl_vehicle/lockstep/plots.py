@@ -10,6 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sitl_vehicle.core.ehgo import VARSIGMA  # noqa: E402
+from sitl_vehicle.lockstep.record import cols  # noqa: E402
 
 
 def _marks(ax, metrics):
@@ -21,7 +22,6 @@ def _marks(ax, metrics):
 
 
 def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[Path]:
-    from sitl_vehicle.lockstep.sim import cols
     out_dir = Path(out_dir)
     t = series[:, 0]
     p = series[:, cols("x", 3)]

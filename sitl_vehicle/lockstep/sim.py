@@ -1,215 +1,148 @@
-"""The lockstep runner: plant, motion capture, autopilot and landing logic in one
-process on a simulated integer-tick clock (``t_us = k * physics_dt_us``).
+"""The lockstep runner: the drone's world (world/world.py: plant, rover path, motion
+capture of drone and rover, attitude estimate) and the flight core
+(core/flight_core.py, the very class the drone process flies) in one process on a
+simulated integer-tick clock (tick k at k / control_hz s, the plant at the physics
+rate in between).
 
-``run(scenario, seed)`` returns a :class:`SimResult` with the metrics and a compact
-time series at the control rate. The same seed gives the same numbers.
+Motion capture reaches the flight core as it would over zenoh and MAVLink: each pose
+when its latency (and jitter) has passed, stamped with its capture time, received at
+the tick it is due; lost and dropped poses never arrive. The scenario's mission is
+flown through the flight core's commands: ``land_on_rover`` asks for the landing on
+the rover (MAV_CMD_NAV_LAND, param2 = 2: AUTO.PRECLAND) at ``hover_s``.
+
+``run(scenario, seed)`` returns a :class:`record.SimResult` with the metrics and a
+compact time series at the control rate. The same seed gives the same numbers.
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
-from enum import Enum
 
 import numpy as np
 from numba import njit
 
-from sitl_vehicle.core.autopilot import N_DIAG, Autopilot, RoverEstimator, make_model
-from sitl_vehicle.config import Scenario
-from sitl_vehicle.core.ehgo import PC1
-from sitl_vehicle.core.guidance import (LandingPhase, LandingState, horizontal_distance, landing_start,
-                       landing_step, offset_filter_step)
-from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ, N_CS, N_STATE,
-                    TouchdownEvent, disturbance_eval, plant_advance, plant_from_scenario)
+from sitl_vehicle.config import Scenario, VehicleSettings
+from sitl_vehicle.core.flight_core import FlightCore
+from sitl_vehicle.core.modes import MavResult
+from sitl_vehicle.lockstep.metrics import compute_metrics
+from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
+                                          SimResult, cols)
+from sitl_vehicle.params import ParamStore
+from sitl_vehicle.world.mocap import MocapEmulator
+from sitl_vehicle.world.plant import CS_EVENT, CS_EVENT_T, N_STATE, TouchdownEvent, disturbance_eval
 from sitl_vehicle.world.rover import make_path, rover_pva
+from sitl_vehicle.world.setup import core_setup, world_from_scenario
+from sitl_vehicle.world.world import DroneWorld
 
-
-class ExitReason(Enum):
-    LANDED_ON_ROVER = "landed_on_rover"
-    LANDED_ON_GROUND = "landed_on_ground"
-    MISSED_PLATFORM = "missed_platform"
-    CRASHED = "crashed"
-    DIVERGED = "diverged"
-    TIMEOUT = "timeout"
-    COMPLETED = "completed"   # a hover scenario that flew its whole duration
-
-
-_EVENT_EXIT = {TouchdownEvent.LANDED_ON_ROVER: ExitReason.LANDED_ON_ROVER,
-               TouchdownEvent.LANDED_ON_GROUND: ExitReason.LANDED_ON_GROUND,
-               TouchdownEvent.CRASHED: ExitReason.CRASHED,
-               TouchdownEvent.MISSED_PLATFORM: ExitReason.MISSED_PLATFORM}
-
-PHASE_CODE = {p: i for i, p in enumerate(LandingPhase)}
 POST_TOUCHDOWN_S = 1.0   # keep simulating this long after touchdown (riding the rover)
 
-# columns of the time series
-COLUMNS = (["t"] + [f"x{i}" for i in range(N_STATE)] + [f"rover{i}" for i in range(9)]
-           + [f"pm{i}" for i in range(3)] + [f"rm{i}" for i in range(3)]
-           + [f"eulm{i}" for i in range(3)]
-           + [f"chi{i}" for i in range(30)] + [f"diag{i}" for i in range(N_DIAG)]
-           + [f"off{i}" for i in range(12)] + [f"dist{i}" for i in range(7)]
-           + [f"sigrho_true{i}" for i in range(3)] + [f"dtau{i}" for i in range(3)]
-           + [f"wdes{i}" for i in range(6)] + ["phase", "ref_target_z", "armed"])
-COL = {c: i for i, c in enumerate(COLUMNS)}
-N_LOGGED = COL["sigrho_true0"]   # columns written each tick; the rest filled after the run
+
+def make_params(sc: Scenario) -> ParamStore:
+    """The vehicle's parameters in a scenario: its gains and guidance, PX4's defaults
+    for the rest, then the scenario's [params] table (names as over MAVLink)."""
+    params = ParamStore(sc.gains, sc.guidance, VehicleSettings())
+    for name, value in getattr(sc, "params", {}).items():
+        params.set(name, value)
+    return params
 
 
-def cols(prefix: str, n: int) -> slice:
-    i = COL[f"{prefix}0"]
-    return slice(i, i + n)
+class Lockstep:
+    """One scenario's world and flight core, stepped together."""
 
+    def __init__(self, sc: Scenario, seed: int):
+        self.sc = sc
+        rng = np.random.default_rng(seed)
+        self.path = make_path(sc.rover, rng)
+        ws = world_from_scenario(sc)
+        self.world = DroneWorld(ws, np.random.default_rng([seed, 1]),
+                                np.random.default_rng([seed, 2]), self.path.code,
+                                self.path.params)
+        self.rover_mocap = MocapEmulator(sc.rover_mocap, np.random.default_rng([seed, 3]))
+        self.rover_every = max(1, int(round(sc.control_hz / sc.rover_mocap_rate_hz)))
+        params = make_params(sc)
+        self.core = FlightCore(core_setup(sc.vehicle, params, sc.control_hz, ws), params)
+        self.rv = np.empty(9)
+        self.dt = 1.0 / sc.control_hz
 
-@dataclass
-class SimResult:
-    metrics: dict
-    series: np.ndarray                       # (n_ticks, len(COLUMNS))
-    events: list = field(default_factory=list)
-    estimation_errors: tuple = ()            # (sigma_rho error, varsigma_xi error), (n, 3)
+    def deliver(self, k: int, t: float) -> None:
+        """Motion capture of this tick's captures and of earlier ones now due."""
+        w, core = self.world, self.core
+        w.capture(k, t)
+        rover_pva(self.path.code, self.path.params, self.path.platform_z_m, t, self.rv)
+        if k % self.rover_every == 0:
+            self.rover_mocap.capture(t, self.rv[0:3], np.zeros(3))
+        for pose in w.emulator.due(t):
+            core.mocap_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
+        for pose in self.rover_mocap.due(t):
+            core.rover_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
+
+    def step(self, k: int, t: float) -> np.ndarray:
+        self.deliver(k, t)
+        eul, acc = self.world.sense()
+        return self.core.step(eul, acc)
 
 
 def run(sc: Scenario, seed: int, progress=None) -> SimResult:
     """Fly the scenario in lockstep. ``progress(t_s)`` is called about once a
     simulated second, if given."""
     wall0 = time.perf_counter()
-    rng = np.random.default_rng(seed)
-    plant = plant_from_scenario(sc)
-    path = make_path(sc.rover, rng)
-    model = make_model(sc.vehicle, sc.gains)
-    ap = Autopilot(model)
-    rover_est = RoverEstimator(model.mats, 1.0 / sc.control_hz)
-    g, nz, v = sc.guidance, sc.noise, sc.vehicle
-
-    x = np.zeros(N_STATE)
-    x[0:3] = sc.initial_position_ned_m
-    x[6:9] = np.radians(sc.initial_euler_deg)
-    cs = np.zeros(N_CS)
-    if sc.airborne:
-        x[12:18] = v.hover_speed_radps
-    else:
-        cs[0] = 1.0
-    dt_ctrl = 1.0 / sc.control_hz
-    tpc = sc.ticks_per_control
-    h = 1.0 / sc.physics_hz
+    ls = Lockstep(sc, seed)
+    world, core = ls.world, ls.core
+    dt = ls.dt
     n_ticks = int(round(sc.duration_s * sc.control_hz))
-    att_std = math.radians(nz.attitude_std_deg)
-    att_bias = np.radians(nz.attitude_bias_deg)
-
-    # all measurement noise drawn up front: one generator call, same numbers per seed
-    noise = rng.standard_normal((n_ticks + 1, 9))
-    noise[:, 0:3] *= nz.position_std_m
-    noise[:, 3:6] *= att_std
-    noise[:, 6:9] *= nz.rover_position_std_m
-    rv, p_m, e_m, r_m = np.empty(9), np.empty(3), np.empty(3), np.empty(3)
-
-    def measure(k_tick: int, t: float):
-        _measure(x, noise[k_tick], att_bias, path.code, path.params, path.platform_z_m, t,
-                 rv, p_m, e_m, r_m)
-        return rv, p_m, e_m, r_m
-
-    # The reference system starts as a fixed anchor at the origin (a hold: the offset
-    # is the hold point); the landing request switches it to the rover.
-    anchor = np.zeros(3)
-    rv, p_m, e_m, r_m = measure(0, 0.0)
-    ap.reset(p_m, e_m, anchor, rotors_spinning=sc.airborne)
-    off = np.zeros(12)
-    off[0:3] = sc.initial_position_ned_m
-    target = np.array(sc.initial_position_ned_m, float)
-    vmax = np.array(g.max_speed_mps, float)
-    vlim = vmax.copy()
-    tracking_rover = False
-    land = LandingState()
-    t_request = None
     landing_wanted = sc.mission_kind == "land_on_rover"
-    armed = True
-    event_tick = None
+    t_request, event_tick, land = None, None, core.cmdr.land
     events: list[tuple[float, str]] = []
     series = np.full((n_ticks, len(COLUMNS)), np.nan)
     dist = np.empty(7)
     exit_reason = ExitReason.COMPLETED if not landing_wanted else ExitReason.TIMEOUT
-    last_progress = -1
-    k_end = n_ticks
+    last_progress, k_end = -1, n_ticks
     for k in range(n_ticks):
-        t = k * dt_ctrl
-        if k > 0:
-            rv, p_m, e_m, r_m = measure(k, t)
-        if landing_wanted and not tracking_rover and t >= sc.hover_s - 1e-9:
-            # switch the reference to the rover without a jump (ehgo.rebase)
-            c_old = ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
-            c_new = rover_est.c.copy()
-            ap.rebase(c_new, rover_est.y_prev)
-            for j in range(3):
-                off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
-            tracking_rover = True
-            land = landing_start(t)
-            t_request = t
-            events.append((t, "landing requested: tracking the rover with z-offset"))
-        rover_est.update(r_m)
-        yc = r_m if tracking_rover else anchor
-        if tracking_rover:
-            touched = event_tick is not None
-            land, cmd = landing_step(land, g.landing, t, horizontal_distance(p_m, r_m),
-                                     off[2], touched_down=touched,
-                                     approach_z_speed_mps=vmax[2])
-            if land.t_handoff_s is not None and not any("handoff" in e[1] for e in events):
-                events.append((t, "handoff: removing the z-offset"))
-            target = np.array([0.0, 0.0, cmd.target_z_offset_m])
-            vz = cmd.z_speed_mps
-            if cmd.snap_z:
-                off[2] = cmd.target_z_offset_m
-                off[5] = off[8] = off[11] = 0.0
-        else:
-            vz = vmax[2]
-        vlim[2] = vz
-        offset_filter_step(off, target, vlim, g.max_accel_mps2, g.bandwidth_radps, dt_ctrl)
-        w_des = ap.tick(p_m, e_m, yc, off)
-        if not armed:
-            w_des[:] = 0.0
-            ap.w_des[:] = 0.0
-        disturbance_eval(plant.dist, plant.gusts, t, dist)
-        _log_row(series[k], t, x, rv, p_m, r_m, e_m, ap.chi, ap.diag, off, dist, w_des,
-                 PHASE_CODE[land.phase], target[2], 1.0 if armed else 0.0)
-        plant_advance(x, cs, w_des, t, tpc, h, plant.pp, plant.alloc, plant.dist,
-                      plant.gusts, path.code, path.params)
+        t = k * dt
+        if landing_wanted and t_request is None and t >= sc.hover_s - 1e-9 and \
+                core.inputs is not None:
+            res, text = core.command("land", True)
+            if res is MavResult.ACCEPTED:
+                t_request = t
+        w_des = ls.step(k, t)
+        for _, text in core.take_events():
+            events.append((t, text))
+        if core.cmdr.land.phase.value != "idle":
+            land = core.cmdr.land                # kept past the disarm that resets it
+        disturbance_eval(world.plant.dist, world.plant.gusts, t, dist)
+        gd = core.guidance
+        _log_row(series[k], t, world.x, ls.rv, core.p_meas, core.r_meas, core.eul_meas,
+                 core.ap.chi, core.ap.diag, core.off, dist, w_des, PHASE_CODE[land.phase],
+                 gd.target[2] if gd is not None else math.nan,
+                 1.0 if core.cmdr.armed else 0.0)
+        world.advance(w_des, t)
+        cs = world.cs
         if event_tick is None and cs[CS_EVENT] != 0:
             event_tick = k
-            ev = TouchdownEvent(int(cs[CS_EVENT]))
-            exit_reason = _EVENT_EXIT[ev]
+            exit_reason = EVENT_EXIT[TouchdownEvent(int(cs[CS_EVENT]))]
             events.append((float(cs[CS_EVENT_T]), f"touchdown: {exit_reason.value}"))
-            armed = False            # land detector: motors off at touchdown
+        x = world.x
         if not math.isfinite(x.sum()) or abs(x[6]) > 1.4 or abs(x[7]) > 1.4 or \
                 abs(x[0]) + abs(x[1]) + abs(x[2]) > 1e4:
             exit_reason = ExitReason.DIVERGED
             events.append((t, "diverged: attitude or position out of bounds"))
             k_end = k + 1
             break
-        if event_tick is not None and (k - event_tick) * dt_ctrl >= POST_TOUCHDOWN_S:
-            k_end = k + 1
-            break
-        if exit_reason is ExitReason.CRASHED and event_tick is not None:
+        if event_tick is not None and ((k - event_tick) * dt >= POST_TOUCHDOWN_S or
+                                       exit_reason is ExitReason.CRASHED):
             k_end = k + 1
             break
         if progress is not None and int(t) != last_progress:
             last_progress = int(t)
             progress(t)
     series = series[:k_end]
-    _lumped_model_error(series, plant, v)
-    from sitl_vehicle.lockstep.metrics import compute_metrics
-    metrics = compute_metrics(sc, seed, series, cs, exit_reason, t_request, land,
-                              event_tick, dt_ctrl, model)
+    _lumped_model_error(series, world.plant, sc.vehicle)
+    metrics = compute_metrics(sc, seed, series, world.cs, exit_reason, t_request, land,
+                              event_tick, dt, core.model)
     est_err = metrics.pop("_series_estimation_errors")
     metrics["wall_time_s"] = time.perf_counter() - wall0
     metrics["realtime_factor"] = metrics["sim_time_s"] / max(metrics["wall_time_s"], 1e-9)
     return SimResult(metrics, series, events, est_err)
-
-
-@njit(cache=True)
-def _measure(x, nk, att_bias, code, prm, z, t, rv, p_m, e_m, r_m) -> None:
-    """Motion capture of drone and rover, and the attitude estimate, at time t."""
-    rover_pva(code, prm, z, t, rv)
-    for i in range(3):
-        p_m[i] = x[i] + nk[i]
-        e_m[i] = x[6 + i] + att_bias[i] + nk[3 + i]
-        r_m[i] = rv[i] + nk[6 + i]
 
 
 @njit(cache=True)

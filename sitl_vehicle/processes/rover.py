@@ -22,18 +22,17 @@ from pymavlink.dialects.v20 import common as M
 from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
 from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
-from sitl_vehicle.world.rover import make_path
-from sitl_vehicle.processes.drone import local_to_global
+from sitl_vehicle.world.rover import CODES, EXTERNAL, make_path
+from sitl_vehicle.mavlink.geodesy import local_to_global
 
 MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}
 CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 speed, param3 size
-PATH_CODES = {0: "paper", 1: "static", 2: "line", 3: "circle", 4: "figure8", 5: "random"}
+PATH_CODES = {code: name for name, code in CODES.items() if code != EXTERNAL}
 
 
 def path_params(name: str, speed: float, size: float, platform_z: float, half: float,
                 heading_deg: float = 0.0):
     """A scripted path by name with a mean speed (m/s) and a size (m)."""
-    from dataclasses import replace as _r
     from sitl_vehicle.config import RoverParams
     speed = max(speed, 0.01)
     shape = {"paper": {}, "static": {"position_ned_m": (0.0, 0.0)},
@@ -289,10 +288,23 @@ class RoverVehicle:
             int(math.degrees(self.yaw) % 360 * 100))
 
 
+def rover_with_scenario(cfg: RoverSitlConfig, sc) -> RoverSitlConfig:
+    """The rover in a scenario's world: its path (driven from the start, from where the
+    path begins), platform and motion capture."""
+    import dataclasses
+    start = make_path(sc.rover, np.random.default_rng(0)).pva(0.0)[0:2]
+    return dataclasses.replace(cfg, path=sc.rover, platform_z_m=sc.rover.platform_z_m,
+                               initial_position_ned_m=tuple(map(float, start)),
+                               start_mode="AUTO", mocap=sc.rover_mocap,
+                               mocap_rate_hz=sc.rover_mocap_rate_hz)
+
+
 def main_rover(args) -> int:
-    from sitl_vehicle.config import ConfigError, load_rover_sitl
+    from sitl_vehicle.config import ConfigError, load_rover_sitl, load_scenario
     try:
         cfg = load_rover_sitl(args.config, args.set)
+        if getattr(args, "scenario", None):
+            cfg = rover_with_scenario(cfg, load_scenario(args.scenario))
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,593 @@
+"""The flight core: everything the simulated Pixhawk computes between its inputs and
+its outputs, pure and clocked from outside.
+
+Inputs, between ticks: motion-capture samples of the drone and of the rover with
+their capture and receive times (``mocap_in``, ``rover_in``), ground-station
+heartbeats, commands, missions and parameters. Each tick (``step``): the attitude
+estimate and the IMU's acceleration; out come the rotor commands. In between it holds
+the motion-capture tracks and their jump gates, frozen-pose detection, late-sample
+fusion (fusion.DelayedFusion), dead reckoning through gaps, the rover estimate, the
+Commander (modes, failsafes, land detector), the EHGO (29)-(32) and the controller
+(33)-(36). No sockets, no wall clock, no environment: what it has to say comes back
+as values (``take_events``). The lockstep runner (lockstep/sim.py) and the drone
+process (processes/drone.py) run this same class; ``Recorder`` and ``replay`` show
+that they do, to the last bit.
+"""
+from __future__ import annotations
+
+import math
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sitl_vehicle.config import VehicleParams
+from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot,
+                                         RoverEstimator, make_model)
+from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
+from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
+from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
+from sitl_vehicle.core.guidance import offset_filter_step
+from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
+from sitl_vehicle.core.tracks import JumpGate, SampledTrack
+from sitl_vehicle.params import ParamStore
+
+REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
+# Drone samples older than this at a tick are fused at their own time and the estimate
+# predicted to now (fusion.DelayedFusion); back to plain interpolation below LATE_LEAVE_S.
+# Older than LATE_MAX_S is a gap (flown on the prediction, reseated after).
+LATE_ENTER_S, LATE_LEAVE_S, LATE_MAX_S = 0.025, 0.015, 0.15
+
+
+@dataclass(frozen=True)
+class CoreSetup:
+    """What builds a flight core: the same values give the same core."""
+    vehicle: VehicleParams
+    param_values: dict            # ParamStore.values
+    control_hz: int
+    initial_position_ned_m: tuple
+    airborne: bool = False        # start armed and hovering in AUTO.LOITER
+
+
+class FlightCore:
+    def __init__(self, setup: CoreSetup, params: ParamStore):
+        self.setup = setup
+        self.vehicle = setup.vehicle
+        self.params = params
+        for name, value in setup.param_values.items():
+            if params.values.get(name) != value:
+                params.set(name, value)
+        self._params_version = params.version
+        self.dt = 1.0 / setup.control_hz
+        self.model = make_model(self.vehicle, params.gains())
+        self.ap = Autopilot(self.model)
+        self.rover_est = RoverEstimator(self.model.mats, self.dt)
+        self.cmdr = Commander(params.settings(), params.guidance())
+        self.off = np.zeros(12)
+        self.source = RefSource.ANCHOR
+        self.mocap, self.rover_meas = SampledTrack(), SampledTrack()
+        self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
+        self.mocap_gate, self.rover_gate = JumpGate(), JumpGate()
+        self.fusion = DelayedFusion()
+        self.counts = dict(rejected=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
+        self.frozen_runs = {"motion capture": 0, "rover": 0}
+        self.mocap_gap_ticks = self.rover_gap_ticks = 0
+        self._rover_c_at_gap = np.zeros((4, 3))
+        self._rover_gap_since = 0.0
+        self._rover_before = (np.zeros((4, 3)), np.zeros(3), 0)
+        self._dr = None              # dead reckoning through a gap: (position, velocity)
+        self.ap_started = False
+        self.gcs_last: float | None = None
+        self.k, self.t = 0, 0.0
+        self.p_meas = np.array(setup.initial_position_ned_m, float)
+        self.eul_meas, self.acc_meas = np.zeros(3), np.zeros(3)
+        self.w_des = np.zeros(6)
+        self.r_meas = np.full(3, np.nan)      # the reference's measurement of the last tick
+        self.inputs: Inputs | None = None
+        self.guidance = None                 # the Commander's Guidance of the last tick
+        self.events: list[tuple[str, str]] = []
+        self.recorder: Recorder | None = None
+        self._airborne_pending = setup.airborne
+        if setup.airborne:
+            c = self.cmdr
+            c.armed, c.landed, c.mode = True, LandedState.IN_AIR, FlightMode.AUTO_LOITER
+            c.hold_ned = self.p_meas.copy()
+            self.off[0:3] = self.p_meas
+
+    # ------------------------------------------------------------------ events
+    def _event(self, severity: str, text: str) -> None:
+        self.events.append((severity, text))
+
+    def take_events(self) -> list[tuple[str, str]]:
+        """(severity, text) of what happened since the last call, the Commander's too."""
+        for text in self.cmdr.take_events():
+            sev = "warning" if "failsafe" in text or "refused" in text else "info"
+            self.events.append((sev, text))
+        ev, self.events = self.events, []
+        return ev
+
+    def _record(self, name: str, *args) -> None:
+        if self.recorder is not None:
+            self.recorder.input(self.k, name, args)
+
+    # ------------------------------------------------------------------ estimates
+    def p_hat(self) -> np.ndarray:
+        return self.ap.p_hat()
+
+    def v_hat(self) -> np.ndarray:
+        c = self.ap.chi
+        return c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]
+
+    def residual_m(self) -> float:
+        return float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
+
+    def mocap_ok(self) -> bool:
+        inp = self.inputs
+        return inp is not None and inp.mocap_age_s <= self.cmdr.settings.mocap_timeout_s
+
+    # ------------------------------------------------------------------ inputs
+    def gcs_heartbeat(self) -> None:
+        """A ground-station heartbeat, heard now (between ticks: at the last tick's time)."""
+        self._record("gcs_heartbeat")
+        self.gcs_last = self.t
+
+    def mocap_in(self, p: np.ndarray, t_capture_s: float | None, t_rx_s: float) -> str:
+        """A motion-capture position of the drone (NED, m), captured at t_capture_s on
+        the sender's clock (None: unknown), received at vehicle time t_rx_s. Returns
+        'ok', 'frozen' or 'reject' (the jump gate)."""
+        self._record("mocap_in", p, t_capture_s, t_rx_s)
+        if self._frozen("motion capture", self.mocap, p, self.cmdr.in_air):
+            return "frozen"
+        if self.cmdr.armed and self._gated("motion capture", self.mocap, self.mocap_gate, p,
+                                           t_capture_s, t_rx_s, self.ap.p_hat()) == "reject":
+            return "reject"
+        self.mocap.add(t_capture_s, t_rx_s, p)
+        return "ok"
+
+    def rover_in(self, p: np.ndarray, t_capture_s: float | None, t_rx_s: float) -> str:
+        """A position of the rover's platform (LANDING_TARGET), as ``mocap_in``."""
+        self._record("rover_in", p, t_capture_s, t_rx_s)
+        est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
+        moving = est is not None and float(np.linalg.norm(self.rover_est.c[1])) > 0.02
+        if self._frozen("rover", self.rover_meas, p, moving):
+            return "frozen"
+        verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, t_capture_s,
+                              t_rx_s, est)
+        if verdict == "reject":
+            return "reject"
+        if verdict == "reopen":      # restart the rover estimate from them
+            self.rover_gap_ticks = max(self.rover_gap_ticks, REACQUIRE_GAP_TICKS)
+            self._rover_gap_since = -math.inf
+        self.rover_meas.add(t_capture_s, t_rx_s, p)
+        return "ok"
+
+    def command(self, name: str, *args) -> tuple[MavResult, str]:
+        """A Commander command (``cmd_<name>``) with the inputs of the last tick."""
+        self._record("command", name, *args)
+        if self.inputs is None:
+            return MavResult.TEMPORARILY_REJECTED, "vehicle starting"
+        return getattr(self.cmdr, f"cmd_{name}")(self.inputs, *args)
+
+    def set_mission(self, items: list[MissionItem]) -> None:
+        self._record("set_mission", items)
+        self.cmdr.set_mission(items)
+
+    def take_mission_reached(self) -> list[int]:
+        """The mission items reached since the last call (MISSION_ITEM_REACHED)."""
+        out, self.cmdr.mission_reached = self.cmdr.mission_reached, []
+        return out
+
+    def set_mission_current(self, seq: int) -> None:
+        self._record("set_mission_current", seq)
+        if 0 <= seq < max(1, len(self.cmdr.mission)):
+            self.cmdr.mission_seq = seq
+            self.cmdr.mission_t0 = None
+
+    def set_params(self, values: dict) -> None:
+        """Parameter values (ParamStore names), in force for whatever comes next.
+        Raises ParamError (nothing set) for a bad value."""
+        for name, value in values.items():
+            self.params.set(name, value)
+        self._record("set_params", {n: self.params.values[n] for n in values})
+        self.apply_params()
+
+    def apply_params(self) -> None:
+        self._params_version = self.params.version
+        self.model = make_model(self.vehicle, self.params.gains())
+        self.ap.set_model(self.model)
+        self.rover_est.mats = self.model.mats
+        self.cmdr.settings = self.params.settings()
+        self.cmdr.guidance = self.params.guidance()
+        self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
+
+    def shift_rover_clock(self, delta_s: float) -> None:
+        """Our clock paused (a stall) while the rover's ran on (tracks.SampledTrack)."""
+        self._record("shift_rover_clock", delta_s)
+        self.rover_meas.shift_offset(delta_s)
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, eul_meas: np.ndarray, acc_meas: np.ndarray) -> np.ndarray:
+        """One control period at t = k / control_hz: the attitude estimate (rad) and
+        the IMU's acceleration over the last period (NED, m/s^2) in, the rotor speed
+        commands (rad/s, 6) out."""
+        self._record("step", eul_meas, acc_meas)
+        if self.params.version != self._params_version:
+            self.apply_params()
+        self.t = t = self.k * self.dt
+        self.eul_meas, self.acc_meas = np.asarray(eul_meas, float), np.asarray(acc_meas, float)
+        if self._airborne_pending:
+            self._start_airborne()
+        late = self._drone_measurement(t)
+        r_meas, reacquired, rover_fused = self._rover_measurement(t, late)
+        inp = self._commander_inputs(t, late)
+        gd = self.guidance = self.cmdr.tick(inp)
+        if reacquired and self.source is RefSource.ROVER:
+            # the rover estimate was restarted: a change of coordinates for the EHGO
+            self._rebase(*self._rover_before[0:2])
+        self._switch_source(gd.source, r_meas)
+        yc = r_meas if self.source is RefSource.ROVER and r_meas is not None else np.zeros(3)
+        w_des = self._control(gd, yc, late)
+        self.r_meas = np.full(3, np.nan) if r_meas is None else np.asarray(r_meas, float)
+        if late:
+            self.fusion.active = True
+        else:
+            self.fusion.follow(self.ap.chi, self.k, self.p_meas, yc)
+        self.w_des = w_des
+        if self.recorder is not None:
+            self.recorder.output(self.k, w_des)
+        self.k += 1
+        return w_des
+
+    def _start_airborne(self) -> None:
+        """A scenario that starts in the air: the estimate from the first measurements,
+        the rotors at hover speed, holding where it is."""
+        self._airborne_pending = False
+        p = self.mocap.at(0.0)
+        p = self.p_meas if p is None else p
+        self.ap.reset(p, self.eul_meas, np.zeros(3), rotors_spinning=True)
+        self.ap_started = True
+
+    def _drone_measurement(self, t: float) -> bool:
+        """The drone's position measurement of this tick into p_meas: interpolated from
+        the samples, fused late, or dead-reckoned through a gap. True when late."""
+        st, fz = self.cmdr.settings, self.fusion
+        mocap_age = self.mocap.age(t)
+        rover_age = self.rover_meas.age(t)
+        late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
+        rover_late = self.source is RefSource.ROVER and \
+            late_s < rover_age <= min(LATE_MAX_S, st.rover_timeout_s)
+        late = st.late_fusion and self.ap_started and \
+            mocap_age <= min(LATE_MAX_S, st.mocap_timeout_s) and \
+            (mocap_age > late_s or rover_late)
+        if late:
+            self._fuse_late()
+            return True
+        if fz.active:
+            self._leave_late()
+        p_now = self.mocap.at(t) if mocap_age <= st.mocap_timeout_s else None
+        if p_now is not None:
+            if self.mocap_gap_ticks > 0 and self.ap_started:
+                self._reseat(p_now)
+            self._dr = None
+            self.mocap_gap_ticks = 0
+            self.p_meas = p_now
+        else:
+            self.mocap_gap_ticks += 1
+            # a gap: dead-reckoned on the IMU (next to no innovation)
+            self.p_meas = self._dead_reckon()
+        return False
+
+    def _rover_measurement(self, t: float, late: bool):
+        """The rover's measurement of this tick and the standalone rover estimate's
+        update: (r_meas or None, reacquired, fused)."""
+        st, est = self.cmdr.settings, self.rover_est
+        rover_age = self.rover_meas.age(t)
+        r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
+        reacquired = False
+        fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
+            and rover_age <= LATE_MAX_S and est.n_samples >= 2
+        self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
+        if fused:
+            # fused with the drone's samples at their own time (fusion.DelayedFusion):
+            # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
+            # on the same samples (fed the late samples as current, or counting them as
+            # a gap and restarting on them, it would be off by centimetres). After a
+            # real gap (past LATE_MAX_S) the estimate restarts on the samples as before.
+            est.restart(self.ap.chi[PC1:PC1 + 12].reshape(4, 3))
+            return est.c[0] + est.c[1] * self.dt, False, True
+        if r_meas is None and est.n_samples >= 2:
+            # a gap: position and velocity of the estimate only; extrapolating its own
+            # acceleration and jerk open loop would let a kicked estimate run away
+            if self.rover_gap_ticks == 0:
+                self._rover_c_at_gap = est.c.copy()
+                self._rover_gap_since = t - rover_age      # its newest sample's time
+            self.rover_gap_ticks += 1
+            r_meas = est.c[0] + est.c[1] * self.dt
+        elif r_meas is not None:
+            # unseen for REACQUIRE_GAP_TICKS or more, counting the time it was late
+            # before the gap (predicted then, not fed): a restart, not a step
+            if self.rover_gap_ticks > 0 and est.n_samples >= 2 and \
+                    t - self._rover_gap_since >= REACQUIRE_GAP_TICKS * self.dt - 1e-9:
+                self._reacquire_rover(t)
+                reacquired = True
+            self.rover_gap_ticks = 0
+        self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
+        if r_meas is not None:
+            est.update(r_meas)
+        return r_meas, reacquired, False
+
+    def _commander_inputs(self, t: float, late: bool) -> Inputs:
+        rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
+        rel = self.ap.chi[RHO1:RHO1 + 3]
+        resid = self.fusion.horizon_residual() if late else self.residual_m()
+        self.inputs = Inputs(
+            t_s=t, p_ned=self.ap.p_hat().copy(), v_ned=self.v_hat(),
+            mocap_age_s=self.mocap.age(t), rover_p_ned=None if rc is None else rc[0].copy(),
+            rover_v_ned=None if rc is None else rc[1].copy(),
+            rover_age_s=self.rover_meas.age(t),
+            observer_ok=resid < 0.05 and math.isfinite(resid),
+            gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
+            rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
+            offset_z_m=float(self.off[2]))
+        return self.inputs
+
+    def _control(self, gd, yc: np.ndarray, late: bool) -> np.ndarray:
+        """The offset filter, the EHGO and the controller when flying; at rest on the
+        measurements on the ground."""
+        if gd.motors is Motors.FLY:
+            if gd.snap_z:
+                self.off[2] = gd.target[2]
+                self.off[5] = self.off[8] = self.off[11] = 0.0
+            g = self.cmdr.guidance
+            offset_filter_step(self.off, gd.target, gd.vmax, g.max_accel_mps2,
+                               g.bandwidth_radps, self.dt)
+            u0 = self.ap.mem[MEM_URHO:MEM_URHO + 3].copy()
+            w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off, predict=late).copy()
+            self.fusion.record(self.k, u0, self.ap.diag[D_URHO1:D_URHO1 + 3])
+            self.ap_started = True
+            return w_des
+        # on the ground: keep the observer at rest on the measurements, the offset on
+        # the drone, the rotors at idle (armed) or stopped
+        w0 = self.vehicle.motor_speed_min_radps if gd.motors is Motors.IDLE else 0.0
+        anchor = self.source is RefSource.ANCHOR
+        self.ap.reset(self.p_meas, self.eul_meas, yc if not anchor else np.zeros(3),
+                      rotors_spinning=False,
+                      c_init=None if anchor else self.rover_est.c.copy(), w_init=w0)
+        self.off[:] = 0.0
+        self.off[0:3] = self.ap.chi[RHO1:RHO1 + 3]
+        self.ap_started = False
+        return np.full(6, w0)
+
+    # ------------------------------------------------------------------ reference system
+    def _switch_source(self, source: RefSource, r_meas) -> None:
+        if source is self.source:
+            return
+        c_before, y_before, n_before = self._rover_before
+        if source is RefSource.ROVER and (r_meas is None or n_before < 2):
+            return
+        if source is RefSource.ROVER:
+            # the rover estimate at the previous tick, like the EHGO state it joins
+            self._rebase(c_before, y_before)
+        else:
+            self._rebase(np.zeros((4, 3)), np.zeros(3))
+        self.source = source
+
+    def _rebase(self, c_new: np.ndarray, y_prev: np.ndarray) -> None:
+        """A new reference system for the EHGO (ehgo.rebase), with the offset shifted
+        by the difference, so that the reference in the world does not jump: the offset
+        filter then takes the drone to the new reference at its speed limits."""
+        c_new = np.array(c_new, float)
+        c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
+        self.ap.rebase(c_new, np.array(y_prev, float))
+        if self.fusion.active:
+            self.fusion.resync(self.ap.chi, self.k - 1)
+        for j in range(3):
+            self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
+
+    # ------------------------------------------------------------------ late samples, gaps
+    def _fuse_late(self) -> None:
+        """This tick's motion capture (of the drone, or of the rover it tracks) has not
+        arrived: it is LATE_ENTER_S late or more. The samples that have are fused at
+        their own ticks, and blocks 1 and 3 of the estimate are predicted from there
+        to now (fusion.DelayedFusion)."""
+        fz, dt = self.fusion, self.dt
+        if self.mocap_gap_ticks > 0:
+            fz.reseat_pending = True        # a gap ended with late samples
+            self.mocap_gap_ticks = 0
+            self._dr = None
+        k_to = min(self.k - 1, int(math.floor(self.mocap.last.t_s / dt + 1e-9)))
+        if self.source is RefSource.ROVER and self.rover_meas.last is not None:
+            k_to = min(k_to, int(math.floor(self.rover_meas.last.t_s / dt + 1e-9)))
+        moved = fz.catch_up(self._sample_at, k_to, self.ap.model.mats, dt)
+        if moved is not None:
+            self._note_reseat(moved)
+        self.ap.chi[BLOCK13] = fz.predict(self.k, self.ap.model.mats)[BLOCK13]
+        self.p_meas = self.ap.p_hat().copy()      # only the first-order hold's memory
+        n = self.counts["late_ticks"] = self.counts["late_ticks"] + 1
+        if n == 1 or n % 6000 == 0:
+            self._event("notice", f"motion capture late (drone {1000 * self.mocap.age(self.t):.0f}"
+                        f" ms, rover {1000 * self.rover_meas.age(self.t):.0f} ms): fused at its "
+                        "own time, estimate predicted to now")
+
+    def _sample_at(self, j: int):
+        """The measurements of tick j as they are known now: the drone's, and the
+        reference's (the rover's, interpolated; None where its track has nothing, for
+        the fusion's own prediction; zero for the anchor)."""
+        tj = j * self.dt
+        p = self.mocap.at(tj)
+        if p is None:
+            return None
+        if self.source is not RefSource.ROVER:
+            return p, np.zeros(3)
+        return p, self.rover_meas.at(tj)
+
+    def _leave_late(self) -> None:
+        """Samples are current again: the horizon is brought up to the last tick and
+        the estimate taken from it (no prediction left), then the tick runs normally."""
+        fz = self.fusion
+        fz.catch_up(self._sample_at, self.k - 1, self.ap.model.mats, self.dt)
+        if fz.k == self.k - 1:
+            self.ap.chi[BLOCK13] = fz.z[BLOCK13]
+            self.ap.mem[MEM_P:MEM_P + 3] = fz.p
+            self.ap.mem[MEM_YC:MEM_YC + 3] = fz.p_c
+        if self.source is RefSource.ROVER and self.rover_est.n_samples >= 2:
+            # the standalone rover estimate was the EHGO's block 3: it goes on from it
+            # (into a rover gap, its prediction then matches the block's)
+            self.rover_est.restart(self.ap.chi[PC1:PC1 + 12].reshape(4, 3))
+        fz.active = False
+
+    def _dead_reckon(self) -> np.ndarray:
+        """Where the drone is at this tick, dead-reckoned through a motion-capture gap:
+        from the estimate when the gap began, integrating the IMU's acceleration (as
+        PX4's EKF propagates on the IMU alone). Fed to the observer as its measurement,
+        this keeps the innovation near zero while the estimate follows the real motion.
+        The model's acceleration instead (u_rho plus sigma_rho, (30)) let the model's
+        error in a blind descent integrate twice: the drone hit the ground at 2.8-5.4
+        m/s (measured); a constant velocity was worse (the disturbance estimate learned
+        to cancel the commanded acceleration)."""
+        if self._dr is None:
+            self._dr = (self.ap.p_hat().copy(), self.v_hat())
+        p, v = self._dr
+        a, dt = self.acc_meas, self.dt
+        p += v * dt + 0.5 * a * dt * dt
+        v += a * dt
+        return p.copy()
+
+    def _reseat(self, p_now: np.ndarray) -> None:
+        """Motion capture is back after a gap flown on the observer's prediction.
+        The difference between the prediction and the sample is real (the drone
+        drifted), but fed to the high-gain observer as one step it peaks: a 2 cm step
+        estimates a disturbance of hundreds of m/s^2 and the drone is kicked by a metre
+        (measured). The estimate is moved onto the sample instead (with the
+        first-order hold's previous sample, so the innovation is that of one normal
+        tick), and the controller sees the drift as a position error, which (51)
+        bounds."""
+        delta = p_now - self._dead_reckon()
+        self._dr = None
+        self.ap.reseat(delta)
+        self._note_reseat(delta)
+
+    def _note_reseat(self, delta: np.ndarray) -> None:
+        n = self.counts["reseats"] = self.counts["reseats"] + 1
+        if n <= 5 or n % 100 == 0:
+            self._event("notice", f"motion capture back after {self.mocap_gap_ticks * self.dt:.2f}"
+                        f" s: estimate moved {100 * float(np.linalg.norm(delta)):.1f} cm onto it")
+
+    def _reacquire_rover(self, t: float) -> None:
+        """The rover's samples are back after a gap bridged by prediction. Where the
+        rover really is now differs from the prediction by a step, which the high-gain
+        rover block (lightly damped, PAPER_NOTES item 8) would turn into a jerk estimate
+        of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
+        samples, as at the first contact: position and velocity at the previous tick
+        from the newest samples, the acceleration it had when the gap began, no jerk.
+        If the drone is tracking the rover, the EHGO is rebased onto it (a change of
+        coordinates, no kick)."""
+        tp, w = t - self.dt, 0.05
+        # from the samples at their own time (the newest, and 50 ms before it), then
+        # on to the previous tick at that velocity: after a stall the first samples
+        # back are a burst from the past, and the track's own two-sample extrapolation
+        # over that age put the restart centimetres off (a kick of metres, measured)
+        last = self.rover_meas.last
+        p1 = last.p.copy()
+        p0 = self.rover_meas.at(last.t_s - w)
+        c = np.zeros((4, 3))
+        c[1] = (p1 - p0) / w if p0 is not None else self._rover_c_at_gap[1]
+        c[0] = p1 + c[1] * (tp - last.t_s)
+        c[2] = self._rover_c_at_gap[2]
+        self.rover_est.restart(c)
+        n = self.counts["rover_reacquired"] = self.counts["rover_reacquired"] + 1
+        if n <= 5 or n % 100 == 0:
+            self._event("notice", f"rover track back after {self.rover_gap_ticks * self.dt:.2f} s:"
+                        f" rover estimate restarted ({n} times)")
+
+    # ------------------------------------------------------------------ sample verdicts
+    def _frozen(self, what: str, track: SampledTrack, p: np.ndarray, moving: bool) -> bool:
+        """A frozen tracker repeats the same pose with fresh timestamps; a real one
+        never repeats to the last bit a body that moves (the drone in flight, the
+        rover at speed). Such a sample is dropped: stale data is a gap (flown on the
+        prediction, then reseated), not a body that stopped dead. Even the first
+        repeat is: one 10 ms standstill in the samples reads as a 50 m/s^2
+        deceleration to the high-gain observer (it kicked the drone by 0.5-0.9 m, and
+        a frozen rover by metres). Returns True to drop."""
+        last = track.last
+        if not (moving and last is not None and np.array_equal(p, last.p)):
+            self.frozen_runs[what] = 0
+            return False
+        self.frozen_runs[what] += 1
+        if self.frozen_runs[what] == 1:
+            n = self.counts["frozen"] = self.counts["frozen"] + 1
+            if n <= 5 or n % 100 == 0:
+                self._event("warning", f"{what} frozen (the same pose repeated): ignored")
+        return True
+
+    def _gated(self, what: str, track: SampledTrack, gate: JumpGate, p: np.ndarray,
+               t_capture_s: float | None, now: float, estimate: np.ndarray | None) -> str:
+        """The jump gate of one sample stream: 'ok', 'reject' (counted, the first of a
+        run reported) or 'reopen' (the track forgotten, so it restarts from the new
+        samples). Where the stream has no recent samples around the sample's time (a
+        gap, or a timestamp from elsewhere) the reference is the estimate, with a
+        coarser limit."""
+        limit = self.cmdr.settings.max_position_jump_m
+        ref = track.expected(t_capture_s, now)
+        if ref is None:
+            ref, limit = estimate, max(1.0, 5.0 * limit)
+        jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
+        verdict = gate.check(jump, limit)
+        if verdict.startswith("reject"):
+            self.counts["rejected"] += 1
+            if verdict == "reject_first":
+                self._event("warning", f"{what} sample rejected: {jump:.2f} m from the stream")
+            return "reject"
+        if verdict == "reopen":
+            self._event("warning", f"{what} accepted again after {gate.run_max} rejected "
+                        f"samples ({jump:.2f} m off): estimate restarted on it")
+            track.clear()
+        return verdict
+
+
+class Recorder:
+    """Every input of a flight core, with the tick it came before, and every output:
+    a pickle stream (a header with the CoreSetup, then (k, name, args) and
+    (k, 'out', w_des) records), so the same inputs can be fed to another core."""
+
+    def __init__(self, path: str | Path, setup: CoreSetup):
+        self.f = open(path, "wb")
+        pickle.dump(("setup", setup), self.f)
+
+    def input(self, k: int, name: str, args: tuple) -> None:
+        pickle.dump((k, name, tuple(np.array(a, copy=True) if isinstance(a, np.ndarray) else a
+                                    for a in args)), self.f)
+
+    def output(self, k: int, w_des: np.ndarray) -> None:
+        pickle.dump((k, "out", w_des.copy()), self.f)
+
+    def close(self) -> None:
+        self.f.close()
+
+
+def read_recording(path: str | Path) -> tuple[CoreSetup, list]:
+    records = []
+    with open(path, "rb") as f:
+        _, setup = pickle.load(f)
+        while True:
+            try:
+                records.append(pickle.load(f))
+            except EOFError:
+                break
+    return setup, records
+
+
+def replay(core: FlightCore, records: list) -> tuple[np.ndarray, np.ndarray]:
+    """Feed recorded inputs to ``core``: (the recorded rotor commands, the core's),
+    each (n_ticks, 6)."""
+    recorded, ours = [], []
+    for k, name, args in records:
+        if name == "out":
+            recorded.append(args)
+            continue
+        out = getattr(core, name)(*args)
+        if name == "step":
+            ours.append(np.array(out, copy=True))
+    n = min(len(recorded), len(ours))
+    return np.array(recorded[:n]), np.array(ours[:n])

@@ -1,0 +1,180 @@
+"""The drone's MAVLink server: what PX4's mavlink module answers. Motion capture
+(ODOMETRY, ATT_POS_MOCAP, VISION_POSITION_ESTIMATE) and the rover (LANDING_TARGET) go
+to the flight core's tracks; commands are decoded (decode.py) and handed to the
+flight core or answered here (streams, messages, parameter storage, failure
+injection); parameters and missions follow the MAVLink protocols (params_proto.py,
+missions.py); FTP is answered at once (px4.ftp_reply).
+
+The server talks to the process (``edge``) through a small interface: ``core``
+(the FlightCore), ``telemetry``, ``say(text, severity)``, ``send_all(msg)``,
+``now_vehicle_s()``, ``inject_failure(p)`` and ``params_file``.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from pymavlink.dialects.v20 import common as M
+
+from sitl_vehicle.core.modes import MavResult
+from sitl_vehicle.mavlink.decode import CoreCommand, Refused, decode_command
+from sitl_vehicle.mavlink.missions import MissionServer
+from sitl_vehicle.mavlink.params_proto import ParamServer
+from sitl_vehicle.mavlink.px4 import command_params, ftp_reply
+from sitl_vehicle.mavlink.telemetry import ID_TO_STREAM
+from sitl_vehicle.params import ParamError
+
+MOCAP_TIME_FIELD = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
+                    "VISION_POSITION_ESTIMATE": "usec"}
+
+
+class DroneServer:
+    def __init__(self, edge, cfg):
+        self.edge, self.cfg = edge, cfg
+        self.core = edge.core
+        self.params = ParamServer(edge, cfg.system_id)
+        self.missions = MissionServer(edge, cfg)
+        self.mocap_latency: list[tuple[float, float]] = []
+        self.rejected_decode = 0        # mocap/rover samples refused before the core
+
+    def handle(self, msg, link, addr) -> None:
+        try:
+            self._handle(msg, link, addr)
+        except Exception as e:      # a bad message never takes the vehicle down
+            self.edge.say(f"rejected {msg.get_type()}: {type(e).__name__}: {e}"[:200], "warning")
+
+    def _ours(self, msg) -> bool:
+        return getattr(msg, "target_system", 0) in (0, self.cfg.system_id)
+
+    def _handle(self, msg, link, addr) -> None:
+        typ = msg.get_type()
+        if typ == "HEARTBEAT":
+            if msg.type == M.MAV_TYPE_GCS:
+                self.core.gcs_heartbeat()
+        elif typ in MOCAP_TIME_FIELD:
+            self._mocap_in(msg)
+        elif typ == "LANDING_TARGET":
+            self._rover_in(msg)
+        elif typ in ("COMMAND_LONG", "COMMAND_INT"):
+            if self._ours(msg):
+                self._command(msg, link, addr)
+        elif typ in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if self._ours(msg):
+                self.params.handle(msg, link, addr)
+        elif typ.startswith("MISSION_"):
+            if self._ours(msg):
+                self.missions.handle(msg, link, addr)
+        elif typ == "TIMESYNC":
+            if msg.tc1 == 0:
+                link.send(M.MAVLink_timesync_message(int(time.time() * 1e9), msg.ts1), addr)
+        elif typ == "FILE_TRANSFER_PROTOCOL":
+            if msg.target_system in (0, self.cfg.system_id):
+                reply = ftp_reply(bytes(msg.payload))
+                if reply is not None:
+                    link.send(M.MAVLink_file_transfer_protocol_message(
+                        0, msg.get_srcSystem(), msg.get_srcComponent(), list(reply)), addr)
+
+    # ------------------------------------------------------------------ samples
+    def _mocap_in(self, msg) -> None:
+        typ = msg.get_type()
+        if typ == "ODOMETRY" and msg.frame_id not in (M.MAV_FRAME_LOCAL_NED,
+                                                      M.MAV_FRAME_LOCAL_FRD):
+            self.rejected_decode += 1
+            return
+        p = np.array([msg.x, msg.y, msg.z], float)
+        if not np.all(np.isfinite(p)) or np.any(np.abs(p) > 1e4):
+            self.rejected_decode += 1
+            return
+        tc = getattr(msg, MOCAP_TIME_FIELD[typ], 0)
+        now = self.edge.now_vehicle_s()
+        verdict = self.core.mocap_in(p, tc / 1e6 if tc else None, now)
+        if verdict == "ok" and tc and len(self.mocap_latency) < 200000:
+            # capture (our own world's clock) to arrival, and to the tick that uses it
+            self.mocap_latency.append((now - tc / 1e6, self.core.k * self.core.dt - tc / 1e6))
+
+    def _rover_in(self, msg) -> None:
+        if msg.position_valid != 1 or msg.frame != M.MAV_FRAME_LOCAL_NED:
+            return
+        p = np.array([msg.x, msg.y, msg.z], float)
+        if not (np.all(np.isfinite(p)) and np.all(np.abs(p) < 1e4)):
+            self.rejected_decode += 1
+            return
+        tc = msg.time_usec / 1e6 if msg.time_usec else None
+        self.core.rover_in(p, tc, self.edge.now_vehicle_s())
+
+    # ------------------------------------------------------------------ commands
+    def ack(self, link, addr, msg, result: MavResult, text: str = "") -> None:
+        # the reason first, so a client that stops reading at the ACK has it already
+        if text and result is not MavResult.ACCEPTED:
+            self.edge.say(text, "warning")
+        link.send(M.MAVLink_command_ack_message(msg.command, int(result), 0, 0,
+                                                msg.get_srcSystem(), msg.get_srcComponent()),
+                  addr)
+
+    def _command(self, msg, link, addr) -> None:
+        core = self.core
+        if core.inputs is None:
+            self.ack(link, addr, msg, MavResult.TEMPORARILY_REJECTED, "vehicle starting")
+            return
+        decoded = decode_command(msg, core.inputs.p_ned, self.cfg.origin)
+        if isinstance(decoded, Refused):
+            res, text = decoded.result, decoded.text
+        elif isinstance(decoded, CoreCommand):
+            res, text = core.command(decoded.name, *decoded.args)
+        else:
+            res, text = self._edge_command(msg, command_params(msg), link, addr)
+        self.ack(link, addr, msg, res, text)
+
+    def _edge_command(self, msg, p, link, addr) -> tuple[MavResult, str]:
+        c = msg.command
+        tel = self.edge.telemetry
+        if c == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return tel.set_interval(p)
+        if c == M.MAV_CMD_REQUEST_MESSAGE:
+            return self._request_message(p, link, addr)
+        if c == M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            link.send(tel.msg_autopilot_version(), addr)
+            return MavResult.ACCEPTED, ""
+        if c == M.MAV_CMD_GET_HOME_POSITION:
+            link.send(tel.msg_home(), addr)
+            return MavResult.ACCEPTED, ""
+        if c == M.MAV_CMD_PREFLIGHT_STORAGE:
+            return self._storage(p)
+        if c == M.MAV_CMD_INJECT_FAILURE:
+            return self.edge.inject_failure(p)
+        return MavResult.UNSUPPORTED, f"command {c} is not supported"
+
+    def _request_message(self, p, link, addr) -> tuple[MavResult, str]:
+        if not math.isfinite(p[0]):
+            return MavResult.DENIED, "request message: id is not a number"
+        mid = int(p[0])
+        tel = self.edge.telemetry
+        if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            link.send(tel.msg_autopilot_version(), addr)
+        elif mid in ID_TO_STREAM:
+            m = tel.stream_msg(ID_TO_STREAM[mid])
+            for one in (m if isinstance(m, list) else [m]):
+                link.send(one, addr)
+        else:
+            return MavResult.UNSUPPORTED, f"request message: {mid} not available"
+        return MavResult.ACCEPTED, ""
+
+    def _storage(self, p) -> tuple[MavResult, str]:
+        path, store = self.edge.params_file, self.core.params
+        try:
+            if p[0] == 0:
+                if not path.exists():
+                    return MavResult.FAILED, f"no parameter file {path}"
+                changed = store.load(path)
+                # through the core, so a recording of its inputs has them
+                self.core.set_params({n: store.values[n] for n in changed})
+                self.edge.say(f"parameters loaded from {path} ({len(changed)} changed)")
+                return MavResult.ACCEPTED, ""
+            if p[0] == 1:
+                store.save(path)
+                self.edge.say(f"parameters saved to {path}")
+                return MavResult.ACCEPTED, ""
+        except (ParamError, OSError) as e:
+            return MavResult.FAILED, f"parameter storage: {e}"
+        return MavResult.DENIED, "storage: param1 must be 0 (load) or 1 (save)"
