@@ -104,7 +104,7 @@ def start_system(args) -> dict:
               "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}"]
     key = getattr(args, "signing_key", None)
     if key:
-        from sitl_vehicle.mavlink.links import parse_key
+        from sitl_vehicle.config import parse_key
         try:
             parse_key(key)
         except ValueError as e:

@@ -574,6 +574,69 @@ FS_ACTION_NAMES = ("none", "hold", "land", "rtl")
 
 
 @dataclass(frozen=True)
+class VehicleSettings:
+    """Settings of the vehicle process that are not gains or guidance."""
+    takeoff_alt_m: float = 1.5
+    land_speed_mps: float = 0.5
+    rtl_alt_m: float = 2.0
+    disarm_land_s: float = 1.0
+    disarm_preflight_s: float = 10.0
+    follow_height_m: float = 1.0
+    mocap_timeout_s: float = 0.2
+    mocap_hold_s: float = 2.0
+    gcs_timeout_s: float = 5.0
+    gcs_action: str = "hold"
+    fence_action: str = "land"
+    fence_min_ned_m: tuple[float, float, float] = (-50.0, -50.0, -30.0)
+    fence_max_ned_m: tuple[float, float, float] = (50.0, 50.0, 1.0)
+    max_position_jump_m: float = 0.2
+    rover_timeout_s: float = 0.5
+    gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
+    failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
+    late_fusion: bool = True              # late motion capture fused at its own time
+    mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
+
+
+@dataclass(frozen=True)
+class Window:
+    t_s: float
+    duration_s: float       # math.inf: permanent
+
+
+@dataclass(frozen=True)
+class Glitch:
+    t_s: float
+    offset_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class MocapFaults:
+    """The motion-capture emulator's noise and faults (world/mocap.py)."""
+    position_std_m: float = 0.0
+    attitude_std_deg: float = 0.0
+    latency_s: float = 0.0
+    jitter_s: float = 0.0
+    loss_fraction: float = 0.0
+    dropouts: tuple[Window, ...] = ()
+    freezes: tuple[Window, ...] = ()
+    glitches: tuple[Glitch, ...] = ()
+
+
+def parse_key(text: str) -> bytes | None:
+    """A MAVLink signing key from 64 hex digits ('' means no signing); ValueError if bad."""
+    text = (text or "").strip()
+    if not text:
+        return None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise ValueError("the signing key must be 64 hex digits") from None
+    if len(key) != 32:
+        raise ValueError(f"the signing key must be 64 hex digits, got {len(text)}")
+    return key
+
+
+@dataclass(frozen=True)
 class Origin:
     lat_deg: float
     lon_deg: float
@@ -605,11 +668,11 @@ class DroneSitlConfig:
     accel_noise_std_mps2: float
     accel_bias_mps2: tuple[float, float, float]
     mocap_rate_hz: float
-    mocap: "object"              # mocap.MocapFaults
+    mocap: MocapFaults
     origin: Origin
     ports: dict
     rates: dict
-    settings: "object"           # params.VehicleSettings
+    settings: VehicleSettings
     zenoh: ZenohEndpoints
     log_dir: str
     signing_key: bytes | None = None
@@ -621,7 +684,6 @@ def _signing_key(top: _Table) -> bytes | None:
     sec = top.optional_table("security")
     if sec is None:
         return None
-    from sitl_vehicle.mavlink.links import parse_key
     text = sec.string("signing_key")
     sec.done()
     try:
@@ -630,10 +692,8 @@ def _signing_key(top: _Table) -> bytes | None:
         raise sec._err("signing_key", str(e)) from None
 
 
-def _mocap_faults(t: _Table):
+def _mocap_faults(t: _Table) -> MocapFaults:
     """The [mocap] table of a vehicle process: the emulator's noise and faults."""
-    from sitl_vehicle.world.mocap import Glitch, MocapFaults, Window
-
     def windows(key):
         out = []
         for w in t.list_of_tables(key):
@@ -700,7 +760,6 @@ def _load_refs(path: Path, top: _Table, overrides):
 
 def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> DroneSitlConfig:
     """Load the configuration of the ``sitl-vehicle`` drone process."""
-    from sitl_vehicle.params import VehicleSettings
     path = Path(path)
     f = str(path)
     top = _Table(_read_toml(path), f, "")
@@ -783,7 +842,7 @@ class RoverSitlConfig:
     start_mode: str
     path: RoverParams
     mocap_rate_hz: float
-    mocap: "object"
+    mocap: MocapFaults
     origin: Origin
     ports: dict
     rates: dict

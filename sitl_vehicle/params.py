@@ -12,10 +12,10 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from sitl_vehicle.config import GainParams, GuidanceParams, LANDING_RULES, SaturationBounds
+from sitl_vehicle.config import (FS_ACTION_NAMES, LANDING_RULES, GainParams, GuidanceParams,
+                                 SaturationBounds, VehicleSettings)
 
 FLOAT, INT = "REAL32", "INT32"
-FS_ACTIONS = ("none", "hold", "land", "rtl")
 
 
 @dataclass(frozen=True)
@@ -25,30 +25,6 @@ class ParamSpec:
     lo: float
     hi: float
     doc: str
-
-
-@dataclass(frozen=True)
-class VehicleSettings:
-    """Settings of the vehicle process that are not gains or guidance."""
-    takeoff_alt_m: float = 1.5
-    land_speed_mps: float = 0.5
-    rtl_alt_m: float = 2.0
-    disarm_land_s: float = 1.0
-    disarm_preflight_s: float = 10.0
-    follow_height_m: float = 1.0
-    mocap_timeout_s: float = 0.2
-    mocap_hold_s: float = 2.0
-    gcs_timeout_s: float = 5.0
-    gcs_action: str = "hold"
-    fence_action: str = "land"
-    fence_min_ned_m: tuple[float, float, float] = (-50.0, -50.0, -30.0)
-    fence_max_ned_m: tuple[float, float, float] = (50.0, 50.0, 1.0)
-    max_position_jump_m: float = 0.2
-    rover_timeout_s: float = 0.5
-    gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
-    failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
-    late_fusion: bool = True              # late motion capture fused at its own time
-    mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
 
 
 SPECS: list[ParamSpec] = [
@@ -154,12 +130,12 @@ class ParamStore:
             "RTL_RETURN_ALT": st.rtl_alt_m, "COM_DISARM_LAND": st.disarm_land_s,
             "COM_DISARM_PRFLT": st.disarm_preflight_s, "FLW_TGT_HT": st.follow_height_m,
             "FS_MOCAP_TO": st.mocap_timeout_s, "FS_MOCAP_HOLD": st.mocap_hold_s,
-            "FS_GCS_TO": st.gcs_timeout_s, "FS_GCS_ACT": FS_ACTIONS.index(st.gcs_action),
+            "FS_GCS_TO": st.gcs_timeout_s, "FS_GCS_ACT": FS_ACTION_NAMES.index(st.gcs_action),
             "COM_DLL_EXCEPT": int(st.gcs_except_mission),
             "SYS_FAILURE_EN": int(st.failure_injection),
             "EHGO_LATE_FUSE": int(st.late_fusion),
             "EHGO_EV_DELAY": 1000.0 * st.mocap_delay_s,
-            "GF_ACTION": FS_ACTIONS.index(st.fence_action),
+            "GF_ACTION": FS_ACTION_NAMES.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
             "GF_Y_MAX": st.fence_max_ned_m[1], "GF_Z_MAX": st.fence_max_ned_m[2],
@@ -250,8 +226,8 @@ class ParamStore:
             rtl_alt_m=v["RTL_RETURN_ALT"], disarm_land_s=v["COM_DISARM_LAND"],
             disarm_preflight_s=v["COM_DISARM_PRFLT"], follow_height_m=v["FLW_TGT_HT"],
             mocap_timeout_s=v["FS_MOCAP_TO"], mocap_hold_s=v["FS_MOCAP_HOLD"],
-            gcs_timeout_s=v["FS_GCS_TO"], gcs_action=FS_ACTIONS[int(v["FS_GCS_ACT"])],
-            fence_action=FS_ACTIONS[int(v["GF_ACTION"])],
+            gcs_timeout_s=v["FS_GCS_TO"], gcs_action=FS_ACTION_NAMES[int(v["FS_GCS_ACT"])],
+            fence_action=FS_ACTION_NAMES[int(v["GF_ACTION"])],
             fence_min_ned_m=(v["GF_X_MIN"], v["GF_Y_MIN"], v["GF_Z_MIN"]),
             fence_max_ned_m=(v["GF_X_MAX"], v["GF_Y_MAX"], v["GF_Z_MAX"]),
             max_position_jump_m=v["FS_POS_JUMP"], rover_timeout_s=v["FS_ROVER_TO"],

@@ -14,9 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sitl_vehicle.config import GuidanceParams
+from sitl_vehicle.config import GuidanceParams, VehicleSettings
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
-from sitl_vehicle.params import VehicleSettings
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 
 

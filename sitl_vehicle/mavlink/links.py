@@ -54,20 +54,6 @@ def setup_signing(mav, key: bytes, link_id: int, sign_outgoing: bool, allow=None
     sg.allow_unsigned_callback = allow
 
 
-def parse_key(text: str) -> bytes | None:
-    """A signing key from 64 hex digits ('' means no signing)."""
-    text = (text or "").strip()
-    if not text:
-        return None
-    try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        raise ValueError("the signing key must be 64 hex digits") from None
-    if len(key) != 32:
-        raise ValueError(f"the signing key must be 64 hex digits, got {len(text)}")
-    return key
-
-
 class UdpLink:
     def __init__(self, name: str, local_port: int, remote_port: int | None,
                  system_id: int, component_id: int = 1, tlog: Tlog | None = None,

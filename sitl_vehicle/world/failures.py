@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from sitl_vehicle.core.modes import MavResult
-from sitl_vehicle.world.mocap import Glitch, MocapFaults, Window
+from sitl_vehicle.config import Glitch, MocapFaults, Window
 
 UNIT_VIO, UNIT_MOTOR = 6, 101
 OK, OFF, STUCK, GARBAGE, WRONG, SLOW, DELAYED, INTERMITTENT = range(8)

@@ -16,31 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_vehicle.codecs import MocapPose
+from sitl_vehicle.config import MocapFaults
 from sitl_vehicle.core.geometry import euler_to_quaternion
-
-
-@dataclass(frozen=True)
-class Window:
-    t_s: float
-    duration_s: float       # math.inf: permanent
-
-
-@dataclass(frozen=True)
-class Glitch:
-    t_s: float
-    offset_m: tuple[float, float, float]
-
-
-@dataclass(frozen=True)
-class MocapFaults:
-    position_std_m: float = 0.0
-    attitude_std_deg: float = 0.0
-    latency_s: float = 0.0
-    jitter_s: float = 0.0
-    loss_fraction: float = 0.0
-    dropouts: tuple[Window, ...] = ()
-    freezes: tuple[Window, ...] = ()
-    glitches: tuple[Glitch, ...] = ()
 
 
 @dataclass
