@@ -1,0 +1,42 @@
+"""TOML configuration loaded into frozen dataclasses.
+
+A leaf of the package: nothing here imports another ``sitl_vehicle`` module, so every
+module can import its configuration types from here. The modules:
+
+* ``tables``: :class:`ConfigError`, the validating table reader, TOML reading and
+  ``--set`` overrides;
+* ``model``: the vehicle, gains and guidance (landing) files;
+* ``world``: the rover path, disturbances and the motion-capture model;
+* ``scenario``: lockstep scenario files (``configs/scenarios/``);
+* ``sitl``: the drone and rover processes' files (``configs/sitl/``) and the vehicle
+  settings, failsafe action names and signing key they carry.
+
+Every key is required; an unknown, missing, mistyped or out-of-range key raises
+:class:`ConfigError`, whose message names the file and the key.
+"""
+from sitl_vehicle.config.model import (LANDING_RULES, GainParams, GuidanceParams, LandingParams,
+                                       SaturationBounds, VehicleParams, _gains, _guidance,
+                                       _vehicle, load_gains, load_guidance, load_vehicle)
+from sitl_vehicle.config.scenario import (MISSION_KINDS, NoiseParams, Scenario, load_scenario,
+                                          with_gains)
+from sitl_vehicle.config.sitl import (FS_ACTION_NAMES, RATE_KEYS, ROVER_MODES, DroneSitlConfig,
+                                      Origin, RoverSitlConfig, VehicleSettings, ZenohEndpoints,
+                                      _signing_key, _zenoh, load_drone_sitl, load_rover_sitl,
+                                      parse_key)
+from sitl_vehicle.config.tables import (CONFIG_DIR, ConfigError, _apply_overrides, _read_toml,
+                                        _Table)
+from sitl_vehicle.config.world import (ROVER_TRAJECTORIES, DisturbanceParams, Glitch, Gust,
+                                       MocapFaults, RoverParams, Window)
+
+__all__ = [
+    "CONFIG_DIR", "ConfigError", "DisturbanceParams", "DroneSitlConfig", "FS_ACTION_NAMES",
+    "GainParams", "Glitch", "GuidanceParams", "Gust", "LANDING_RULES", "LandingParams",
+    "MISSION_KINDS", "MocapFaults", "NoiseParams", "Origin", "RATE_KEYS", "ROVER_MODES",
+    "ROVER_TRAJECTORIES", "RoverParams", "RoverSitlConfig", "SaturationBounds", "Scenario",
+    "VehicleParams", "VehicleSettings", "Window", "ZenohEndpoints", "load_drone_sitl",
+    "load_gains", "load_guidance", "load_rover_sitl", "load_scenario", "load_vehicle",
+    "parse_key", "with_gains",
+    # the table reader, for bridge/main.py's own file
+    "_Table", "_apply_overrides", "_gains", "_guidance", "_read_toml", "_signing_key",
+    "_vehicle", "_zenoh",
+]

@@ -1,0 +1,276 @@
+"""The SITL processes' files (``configs/sitl/``): the drone (``sitl-vehicle``) and the
+rover (``sitl-vehicle rover``), with their identity, ports, rates, zenoh endpoints,
+failsafe and flight settings."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from sitl_vehicle.config.model import GainParams, GuidanceParams, VehicleParams, _load_refs
+from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, _read_toml
+from sitl_vehicle.config.world import (DisturbanceParams, MocapFaults, RoverParams,
+                                       _disturbance, _mocap_faults, _rover)
+
+RATE_KEYS = ("heartbeat", "sys_status", "extended_sys_state", "attitude",
+             "attitude_quaternion", "local_position_ned", "global_position_int",
+             "home_position", "battery_status", "system_time", "vfr_hud", "mission_current",
+             "ehgo")
+FS_ACTION_NAMES = ("none", "hold", "land", "rtl")
+
+
+@dataclass(frozen=True)
+class VehicleSettings:
+    """Settings of the vehicle process that are not gains or guidance."""
+    takeoff_alt_m: float = 1.5
+    land_speed_mps: float = 0.5
+    rtl_alt_m: float = 2.0
+    disarm_land_s: float = 1.0
+    disarm_preflight_s: float = 10.0
+    follow_height_m: float = 1.0
+    mocap_timeout_s: float = 0.2
+    mocap_hold_s: float = 2.0
+    gcs_timeout_s: float = 5.0
+    gcs_action: str = "hold"
+    fence_action: str = "land"
+    fence_min_ned_m: tuple[float, float, float] = (-50.0, -50.0, -30.0)
+    fence_max_ned_m: tuple[float, float, float] = (50.0, 50.0, 1.0)
+    max_position_jump_m: float = 0.2
+    rover_timeout_s: float = 0.5
+    gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
+    failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
+    late_fusion: bool = True              # late motion capture fused at its own time
+    mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
+
+
+def parse_key(text: str) -> bytes | None:
+    """A MAVLink signing key from 64 hex digits ('' means no signing); ValueError if bad."""
+    text = (text or "").strip()
+    if not text:
+        return None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        raise ValueError("the signing key must be 64 hex digits") from None
+    if len(key) != 32:
+        raise ValueError(f"the signing key must be 64 hex digits, got {len(text)}")
+    return key
+
+
+@dataclass(frozen=True)
+class Origin:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+
+@dataclass(frozen=True)
+class ZenohEndpoints:
+    listen: tuple[str, ...]
+    connect: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class DroneSitlConfig:
+    file: str
+    vehicle: VehicleParams
+    gains: GainParams
+    guidance: GuidanceParams
+    system_id: int
+    namespace: str
+    initial_position_ned_m: tuple[float, float, float]
+    physics_hz: int
+    control_hz: int
+    rover_body: str
+    platform_half_size_m: float
+    disturbance: DisturbanceParams
+    attitude_noise_std_deg: float
+    attitude_bias_deg: tuple[float, float, float]
+    accel_noise_std_mps2: float
+    accel_bias_mps2: tuple[float, float, float]
+    mocap_rate_hz: float
+    mocap: MocapFaults
+    origin: Origin
+    ports: dict
+    rates: dict
+    settings: VehicleSettings
+    zenoh: ZenohEndpoints
+    log_dir: str
+    signing_key: bytes | None = None
+
+
+def _signing_key(top: _Table) -> bytes | None:
+    """[security] signing_key: 64 hex digits, or empty (no signing); the table may be
+    left out."""
+    sec = top.optional_table("security")
+    if sec is None:
+        return None
+    text = sec.string("signing_key")
+    sec.done()
+    try:
+        return parse_key(text)
+    except ValueError as e:
+        raise sec._err("signing_key", str(e)) from None
+
+
+def _origin(t: _Table) -> Origin:
+    o = Origin(t.num("lat_deg", -90.0, 90.0), t.num("lon_deg", -180.0, 180.0),
+               t.num("alt_m", -500.0, 9000.0))
+    t.done()
+    return o
+
+
+def _zenoh(t: _Table) -> ZenohEndpoints:
+    out = []
+    for key in ("listen", "connect"):
+        v = t._get(key)
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise t._err(key, "must be a list of endpoint strings like 'tcp/127.0.0.1:7447'")
+        for x in v:
+            if not x.startswith(("tcp/", "udp/", "tls/", "quic/", "unixsock-stream/")):
+                raise t._err(key, f"endpoint {x!r} has no known protocol prefix")
+        out.append(tuple(v))
+    t.done()
+    return ZenohEndpoints(*out)
+
+
+def _ports(t: _Table, keys: tuple[str, ...]) -> dict:
+    p = {k: t.integer(k, 0, 65535) for k in keys}
+    t.done()
+    return p
+
+
+def _rates(t: _Table, keys: tuple[str, ...]) -> dict:
+    r = {k: t.num(k, 0.0, 1000.0) for k in keys}
+    t.done()
+    return r
+
+
+def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> DroneSitlConfig:
+    """Load the configuration of the ``sitl-vehicle`` drone process."""
+    path = Path(path)
+    f = str(path)
+    top = _Table(_read_toml(path), f, "")
+    vehicle, gains, guidance = _load_refs(path, top, overrides)
+    ident, world, att, moc = (top.table(k) for k in ("identity", "world", "attitude_estimate",
+                                                      "mocap"))
+    fs, fl = top.table("failsafe"), top.table("flight")
+    settings = VehicleSettings(
+        takeoff_alt_m=fl.num("takeoff_alt_m", 0.2, 100.0),
+        land_speed_mps=fl.num("land_speed_mps", 0.05, 5.0),
+        rtl_alt_m=fl.num("rtl_alt_m", 0.2, 100.0),
+        disarm_land_s=fl.num("disarm_land_s", 0.0, 60.0),
+        disarm_preflight_s=fl.num("disarm_preflight_s", 0.0, 600.0),
+        follow_height_m=fl.num("follow_height_m", 0.0, 20.0),
+        mocap_timeout_s=fs.num("mocap_timeout_s", 0.01, 10.0),
+        mocap_hold_s=fs.num("mocap_hold_s", 0.0, 30.0),
+        gcs_timeout_s=fs.num("gcs_timeout_s", 0.5, 600.0),
+        gcs_action=fs.string("gcs_action", FS_ACTION_NAMES),
+        fence_action=fs.string("fence_action", FS_ACTION_NAMES),
+        fence_min_ned_m=fs.vec("fence_min_ned_m", 3, -1e4, 1e4),
+        fence_max_ned_m=fs.vec("fence_max_ned_m", 3, -1e4, 1e4),
+        max_position_jump_m=fs.num("max_position_jump_m", 0.01, 100.0),
+        rover_timeout_s=fs.num("rover_timeout_s", 0.05, 10.0),
+        gcs_except_mission=fs.boolean("gcs_except_mission", False),
+        failure_injection=fs.boolean("failure_injection", False),
+        late_fusion=fs.boolean("late_fusion", True),
+        mocap_delay_s=fs.num("mocap_delay_ms", 0.0, 150.0) / 1000.0)
+    ns = ident.string("namespace")
+    if not ns or any(c in ns for c in "*$?# "):
+        raise ident._err("namespace", f"= {ns!r} is not a plain zenoh key segment")
+    cfg = DroneSitlConfig(
+        file=f, vehicle=vehicle, gains=gains, guidance=guidance,
+        system_id=ident.integer("system_id", 1, 254), namespace=ns,
+        initial_position_ned_m=world.vec("initial_position_ned_m", 3, -1e4, 1e4),
+        physics_hz=world.integer("physics_hz", 100, 20000),
+        control_hz=world.integer("control_hz", 10, 2000),
+        rover_body=world.string("rover_body"),
+        platform_half_size_m=world.num("platform_half_size_m", 0.01, 10.0),
+        disturbance=_disturbance(top.table("disturbance")),
+        attitude_noise_std_deg=att.num("noise_std_deg", 0.0, 20.0),
+        attitude_bias_deg=att.vec("bias_deg", 3, -20.0, 20.0),
+        accel_noise_std_mps2=att.num("accel_noise_std_mps2", 0.0, 10.0),
+        accel_bias_mps2=att.vec("accel_bias_mps2", 3, -5.0, 5.0),
+        mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
+        mocap=_mocap_faults(moc),
+        origin=_origin(top.table("origin")),
+        ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
+                                            "api_local_port", "bridge_port")),
+        rates=_rates(top.table("rates"), RATE_KEYS),
+        settings=settings, zenoh=_zenoh(top.table("zenoh")),
+        log_dir=top.table("log").string("dir"), signing_key=_signing_key(top))
+    for tab in (ident, world, att, moc, fs, fl):
+        tab.done()
+    top.seen.add("log")
+    top.done()
+    if cfg.initial_position_ned_m[2] > 0.0:
+        raise ConfigError(f"{f}: key 'world.initial_position_ned_m' has z > 0: below the "
+                          "ground (NED, z down)")
+    if cfg.physics_hz % cfg.control_hz:
+        raise ConfigError(f"{f}: key 'world.physics_hz' must be a multiple of world.control_hz")
+    if gains.observer_rate_hz != cfg.control_hz:
+        raise ConfigError(f"{f}: key 'world.control_hz' = {cfg.control_hz} must equal the "
+                          f"gains' observer.rate_hz = {gains.observer_rate_hz}")
+    for i in range(3):
+        if settings.fence_min_ned_m[i] >= settings.fence_max_ned_m[i]:
+            raise ConfigError(f"{f}: key 'failsafe.fence_min_ned_m' must be below "
+                              "failsafe.fence_max_ned_m")
+    return cfg
+
+
+@dataclass(frozen=True)
+class RoverSitlConfig:
+    file: str
+    system_id: int
+    namespace: str
+    body: str
+    initial_position_ned_m: tuple[float, float]
+    platform_z_m: float
+    max_speed_mps: float
+    start_mode: str
+    path: RoverParams
+    mocap_rate_hz: float
+    mocap: MocapFaults
+    origin: Origin
+    ports: dict
+    rates: dict
+    zenoh: ZenohEndpoints
+    log_dir: str
+    failure_injection: bool = False
+    signing_key: bytes | None = None
+
+
+ROVER_MODES = ("MANUAL", "AUTO", "HOLD")
+
+
+def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> RoverSitlConfig:
+    """Load the configuration of the ``sitl-vehicle rover`` process."""
+    path = Path(path)
+    f = str(path)
+    raw = _read_toml(path)
+    if overrides:
+        _apply_overrides({"scenario": raw}, overrides)
+    top = _Table(raw, f, "")
+    ident, rv, moc = top.table("identity"), top.table("rover"), top.table("mocap")
+    traj = _rover(rv.table("path"))
+    cfg = RoverSitlConfig(
+        file=f, system_id=ident.integer("system_id", 1, 254),
+        namespace=ident.string("namespace"), body=ident.string("body"),
+        initial_position_ned_m=rv.vec("initial_position_ned_m", 2, -1e4, 1e4),
+        platform_z_m=traj.platform_z_m,
+        max_speed_mps=rv.num("max_speed_mps", 0.01, 20.0),
+        start_mode=rv.string("start_mode", ROVER_MODES),
+        failure_injection=rv.boolean("failure_injection", False),
+        path=traj, mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
+        mocap=_mocap_faults(moc),
+        origin=_origin(top.table("origin")),
+        ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
+                                            "api_local_port")),
+        rates=_rates(top.table("rates"), ("heartbeat", "local_position_ned",
+                                          "global_position_int")),
+        zenoh=_zenoh(top.table("zenoh")), log_dir=top.table("log").string("dir"),
+        signing_key=_signing_key(top))
+    for tab in (ident, rv, moc):
+        tab.done()
+    top.seen.add("log")
+    top.done()
+    return cfg
