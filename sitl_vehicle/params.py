@@ -27,6 +27,11 @@ class ParamSpec:
     doc: str
 
 
+def _choices(names: tuple[str, ...]) -> str:
+    """'0 none, 1 hold, ...': an INT parameter's values, from config's name tuple."""
+    return ", ".join(f"{i} {n}" for i, n in enumerate(names))
+
+
 SPECS: list[ParamSpec] = [
     ParamSpec("EHGO_EPS_T", FLOAT, 1e-3, 1.0, "epsilon of the translational block"),
     ParamSpec("EHGO_EPS_R", FLOAT, 1e-3, 1.0, "epsilon of the rotational block"),
@@ -65,7 +70,8 @@ SPECS: list[ParamSpec] = [
     ParamSpec("REF_ACC_MAX", FLOAT, 0.01, 50.0, "reference acceleration limit (m/s^2)"),
     ParamSpec("LND_Z_OFF", FLOAT, 0.0, 20.0, "landing approach height above the platform (m)"),
     ParamSpec("LND_RADIUS", FLOAT, 0.001, 5.0, "handoff radius (m)"),
-    ParamSpec("LND_RULE", INT, 0, 2, "landing rule: 0 shaped, 1 ramp, 2 paper_step"),
+    ParamSpec("LND_RULE", INT, 0, len(LANDING_RULES) - 1,
+              f"landing rule: {_choices(LANDING_RULES)}"),
     ParamSpec("LND_DWELL", FLOAT, 0.0, 30.0, "shaped rule: dwell inside the radius (s)"),
     ParamSpec("LND_DESC_SPD", FLOAT, 0.01, 5.0, "descent speed of the offset removal (m/s)"),
     ParamSpec("LND_PAUSE_R", FLOAT, 0.001, 5.0, "shaped rule: pause radius (m)"),
@@ -79,10 +85,12 @@ SPECS: list[ParamSpec] = [
     ParamSpec("FS_MOCAP_TO", FLOAT, 0.01, 10.0, "motion capture lost after this (s)"),
     ParamSpec("FS_MOCAP_HOLD", FLOAT, 0.0, 30.0, "hold on the prediction this long, then land (s)"),
     ParamSpec("FS_GCS_TO", FLOAT, 0.5, 600.0, "ground station lost after this (s)"),
-    ParamSpec("FS_GCS_ACT", INT, 0, 3, "on GCS loss: 0 none, 1 hold, 2 land, 3 RTL"),
+    ParamSpec("FS_GCS_ACT", INT, 0, len(FS_ACTION_NAMES) - 1,
+              f"on GCS loss: {_choices(FS_ACTION_NAMES)}"),
     ParamSpec("COM_DLL_EXCEPT", INT, 0, 1, "GCS loss exceptions: bit 0 a mission flies on"),
     ParamSpec("SYS_FAILURE_EN", INT, 0, 1, "1: failure injection (MAV_CMD_INJECT_FAILURE) on"),
-    ParamSpec("GF_ACTION", INT, 0, 3, "on geofence breach: 0 none, 1 hold, 2 land, 3 RTL"),
+    ParamSpec("GF_ACTION", INT, 0, len(FS_ACTION_NAMES) - 1,
+              f"on geofence breach: {_choices(FS_ACTION_NAMES)}"),
     ParamSpec("GF_X_MIN", FLOAT, -1e4, 1e4, "geofence box, north min (m)"),
     ParamSpec("GF_X_MAX", FLOAT, -1e4, 1e4, "geofence box, north max (m)"),
     ParamSpec("GF_Y_MIN", FLOAT, -1e4, 1e4, "geofence box, east min (m)"),
