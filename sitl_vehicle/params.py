@@ -36,10 +36,12 @@ SPECS: list[ParamSpec] = [
     ParamSpec("EHGO_EPS_T", FLOAT, 1e-3, 1.0, "epsilon of the translational block"),
     ParamSpec("EHGO_EPS_R", FLOAT, 1e-3, 1.0, "epsilon of the rotational block"),
     ParamSpec("EHGO_EPS_C", FLOAT, 1e-3, 1.0, "epsilon of the rover block"),
-    ParamSpec("EHGO_ALPHA1", FLOAT, 1e-3, 1e3, "observer gain alpha1 (Table 2)"),
-    ParamSpec("EHGO_ALPHA2", FLOAT, 1e-3, 1e3, "observer gain alpha2"),
-    ParamSpec("EHGO_ALPHA3", FLOAT, 1e-3, 1e3, "observer gain alpha3"),
-    ParamSpec("EHGO_ALPHA4", FLOAT, 1e-3, 1e3, "observer gain alpha4 (rover block)"),
+    # EHGO_ALPHA1..4 are alpha4 of the 4-state rover block (Table 2); the 3-state blocks'
+    # alpha3 is not a parameter: it is the gains file's, carried through unchanged
+    ParamSpec("EHGO_ALPHA1", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[0] (Table 2)"),
+    ParamSpec("EHGO_ALPHA2", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[1]"),
+    ParamSpec("EHGO_ALPHA3", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[2]"),
+    ParamSpec("EHGO_ALPHA4", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[3]"),
     ParamSpec("EHGO_ACT_MDL", INT, 0, 1, "1: rotor model (17) in the observer; 0: w_hat = w_des"),
     ParamSpec("EHGO_LATE_FUSE", INT, 0, 1, "1: late motion capture fused at its own time, "
               "estimate predicted to now; 0: extrapolated and fed as current"),
@@ -190,10 +192,10 @@ class ParamStore:
     @staticmethod
     def _check(v: dict) -> None:
         import numpy as np
-        a = [v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"]]
-        if not np.all(np.roots([1.0, *a]).real < 0) or \
-                not np.all(np.roots([1.0, *a, v["EHGO_ALPHA4"]]).real < 0):
-            raise ParamError("EHGO_ALPHA*: the observer polynomial (31) would not be Hurwitz")
+        a = [v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"], v["EHGO_ALPHA4"]]
+        if not np.all(np.roots([1.0, *a]).real < 0):
+            raise ParamError("EHGO_ALPHA*: the rover block's polynomial (31) would not be "
+                             "Hurwitz")
         if v["LND_PAUSE_R"] < v["LND_RADIUS"]:
             raise ParamError("LND_PAUSE_R must be at least LND_RADIUS")
         for ax in "XYZ":
@@ -202,12 +204,14 @@ class ParamStore:
 
     # --- views as configuration dataclasses
     def gains(self) -> GainParams:
+        """The gains file's gains with the parameters' values; alpha3 (no parameter) and
+        observer_rate_hz are the file's."""
         v = self.values
-        a = (v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"])
         return replace(
             self._gains, beta=(v["CTL_BETA1"], v["CTL_BETA2"]),
             gamma=(v["CTL_GAMMA1"], v["CTL_GAMMA2"]), max_tilt_deg=v["CTL_TILT_MAX"],
-            position_error_bound_m=v["CTL_DRHO"], alpha3=a, alpha4=(*a, v["EHGO_ALPHA4"]),
+            position_error_bound_m=v["CTL_DRHO"],
+            alpha4=(v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"], v["EHGO_ALPHA4"]),
             eps_translational=v["EHGO_EPS_T"], eps_rotational=v["EHGO_EPS_R"],
             eps_rover=v["EHGO_EPS_C"], actuator_model=bool(v["EHGO_ACT_MDL"]),
             observer_motor_tau_s=v["EHGO_TAU_M"], lag_compensation_tau_s=v["CTL_LAG_TAU"],

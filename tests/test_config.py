@@ -108,3 +108,20 @@ def test_missing_file_and_bad_toml(tmp_path):
     bad = _write(tmp_path, "broken.toml", "[sim\nx=")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_scenario(bad)
+
+
+def test_param_store_keeps_the_gains_files_alpha3(tmp_path):
+    """The real-time vehicle's gains view (ParamStore.gains) uses the gains file's
+    alpha3, not alpha4[:3]; EHGO_ALPHA1..4 are the rover block's alpha4."""
+    from sitl_vehicle.config import VehicleSettings
+    from sitl_vehicle.params import ParamStore
+    src = (CONFIGS / "gains" / "paper.toml").read_text()
+    old = "alpha3 = [10.0, 6.75, 4.5]"
+    assert old in src
+    g = load_gains(_write(tmp_path, "g.toml", src.replace(old, "alpha3 = [6.0, 11.0, 6.0]")))
+    assert g.alpha3 == (6.0, 11.0, 6.0) and g.alpha4 == (10.0, 6.75, 4.5, 2.0)
+    store = ParamStore(g, load_guidance(CONFIGS / "guidance.toml"), VehicleSettings())
+    assert store.gains() == g
+    store.set("EHGO_ALPHA1", 9.0)
+    assert store.gains().alpha4 == (9.0, 6.75, 4.5, 2.0)
+    assert store.gains().alpha3 == (6.0, 11.0, 6.0)
