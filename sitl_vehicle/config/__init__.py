@@ -25,17 +25,20 @@ from sitl_vehicle.config.sitl import (FS_ACTION_NAMES, RATE_KEYS, ROVER_MODES, D
                                       parse_key)
 from sitl_vehicle.config.tables import (CONFIG_DIR, ConfigError, _apply_overrides, _read_toml,
                                         _Table)
-from sitl_vehicle.config.world import (ROVER_TRAJECTORIES, DisturbanceParams, Glitch, Gust,
+from sitl_vehicle.config.world import (DEFAULT_ATTITUDE_ESTIMATE, DEFAULT_MOCAP,
+                                       DEFAULT_MOCAP_RATE_HZ, ROVER_TRAJECTORIES,
+                                       AttitudeEstimate, DisturbanceParams, Glitch, Gust,
                                        MocapFaults, RoverParams, Window)
 
 __all__ = [
-    "CONFIG_DIR", "ConfigError", "DisturbanceParams", "DroneSitlConfig", "FS_ACTION_NAMES",
-    "GainParams", "Glitch", "GuidanceParams", "Gust", "LANDING_RULES", "LandingParams",
-    "MISSION_KINDS", "MocapFaults", "NoiseParams", "Origin", "RATE_KEYS", "ROVER_MODES",
-    "ROVER_TRAJECTORIES", "RoverParams", "RoverSitlConfig", "SaturationBounds", "Scenario",
-    "VehicleParams", "VehicleSettings", "Window", "ZenohEndpoints", "load_drone_sitl",
-    "load_gains", "load_guidance", "load_rover_sitl", "load_scenario", "load_vehicle",
-    "parse_key", "with_gains",
+    "AttitudeEstimate", "CONFIG_DIR", "ConfigError", "DEFAULT_ATTITUDE_ESTIMATE",
+    "DEFAULT_MOCAP", "DEFAULT_MOCAP_RATE_HZ", "DisturbanceParams", "DroneSitlConfig",
+    "FS_ACTION_NAMES", "GainParams", "Glitch", "GuidanceParams", "Gust", "LANDING_RULES",
+    "LandingParams", "load_drone_sitl", "load_gains", "load_guidance", "load_rover_sitl",
+    "load_scenario", "load_vehicle", "MISSION_KINDS", "MocapFaults", "NoiseParams",
+    "Origin", "parse_key", "RATE_KEYS", "ROVER_MODES", "ROVER_TRAJECTORIES", "RoverParams",
+    "RoverSitlConfig", "SaturationBounds", "Scenario", "VehicleParams", "VehicleSettings",
+    "Window", "with_gains", "ZenohEndpoints",
     # the table reader, for bridge/main.py's own file
     "_Table", "_apply_overrides", "_gains", "_guidance", "_read_toml", "_signing_key",
     "_vehicle", "_zenoh",

@@ -8,8 +8,9 @@ from pathlib import Path
 
 from sitl_vehicle.config.model import GainParams, GuidanceParams, VehicleParams, _load_refs
 from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, _read_toml
-from sitl_vehicle.config.world import (DisturbanceParams, MocapFaults, RoverParams,
-                                       _disturbance, _mocap_faults, _rover)
+from sitl_vehicle.config.world import (AttitudeEstimate, DisturbanceParams, MocapFaults,
+                                       RoverParams, _attitude_estimate, _disturbance, _mocap,
+                                       _rover)
 
 RATE_KEYS = ("heartbeat", "sys_status", "extended_sys_state", "attitude",
              "attitude_quaternion", "local_position_ned", "global_position_int",
@@ -83,10 +84,7 @@ class DroneSitlConfig:
     rover_body: str
     platform_half_size_m: float
     disturbance: DisturbanceParams
-    attitude_noise_std_deg: float
-    attitude_bias_deg: tuple[float, float, float]
-    accel_noise_std_mps2: float
-    accel_bias_mps2: tuple[float, float, float]
+    attitude_estimate: AttitudeEstimate
     mocap_rate_hz: float
     mocap: MocapFaults
     origin: Origin
@@ -145,15 +143,8 @@ def _rates(t: _Table, keys: tuple[str, ...]) -> dict:
     return r
 
 
-def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> DroneSitlConfig:
-    """Load the configuration of the ``sitl-vehicle`` drone process."""
-    path = Path(path)
-    f = str(path)
-    top = _Table(_read_toml(path), f, "")
-    vehicle, gains, guidance = _load_refs(path, top, overrides)
-    ident, world, att, moc = (top.table(k) for k in ("identity", "world", "attitude_estimate",
-                                                      "mocap"))
-    fs, fl = top.table("failsafe"), top.table("flight")
+def _settings(fs: _Table, fl: _Table) -> VehicleSettings:
+    """[failsafe] and [flight] of the drone's file."""
     settings = VehicleSettings(
         takeoff_alt_m=fl.num("takeoff_alt_m", 0.2, 100.0),
         land_speed_mps=fl.num("land_speed_mps", 0.05, 5.0),
@@ -174,9 +165,25 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         failure_injection=fs.boolean("failure_injection", False),
         late_fusion=fs.boolean("late_fusion", True),
         mocap_delay_s=fs.num("mocap_delay_ms", 0.0, 150.0) / 1000.0)
+    fs.done(), fl.done()
+    for i in range(3):
+        if settings.fence_min_ned_m[i] >= settings.fence_max_ned_m[i]:
+            raise ConfigError(f"{fs.file}: key 'failsafe.fence_min_ned_m' must be below "
+                              "failsafe.fence_max_ned_m")
+    return settings
+
+
+def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> DroneSitlConfig:
+    """Load the configuration of the ``sitl-vehicle`` drone process."""
+    path = Path(path)
+    f = str(path)
+    top = _Table(_read_toml(path), f, "")
+    vehicle, gains, guidance = _load_refs(path, top, overrides)
+    ident, world = top.table("identity"), top.table("world")
     ns = ident.string("namespace")
     if not ns or any(c in ns for c in "*$?# "):
         raise ident._err("namespace", f"= {ns!r} is not a plain zenoh key segment")
+    mocap_rate_hz, mocap = _mocap(top.table("mocap"))
     cfg = DroneSitlConfig(
         file=f, vehicle=vehicle, gains=gains, guidance=guidance,
         system_id=ident.integer("system_id", 1, 254), namespace=ns,
@@ -186,20 +193,16 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
         rover_body=world.string("rover_body"),
         platform_half_size_m=world.num("platform_half_size_m", 0.01, 10.0),
         disturbance=_disturbance(top.table("disturbance")),
-        attitude_noise_std_deg=att.num("noise_std_deg", 0.0, 20.0),
-        attitude_bias_deg=att.vec("bias_deg", 3, -20.0, 20.0),
-        accel_noise_std_mps2=att.num("accel_noise_std_mps2", 0.0, 10.0),
-        accel_bias_mps2=att.vec("accel_bias_mps2", 3, -5.0, 5.0),
-        mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
-        mocap=_mocap_faults(moc),
+        attitude_estimate=_attitude_estimate(top.table("attitude_estimate")),
+        mocap_rate_hz=mocap_rate_hz, mocap=mocap,
         origin=_origin(top.table("origin")),
         ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
                                             "api_local_port", "bridge_port")),
         rates=_rates(top.table("rates"), RATE_KEYS),
-        settings=settings, zenoh=_zenoh(top.table("zenoh")),
+        settings=_settings(top.table("failsafe"), top.table("flight")),
+        zenoh=_zenoh(top.table("zenoh")),
         log_dir=top.table("log").string("dir"), signing_key=_signing_key(top))
-    for tab in (ident, world, att, moc, fs, fl):
-        tab.done()
+    ident.done(), world.done()
     top.seen.add("log")
     top.done()
     if cfg.initial_position_ned_m[2] > 0.0:
@@ -210,10 +213,6 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
     if gains.observer_rate_hz != cfg.control_hz:
         raise ConfigError(f"{f}: key 'world.control_hz' = {cfg.control_hz} must equal the "
                           f"gains' observer.rate_hz = {gains.observer_rate_hz}")
-    for i in range(3):
-        if settings.fence_min_ned_m[i] >= settings.fence_max_ned_m[i]:
-            raise ConfigError(f"{f}: key 'failsafe.fence_min_ned_m' must be below "
-                              "failsafe.fence_max_ned_m")
     return cfg
 
 
@@ -250,8 +249,9 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
     if overrides:
         _apply_overrides({"scenario": raw}, overrides)
     top = _Table(raw, f, "")
-    ident, rv, moc = top.table("identity"), top.table("rover"), top.table("mocap")
+    ident, rv = top.table("identity"), top.table("rover")
     traj = _rover(rv.table("path"))
+    mocap_rate_hz, mocap = _mocap(top.table("mocap"))
     cfg = RoverSitlConfig(
         file=f, system_id=ident.integer("system_id", 1, 254),
         namespace=ident.string("namespace"), body=ident.string("body"),
@@ -260,8 +260,7 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
         max_speed_mps=rv.num("max_speed_mps", 0.01, 20.0),
         start_mode=rv.string("start_mode", ROVER_MODES),
         failure_injection=rv.boolean("failure_injection", False),
-        path=traj, mocap_rate_hz=moc.num("rate_hz", 1.0, 1000.0),
-        mocap=_mocap_faults(moc),
+        path=traj, mocap_rate_hz=mocap_rate_hz, mocap=mocap,
         origin=_origin(top.table("origin")),
         ports=_ports(top.table("mavlink"), ("gcs_port", "gcs_local_port", "api_port",
                                             "api_local_port")),
@@ -269,8 +268,7 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
                                           "global_position_int")),
         zenoh=_zenoh(top.table("zenoh")), log_dir=top.table("log").string("dir"),
         signing_key=_signing_key(top))
-    for tab in (ident, rv, moc):
-        tab.done()
+    ident.done(), rv.done()
     top.seen.add("log")
     top.done()
     return cfg

@@ -1,5 +1,6 @@
 """The world around the vehicle as configured: the rover's scripted path, the
-disturbances, and the motion-capture emulator's noise and faults."""
+disturbances, the motion-capture emulator's noise and faults, and the attitude
+estimate the autopilot is handed."""
 from __future__ import annotations
 
 import math
@@ -129,24 +130,63 @@ class MocapFaults:
     glitches: tuple[Glitch, ...] = ()
 
 
-def _mocap_faults(t: _Table) -> MocapFaults:
-    """The [mocap] table of a vehicle process: the emulator's noise and faults."""
-    def windows(key):
-        out = []
-        for w in t.list_of_tables(key):
-            d = w._get("duration_s")
-            dur = math.inf if d == "permanent" else w.num("duration_s", 0.0, 1e5, lo_open=True)
-            out.append(Window(w.num("t_s", 0.0, 1e5), dur))
-            w.done()
-        return tuple(out)
+@dataclass(frozen=True)
+class AttitudeEstimate:
+    """What PX4's EKF would hand the controller: the attitude with white noise and a
+    constant bias, and the IMU's NED acceleration (white noise per control tick plus a
+    constant bias), used only to dead-reckon through motion-capture gaps."""
+    noise_std_deg: float
+    bias_deg: tuple[float, float, float]
+    accel_noise_std_mps2: float
+    accel_bias_mps2: tuple[float, float, float]
+
+
+# The values of configs/sitl/drone.toml (no latency, jitter, loss, dropouts, freezes or
+# glitches), used where a scenario file leaves out [mocap], [rover.mocap] or
+# [attitude_estimate]; tests/test_config.py checks they are drone.toml's.
+DEFAULT_MOCAP_RATE_HZ = 100.0
+DEFAULT_MOCAP = MocapFaults(position_std_m=1.0e-5, attitude_std_deg=0.05)
+DEFAULT_ATTITUDE_ESTIMATE = AttitudeEstimate(noise_std_deg=0.1, bias_deg=(0.0, 0.0, 0.0),
+                                             accel_noise_std_mps2=0.05,
+                                             accel_bias_mps2=(0.0, 0.0, 0.0))
+
+
+def _windows(t: _Table, key: str) -> tuple[Window, ...]:
+    out = []
+    for w in t.list_of_tables(key):
+        d = w._get("duration_s")
+        dur = math.inf if d == "permanent" else w.num("duration_s", 0.0, 1e5, lo_open=True)
+        out.append(Window(w.num("t_s", 0.0, 1e5), dur))
+        w.done()
+    return tuple(out)
+
+
+def _mocap(t: _Table) -> tuple[float, MocapFaults]:
+    """A [mocap] table (drone, rover and scenario files alike): the publication rate
+    (Hz) and the emulator's noise and faults."""
     glitches = []
     for g in t.list_of_tables("glitches"):
         glitches.append(Glitch(g.num("t_s", 0.0, 1e5), g.vec("offset_m", 3, -100.0, 100.0)))
         g.done()
-    return MocapFaults(
+    rate_hz = t.num("rate_hz", 1.0, 1000.0)
+    faults = MocapFaults(
         position_std_m=t.num("position_std_m", 0.0, 1.0),
         attitude_std_deg=t.num("attitude_std_deg", 0.0, 20.0),
         latency_s=t.num("latency_ms", 0.0, 5000.0) / 1000.0,
         jitter_s=t.num("jitter_ms", 0.0, 5000.0) / 1000.0,
         loss_fraction=t.num("loss_fraction", 0.0, 1.0),
-        dropouts=windows("dropouts"), freezes=windows("freezes"), glitches=tuple(glitches))
+        dropouts=_windows(t, "dropouts"), freezes=_windows(t, "freezes"),
+        glitches=tuple(glitches))
+    t.done()
+    return rate_hz, faults
+
+
+def _attitude_estimate(t: _Table) -> AttitudeEstimate:
+    """An [attitude_estimate] table (drone and scenario files alike)."""
+    a = AttitudeEstimate(
+        noise_std_deg=t.num("noise_std_deg", 0.0, 20.0),
+        bias_deg=t.vec("bias_deg", 3, -20.0, 20.0),
+        accel_noise_std_mps2=t.num("accel_noise_std_mps2", 0.0, 10.0),
+        accel_bias_mps2=t.vec("accel_bias_mps2", 3, -5.0, 5.0))
+    t.done()
+    return a

@@ -438,12 +438,13 @@ class DroneVehicle:
         t = self.t
         self._world_outputs(t)
         # measurements as the autopilot sees them
-        self.eul_meas = self.x[6:9] + np.radians(self.cfg.attitude_bias_deg) + \
-            self.rng.normal(0.0, math.radians(self.cfg.attitude_noise_std_deg), 3)
+        att = self.cfg.attitude_estimate
+        self.eul_meas = self.x[6:9] + np.radians(att.bias_deg) + \
+            self.rng.normal(0.0, math.radians(att.noise_std_deg), 3)
         # the IMU's acceleration over the last period (NED), as the EKF would give it
         self.acc_meas = (self.x[3:6] - self._v_prev) / self.dt + \
-            np.asarray(self.cfg.accel_bias_mps2) + \
-            self.rng.normal(0.0, self.cfg.accel_noise_std_mps2, 3)
+            np.asarray(att.accel_bias_mps2) + \
+            self.rng.normal(0.0, att.accel_noise_std_mps2, 3)
         self._v_prev = self.x[3:6].copy()
         mocap_age = self.mocap.age(t)
         st = self.cmdr.settings
