@@ -12,10 +12,10 @@ import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from sitl_vehicle.config import GainParams, GuidanceParams, LANDING_RULES, SaturationBounds
+from sitl_vehicle.config import (FS_ACTION_NAMES, LANDING_RULES, GainParams, GuidanceParams,
+                                 SaturationBounds, VehicleSettings)
 
 FLOAT, INT = "REAL32", "INT32"
-FS_ACTIONS = ("none", "hold", "land", "rtl")
 
 
 @dataclass(frozen=True)
@@ -27,38 +27,21 @@ class ParamSpec:
     doc: str
 
 
-@dataclass(frozen=True)
-class VehicleSettings:
-    """Settings of the vehicle process that are not gains or guidance."""
-    takeoff_alt_m: float = 1.5
-    land_speed_mps: float = 0.5
-    rtl_alt_m: float = 2.0
-    disarm_land_s: float = 1.0
-    disarm_preflight_s: float = 10.0
-    follow_height_m: float = 1.0
-    mocap_timeout_s: float = 0.2
-    mocap_hold_s: float = 2.0
-    gcs_timeout_s: float = 5.0
-    gcs_action: str = "hold"
-    fence_action: str = "land"
-    fence_min_ned_m: tuple[float, float, float] = (-50.0, -50.0, -30.0)
-    fence_max_ned_m: tuple[float, float, float] = (50.0, 50.0, 1.0)
-    max_position_jump_m: float = 0.2
-    rover_timeout_s: float = 0.5
-    gcs_except_mission: bool = False      # a mission flies on when the GCS link is lost
-    failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
-    late_fusion: bool = True              # late motion capture fused at its own time
-    mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
+def _choices(names: tuple[str, ...]) -> str:
+    """'0 none, 1 hold, ...': an INT parameter's values, from config's name tuple."""
+    return ", ".join(f"{i} {n}" for i, n in enumerate(names))
 
 
 SPECS: list[ParamSpec] = [
     ParamSpec("EHGO_EPS_T", FLOAT, 1e-3, 1.0, "epsilon of the translational block"),
     ParamSpec("EHGO_EPS_R", FLOAT, 1e-3, 1.0, "epsilon of the rotational block"),
     ParamSpec("EHGO_EPS_C", FLOAT, 1e-3, 1.0, "epsilon of the rover block"),
-    ParamSpec("EHGO_ALPHA1", FLOAT, 1e-3, 1e3, "observer gain alpha1 (Table 2)"),
-    ParamSpec("EHGO_ALPHA2", FLOAT, 1e-3, 1e3, "observer gain alpha2"),
-    ParamSpec("EHGO_ALPHA3", FLOAT, 1e-3, 1e3, "observer gain alpha3"),
-    ParamSpec("EHGO_ALPHA4", FLOAT, 1e-3, 1e3, "observer gain alpha4 (rover block)"),
+    # EHGO_ALPHA1..4 are alpha4 of the 4-state rover block (Table 2); the 3-state blocks'
+    # alpha3 is not a parameter: it is the gains file's, carried through unchanged
+    ParamSpec("EHGO_ALPHA1", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[0] (Table 2)"),
+    ParamSpec("EHGO_ALPHA2", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[1]"),
+    ParamSpec("EHGO_ALPHA3", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[2]"),
+    ParamSpec("EHGO_ALPHA4", FLOAT, 1e-3, 1e3, "rover-block observer gain alpha4[3]"),
     ParamSpec("EHGO_ACT_MDL", INT, 0, 1, "1: rotor model (17) in the observer; 0: w_hat = w_des"),
     ParamSpec("EHGO_LATE_FUSE", INT, 0, 1, "1: late motion capture fused at its own time, "
               "estimate predicted to now; 0: extrapolated and fed as current"),
@@ -89,7 +72,8 @@ SPECS: list[ParamSpec] = [
     ParamSpec("REF_ACC_MAX", FLOAT, 0.01, 50.0, "reference acceleration limit (m/s^2)"),
     ParamSpec("LND_Z_OFF", FLOAT, 0.0, 20.0, "landing approach height above the platform (m)"),
     ParamSpec("LND_RADIUS", FLOAT, 0.001, 5.0, "handoff radius (m)"),
-    ParamSpec("LND_RULE", INT, 0, 2, "landing rule: 0 shaped, 1 ramp, 2 paper_step"),
+    ParamSpec("LND_RULE", INT, 0, len(LANDING_RULES) - 1,
+              f"landing rule: {_choices(LANDING_RULES)}"),
     ParamSpec("LND_DWELL", FLOAT, 0.0, 30.0, "shaped rule: dwell inside the radius (s)"),
     ParamSpec("LND_DESC_SPD", FLOAT, 0.01, 5.0, "descent speed of the offset removal (m/s)"),
     ParamSpec("LND_PAUSE_R", FLOAT, 0.001, 5.0, "shaped rule: pause radius (m)"),
@@ -103,10 +87,12 @@ SPECS: list[ParamSpec] = [
     ParamSpec("FS_MOCAP_TO", FLOAT, 0.01, 10.0, "motion capture lost after this (s)"),
     ParamSpec("FS_MOCAP_HOLD", FLOAT, 0.0, 30.0, "hold on the prediction this long, then land (s)"),
     ParamSpec("FS_GCS_TO", FLOAT, 0.5, 600.0, "ground station lost after this (s)"),
-    ParamSpec("FS_GCS_ACT", INT, 0, 3, "on GCS loss: 0 none, 1 hold, 2 land, 3 RTL"),
+    ParamSpec("FS_GCS_ACT", INT, 0, len(FS_ACTION_NAMES) - 1,
+              f"on GCS loss: {_choices(FS_ACTION_NAMES)}"),
     ParamSpec("COM_DLL_EXCEPT", INT, 0, 1, "GCS loss exceptions: bit 0 a mission flies on"),
     ParamSpec("SYS_FAILURE_EN", INT, 0, 1, "1: failure injection (MAV_CMD_INJECT_FAILURE) on"),
-    ParamSpec("GF_ACTION", INT, 0, 3, "on geofence breach: 0 none, 1 hold, 2 land, 3 RTL"),
+    ParamSpec("GF_ACTION", INT, 0, len(FS_ACTION_NAMES) - 1,
+              f"on geofence breach: {_choices(FS_ACTION_NAMES)}"),
     ParamSpec("GF_X_MIN", FLOAT, -1e4, 1e4, "geofence box, north min (m)"),
     ParamSpec("GF_X_MAX", FLOAT, -1e4, 1e4, "geofence box, north max (m)"),
     ParamSpec("GF_Y_MIN", FLOAT, -1e4, 1e4, "geofence box, east min (m)"),
@@ -154,12 +140,12 @@ class ParamStore:
             "RTL_RETURN_ALT": st.rtl_alt_m, "COM_DISARM_LAND": st.disarm_land_s,
             "COM_DISARM_PRFLT": st.disarm_preflight_s, "FLW_TGT_HT": st.follow_height_m,
             "FS_MOCAP_TO": st.mocap_timeout_s, "FS_MOCAP_HOLD": st.mocap_hold_s,
-            "FS_GCS_TO": st.gcs_timeout_s, "FS_GCS_ACT": FS_ACTIONS.index(st.gcs_action),
+            "FS_GCS_TO": st.gcs_timeout_s, "FS_GCS_ACT": FS_ACTION_NAMES.index(st.gcs_action),
             "COM_DLL_EXCEPT": int(st.gcs_except_mission),
             "SYS_FAILURE_EN": int(st.failure_injection),
             "EHGO_LATE_FUSE": int(st.late_fusion),
             "EHGO_EV_DELAY": 1000.0 * st.mocap_delay_s,
-            "GF_ACTION": FS_ACTIONS.index(st.fence_action),
+            "GF_ACTION": FS_ACTION_NAMES.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
             "GF_Y_MAX": st.fence_max_ned_m[1], "GF_Z_MAX": st.fence_max_ned_m[2],
@@ -206,10 +192,10 @@ class ParamStore:
     @staticmethod
     def _check(v: dict) -> None:
         import numpy as np
-        a = [v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"]]
-        if not np.all(np.roots([1.0, *a]).real < 0) or \
-                not np.all(np.roots([1.0, *a, v["EHGO_ALPHA4"]]).real < 0):
-            raise ParamError("EHGO_ALPHA*: the observer polynomial (31) would not be Hurwitz")
+        a = [v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"], v["EHGO_ALPHA4"]]
+        if not np.all(np.roots([1.0, *a]).real < 0):
+            raise ParamError("EHGO_ALPHA*: the rover block's polynomial (31) would not be "
+                             "Hurwitz")
         if v["LND_PAUSE_R"] < v["LND_RADIUS"]:
             raise ParamError("LND_PAUSE_R must be at least LND_RADIUS")
         for ax in "XYZ":
@@ -218,12 +204,14 @@ class ParamStore:
 
     # --- views as configuration dataclasses
     def gains(self) -> GainParams:
+        """The gains file's gains with the parameters' values; alpha3 (no parameter) and
+        observer_rate_hz are the file's."""
         v = self.values
-        a = (v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"])
         return replace(
             self._gains, beta=(v["CTL_BETA1"], v["CTL_BETA2"]),
             gamma=(v["CTL_GAMMA1"], v["CTL_GAMMA2"]), max_tilt_deg=v["CTL_TILT_MAX"],
-            position_error_bound_m=v["CTL_DRHO"], alpha3=a, alpha4=(*a, v["EHGO_ALPHA4"]),
+            position_error_bound_m=v["CTL_DRHO"],
+            alpha4=(v["EHGO_ALPHA1"], v["EHGO_ALPHA2"], v["EHGO_ALPHA3"], v["EHGO_ALPHA4"]),
             eps_translational=v["EHGO_EPS_T"], eps_rotational=v["EHGO_EPS_R"],
             eps_rover=v["EHGO_EPS_C"], actuator_model=bool(v["EHGO_ACT_MDL"]),
             observer_motor_tau_s=v["EHGO_TAU_M"], lag_compensation_tau_s=v["CTL_LAG_TAU"],
@@ -250,8 +238,8 @@ class ParamStore:
             rtl_alt_m=v["RTL_RETURN_ALT"], disarm_land_s=v["COM_DISARM_LAND"],
             disarm_preflight_s=v["COM_DISARM_PRFLT"], follow_height_m=v["FLW_TGT_HT"],
             mocap_timeout_s=v["FS_MOCAP_TO"], mocap_hold_s=v["FS_MOCAP_HOLD"],
-            gcs_timeout_s=v["FS_GCS_TO"], gcs_action=FS_ACTIONS[int(v["FS_GCS_ACT"])],
-            fence_action=FS_ACTIONS[int(v["GF_ACTION"])],
+            gcs_timeout_s=v["FS_GCS_TO"], gcs_action=FS_ACTION_NAMES[int(v["FS_GCS_ACT"])],
+            fence_action=FS_ACTION_NAMES[int(v["GF_ACTION"])],
             fence_min_ned_m=(v["GF_X_MIN"], v["GF_Y_MIN"], v["GF_Z_MIN"]),
             fence_max_ned_m=(v["GF_X_MAX"], v["GF_Y_MAX"], v["GF_Z_MAX"]),
             max_position_jump_m=v["FS_POS_JUMP"], rover_timeout_s=v["FS_ROVER_TO"],
