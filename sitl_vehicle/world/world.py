@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl_vehicle.config import DisturbanceParams, VehicleParams
-from sitl_vehicle.world.mocap import MocapEmulator, MocapFaults
+from sitl_vehicle.config import MocapFaults
+from sitl_vehicle.world.mocap import MocapEmulator
 from sitl_vehicle.world.plant import N_CS, N_STATE, make_plant, plant_advance
 
 

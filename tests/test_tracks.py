@@ -1,0 +1,96 @@
+"""Motion-capture tracks, the jump gate and the flight core's sample verdicts (pure)."""
+import math
+
+import numpy as np
+import pytest
+
+from sitl_vehicle.config import load_drone_sitl
+from sitl_vehicle.core.flight_core import CoreSetup, FlightCore
+from sitl_vehicle.core.tracks import JumpGate, SampledTrack
+from sitl_vehicle.params import ParamStore
+
+from conftest import ROOT
+
+
+def test_offset_is_the_least_delayed_sample_and_delay_shifts_it():
+    tr = SampledTrack()
+    tr.add(1.000, 1.004, np.array([0.0, 0, 0]))     # 4 ms late
+    tr.add(1.010, 1.012, np.array([0.1, 0, 0]))     # 2 ms late: the new minimum
+    assert tr.offset == pytest.approx(0.002)
+    assert tr.last.t_s == pytest.approx(1.012)
+    tr2 = SampledTrack()
+    tr2.delay_s = 0.05                              # EHGO_EV_DELAY: 50 ms known a priori
+    tr2.add(1.0, 1.0, np.zeros(3))
+    assert tr2.last.t_s == pytest.approx(0.95)
+
+
+def test_interpolates_extrapolates_within_the_horizon_then_gap():
+    tr = SampledTrack(horizon_s=0.025)
+    for i in range(3):
+        tr.add(None, 0.01 * i, np.array([0.01 * i, 0.0, 0.0]))   # 1 m/s north
+    np.testing.assert_allclose(tr.at(0.015), [0.015, 0, 0])     # between samples
+    np.testing.assert_allclose(tr.at(0.040), [0.040, 0, 0])     # 20 ms ahead
+    assert tr.at(0.050) is None                                 # past the horizon: a gap
+    assert tr.age(0.05) == pytest.approx(0.03)
+    tr.add(None, 0.015, np.ones(3))                             # out of order: dropped
+    assert tr.last.t_s == pytest.approx(0.02)
+    tr.clear()
+    assert tr.last is None and math.isinf(tr.age(1.0)) and tr.offset is None
+
+
+def test_jump_gate_rejects_a_run_then_reopens():
+    g = JumpGate(run_max=3)
+    assert g.check(0.1, 0.2) == "ok"
+    assert [g.check(0.5, 0.2) for _ in range(5)] == \
+        ["reject_first", "reject", "reject", "reopen", "ok"]
+    assert g.check(0.0, 0.2) == "ok" and g.run == 0
+
+
+@pytest.fixture
+def core():
+    cfg = load_drone_sitl(ROOT / "configs" / "sitl" / "drone.toml")
+    params = ParamStore(cfg.gains, cfg.guidance, cfg.settings)
+    setup = CoreSetup(cfg.vehicle, dict(params.values), cfg.control_hz, (0.0, 0.0, -1.0),
+                      airborne=True)
+    return FlightCore(setup, params)
+
+
+def fly(core, n, p=(0.0, 0.0, -1.0), v=(0.0, 0.0, 0.0)):
+    rng = np.random.default_rng(1)      # a real tracker never repeats a pose to the bit
+    for _ in range(n):
+        t = core.k * core.dt
+        core.mocap_in(np.array(p) + np.array(v) * t + rng.normal(0, 1e-5, 3), t, t)
+        core.step(np.zeros(3), np.zeros(3))
+
+
+def test_frozen_pose_in_flight_is_dropped_and_reported(core):
+    fly(core, 20, v=(0.2, 0.0, 0.0))
+    t = core.k * core.dt
+    last = core.mocap.last.p.copy()
+    assert core.mocap_in(last, t, t) == "frozen"
+    assert core.counts["frozen"] == 1
+    ev = core.take_events()
+    assert any(sev == "warning" and "frozen" in text for sev, text in ev)
+
+
+def test_jump_gate_in_the_core_rejects_a_glitch_then_reopens(core):
+    fly(core, 30)
+    t = core.k * core.dt
+    assert core.mocap_in(np.array([0.5, 0.0, -1.0]), t, t) == "reject"
+    assert core.counts["rejected"] == 1
+    assert any("rejected" in text for _, text in core.take_events())
+    # the stream itself moved: after run_max rejections the samples are taken again
+    for i in range(core.mocap_gate.run_max):
+        t += 0.01
+        core.mocap_in(np.array([2.0, 0.0, -1.0]), t, t)
+    assert core.mocap_gate.run == core.mocap_gate.run_max + 1
+    assert any("accepted again" in text for _, text in core.take_events())
+
+
+def test_airborne_core_holds_and_reports_modes(core):
+    fly(core, 100)
+    assert core.cmdr.armed and core.cmdr.mode.px4_name == "AUTO.LOITER"
+    w = core.w_des
+    hover = core.vehicle.hover_speed_radps
+    assert np.all(np.abs(w - hover) < 0.05 * hover)      # about hover speed
+    assert core.mocap_ok() and core.residual_m() < 1e-3
