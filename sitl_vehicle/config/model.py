@@ -212,11 +212,23 @@ def load_guidance(path: str | Path) -> GuidanceParams:
     return _guidance(_Table(_read_toml(path), str(path), ""))
 
 
-def _load_refs(path: Path, top: _Table, overrides):
-    refs = {k: path.parent / top.string(k) for k in ("vehicle", "gains", "guidance")}
+FILE_KINDS = ("vehicle", "gains", "guidance")
+
+
+def _load_refs(path: Path, top: _Table, overrides: list[str] | None,
+               files: dict[str, str | Path] | None = None):
+    """The vehicle, gains and guidance files a scenario or drone file names (relative
+    to it; ``files`` replaces some), with the ``--set`` overrides applied to all four
+    raw tables (``top.data`` in place). Returns vehicle, gains, guidance and the paths."""
+    refs = {k: path.parent / top.string(k) for k in FILE_KINDS}
+    for k, v in (files or {}).items():
+        if k not in refs:
+            raise ConfigError(f"unknown file kind {k!r} ({', '.join(FILE_KINDS)})")
+        if v is not None:
+            refs[k] = Path(v)
     tables = {"scenario": top.data, **{k: _read_toml(p) for k, p in refs.items()}}
     if overrides:
         _apply_overrides(tables, overrides)
     return (_vehicle(_Table(tables["vehicle"], str(refs["vehicle"]), "")),
             _gains(_Table(tables["gains"], str(refs["gains"]), "")),
-            _guidance(_Table(tables["guidance"], str(refs["guidance"]), "")))
+            _guidance(_Table(tables["guidance"], str(refs["guidance"]), "")), refs)

@@ -178,7 +178,7 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
     path = Path(path)
     f = str(path)
     top = _Table(_read_toml(path), f, "")
-    vehicle, gains, guidance = _load_refs(path, top, overrides)
+    vehicle, gains, guidance, _ = _load_refs(path, top, overrides)
     ident, world = top.table("identity"), top.table("world")
     ns = ident.string("namespace")
     if not ns or any(c in ns for c in "*$?# "):

@@ -155,6 +155,8 @@ def _windows(t: _Table, key: str) -> tuple[Window, ...]:
     out = []
     for w in t.list_of_tables(key):
         d = w._get("duration_s")
+        if isinstance(d, str) and d != "permanent":
+            raise w._err("duration_s", f'must be a number of seconds or "permanent", got {d!r}')
         dur = math.inf if d == "permanent" else w.num("duration_s", 0.0, 1e5, lo_open=True)
         out.append(Window(w.num("t_s", 0.0, 1e5), dur))
         w.done()
