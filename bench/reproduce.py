@@ -21,10 +21,10 @@ from sitl_vehicle.config import load_scenario  # noqa: E402
 from sitl_vehicle.lockstep.sim import run  # noqa: E402
 
 PAPER = "configs/gains/paper.toml"
-NOISE_1MM = ["noise.position_std_m=1e-3", "noise.rover_position_std_m=1e-3",
-             "noise.attitude_std_deg=0.5"]
-NOISE_0 = ["noise.position_std_m=0", "noise.rover_position_std_m=0",
-           "noise.attitude_std_deg=0"]
+NOISE_1MM = ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3",
+             "attitude_estimate.noise_std_deg=0.5"]
+NOISE_0 = ["mocap.position_std_m=0", "rover.mocap.position_std_m=0",
+           "attitude_estimate.noise_std_deg=0"]
 
 
 def tau(t):
@@ -71,15 +71,15 @@ ROWS = [
     ("e", "paper's law, eps 0.01", "paper_sec5", PAPER, eps(0.01)),
     ("e", "paper's law, eps 0.05", "paper_sec5", PAPER, eps(0.05)),
     ("f", "position noise 10 um, attitude 0.1 deg", "paper_sec5", None,
-     ["noise.attitude_std_deg=0.1"]),
+     ["attitude_estimate.noise_std_deg=0.1"]),
     ("f", "position noise 100 um, attitude 0.2 deg", "paper_sec5", None,
-     ["noise.position_std_m=1e-4", "noise.rover_position_std_m=1e-4"]),
+     ["mocap.position_std_m=1e-4", "rover.mocap.position_std_m=1e-4"]),
     ("f", "position noise 1 mm, attitude 0.2 deg", "paper_sec5", None,
-     ["noise.position_std_m=1e-3", "noise.rover_position_std_m=1e-3"]),
+     ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3"]),
     ("f", "position noise 10 um, attitude 0.5 deg", "paper_sec5", None,
-     ["noise.attitude_std_deg=0.5"]),
+     ["attitude_estimate.noise_std_deg=0.5"]),
     ("f", "position noise 10 um, attitude 1 deg", "paper_sec5", None,
-     ["noise.attitude_std_deg=1.0"]),
+     ["attitude_estimate.noise_std_deg=1.0"]),
     ("f", "1 mm / 0.5 deg, eps 0.02 everywhere", "paper_sec5", None, NOISE_1MM),
     ("f", "1 mm / 0.5 deg, eps 0.07 / 0.04 / 0.07 (realistic_mocap)", "realistic_mocap",
      None, []),

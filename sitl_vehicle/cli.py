@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seeds", type=_seeds, help="several seeds: 1-10 or 1,3,5")
     s.add_argument("--out", default="runs/sim", help="output folder (default runs/sim)")
     s.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config key: noise.position_std_m=1e-3, "
+                   help="override a config key: mocap.position_std_m=1e-3, "
                         "gains.observer.eps_rover=0.1, vehicle.motor_tau_s=0.1, "
                         "guidance.landing.rule=paper_step")
     s.add_argument("--gains", help="gains file instead of the scenario's")

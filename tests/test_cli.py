@@ -38,10 +38,10 @@ def test_several_seeds_write_a_summary(tmp_path):
 
 
 def test_bad_config_is_a_clear_error_without_traceback(tmp_path):
-    r = _cli("sim", str(SCENARIOS / "hover.toml"), "--set", "noise.position_std_m=-3",
+    r = _cli("sim", str(SCENARIOS / "hover.toml"), "--set", "mocap.position_std_m=-3",
              "--out", str(tmp_path))
     assert r.returncode == 2
-    assert "noise.position_std_m" in r.stderr and "hover.toml" in r.stderr
+    assert "mocap.position_std_m" in r.stderr and "hover.toml" in r.stderr
     assert "Traceback" not in r.stderr
     r = _cli("sim", str(tmp_path / "missing.toml"), "--out", str(tmp_path))
     assert r.returncode == 2 and "file not found" in r.stderr and "Traceback" not in r.stderr

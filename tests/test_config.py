@@ -59,7 +59,7 @@ def _scenario_with(tmp_path, old, new):
     ('kind = "hover"', 'kind = "loop"', "mission.kind"),
     ("airborne = true", "airborne = 1", "initial.airborne"),
     ("physics_hz = 1000", "physics_hz = 1050", "sim.physics_hz"),
-    ("position_std_m = 1.0e-5", "position_std_m = nan", "noise.position_std_m"),
+    ("position_std_m = 1.0e-5", "position_std_m = nan", "mocap.position_std_m"),
     ('trajectory = "static"', 'trajectory = "warp"', "rover.trajectory"),
 ])
 def test_bad_scenario_names_file_and_key(tmp_path, old, new, key):
@@ -91,9 +91,11 @@ def test_bad_gains_and_vehicle_name_file_and_key(tmp_path):
 def test_overrides_are_validated_like_files():
     sc = load_scenario(CONFIGS / "scenarios" / "hover.toml",
                        ["gains.observer.eps_rover=0.1", "vehicle.mass_kg=2.0",
-                        "noise.position_std_m=1e-3", "guidance.landing.rule=ramp"])
+                        "mocap.position_std_m=1e-3", "rover.mocap.position_std_m=2e-3",
+                        "attitude_estimate.noise_std_deg=0.3", "guidance.landing.rule=ramp"])
     assert sc.gains.eps_rover == 0.1 and sc.vehicle.mass_kg == 2.0
-    assert sc.noise.position_std_m == 1e-3 and sc.guidance.landing.rule == "ramp"
+    assert sc.mocap.position_std_m == 1e-3 and sc.rover_mocap.position_std_m == 2e-3
+    assert sc.attitude_estimate.noise_std_deg == 0.3 and sc.guidance.landing.rule == "ramp"
     with pytest.raises(ConfigError, match="eps_rover"):
         load_scenario(CONFIGS / "scenarios" / "hover.toml", ["gains.observer.eps_rover=-1"])
     with pytest.raises(ConfigError, match="unknown key 'gains.observer.nope'"):

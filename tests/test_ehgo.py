@@ -97,8 +97,8 @@ def test_rebase_keeps_the_drone_estimate():
 def test_observer_converges_to_truth_in_closed_loop():
     from sitl_vehicle.lockstep.sim import cols, run
     sc = load_scenario(SCENARIOS / "paper_sec5.toml",
-                       ["noise.position_std_m=0", "noise.attitude_std_deg=0",
-                        "noise.rover_position_std_m=0"])
+                       ["mocap.position_std_m=0", "attitude_estimate.noise_std_deg=0",
+                        "rover.mocap.position_std_m=0"])
     res = run(sc, 1)
     s = res.series
     k0, k1 = int(4.0 / DT), int(9.0 / DT)       # tracking, before the handoff

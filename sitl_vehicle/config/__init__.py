@@ -17,8 +17,7 @@ Every key is required; an unknown, missing, mistyped or out-of-range key raises
 from sitl_vehicle.config.model import (LANDING_RULES, GainParams, GuidanceParams, LandingParams,
                                        SaturationBounds, VehicleParams, _gains, _guidance,
                                        _vehicle, load_gains, load_guidance, load_vehicle)
-from sitl_vehicle.config.scenario import (MISSION_KINDS, NoiseParams, Scenario, load_scenario,
-                                          with_gains)
+from sitl_vehicle.config.scenario import MISSION_KINDS, Scenario, load_scenario, with_gains
 from sitl_vehicle.config.sitl import (FS_ACTION_NAMES, RATE_KEYS, ROVER_MODES, DroneSitlConfig,
                                       Origin, RoverSitlConfig, VehicleSettings, ZenohEndpoints,
                                       _signing_key, _zenoh, load_drone_sitl, load_rover_sitl,
@@ -35,10 +34,10 @@ __all__ = [
     "DEFAULT_MOCAP", "DEFAULT_MOCAP_RATE_HZ", "DisturbanceParams", "DroneSitlConfig",
     "FS_ACTION_NAMES", "GainParams", "Glitch", "GuidanceParams", "Gust", "LANDING_RULES",
     "LandingParams", "load_drone_sitl", "load_gains", "load_guidance", "load_rover_sitl",
-    "load_scenario", "load_vehicle", "MISSION_KINDS", "MocapFaults", "NoiseParams",
-    "Origin", "parse_key", "RATE_KEYS", "ROVER_MODES", "ROVER_TRAJECTORIES", "RoverParams",
-    "RoverSitlConfig", "SaturationBounds", "Scenario", "VehicleParams", "VehicleSettings",
-    "Window", "with_gains", "ZenohEndpoints",
+    "load_scenario", "load_vehicle", "MISSION_KINDS", "MocapFaults", "Origin", "parse_key",
+    "RATE_KEYS", "ROVER_MODES", "ROVER_TRAJECTORIES", "RoverParams", "RoverSitlConfig",
+    "SaturationBounds", "Scenario", "VehicleParams", "VehicleSettings", "Window",
+    "with_gains", "ZenohEndpoints",
     # the table reader, for bridge/main.py's own file
     "_Table", "_apply_overrides", "_gains", "_guidance", "_read_toml", "_signing_key",
     "_vehicle", "_zenoh",

@@ -132,7 +132,7 @@ def _apply_overrides(tables: dict[str, dict], overrides: list[str]) -> None:
     """Apply ``KEY=VALUE`` overrides to the raw tables, in place.
 
     ``vehicle.mass_kg`` goes to the vehicle file, ``gains.observer.eps_rover`` and
-    ``guidance.landing.rule`` to those files, anything else (``noise.position_std_m``)
+    ``guidance.landing.rule`` to those files, anything else (``mocap.position_std_m``)
     to the scenario. VALUE is parsed as TOML (a bare word is a string)."""
     for ov in overrides:
         if "=" not in ov:

@@ -77,7 +77,7 @@ def run(sc: Scenario, seed: int, progress=None) -> SimResult:
     model = make_model(sc.vehicle, sc.gains)
     ap = Autopilot(model)
     rover_est = RoverEstimator(model.mats, 1.0 / sc.control_hz)
-    g, nz, v = sc.guidance, sc.noise, sc.vehicle
+    g, v = sc.guidance, sc.vehicle
 
     x = np.zeros(N_STATE)
     x[0:3] = sc.initial_position_ned_m
@@ -91,14 +91,14 @@ def run(sc: Scenario, seed: int, progress=None) -> SimResult:
     tpc = sc.ticks_per_control
     h = 1.0 / sc.physics_hz
     n_ticks = int(round(sc.duration_s * sc.control_hz))
-    att_std = math.radians(nz.attitude_std_deg)
-    att_bias = np.radians(nz.attitude_bias_deg)
+    att_std = math.radians(sc.attitude_estimate.noise_std_deg)
+    att_bias = np.radians(sc.attitude_estimate.bias_deg)
 
     # all measurement noise drawn up front: one generator call, same numbers per seed
     noise = rng.standard_normal((n_ticks + 1, 9))
-    noise[:, 0:3] *= nz.position_std_m
+    noise[:, 0:3] *= sc.mocap.position_std_m
     noise[:, 3:6] *= att_std
-    noise[:, 6:9] *= nz.rover_position_std_m
+    noise[:, 6:9] *= sc.rover_mocap.position_std_m
     rv, p_m, e_m, r_m = np.empty(9), np.empty(3), np.empty(3), np.empty(3)
 
     def measure(k_tick: int, t: float):
