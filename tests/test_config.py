@@ -1,10 +1,14 @@
 """Every config file loads; bad configs name the file and the key."""
+import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from sitl_vehicle.config import (ConfigError, load_gains, load_guidance, load_scenario,
-                                 load_vehicle)
+from sitl_vehicle.config import (DEFAULT_ATTITUDE_ESTIMATE, DEFAULT_MOCAP, DEFAULT_MOCAP_RATE_HZ,
+                                 AttitudeEstimate, ConfigError, Glitch, MocapFaults, Window,
+                                 load_drone_sitl, load_gains, load_guidance, load_rover_sitl,
+                                 load_scenario, load_vehicle)
 
 from conftest import ROOT
 
@@ -127,3 +131,180 @@ def test_param_store_keeps_the_gains_files_alpha3(tmp_path):
     store.set("EHGO_ALPHA1", 9.0)
     assert store.gains().alpha4 == (9.0, 6.75, 4.5, 2.0)
     assert store.gains().alpha3 == (6.0, 11.0, 6.0)
+
+
+# --------------------------------------------------------------------------- scenario
+# motion capture and attitude estimate: the processes' tables in scenario files
+def _table_span(lines: list[str], header: str) -> tuple[int, int]:
+    """The line range of table ``[header]``: its header line up to the next table."""
+    start = next(i for i, ln in enumerate(lines) if ln.split("#")[0].strip() == f"[{header}]")
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("[")),
+               len(lines))
+    return start, end
+
+
+def _set_in_table(text: str, header: str, key: str, value: str | None) -> str:
+    """``key = value`` in table ``[header]`` of a TOML text (None: the key removed)."""
+    lines = text.splitlines()
+    start, end = _table_span(lines, header)
+    i = next(i for i in range(start, end) if lines[i].startswith(f"{key} ="))
+    lines[i:i + 1] = [] if value is None else [f"{key} = {value}"]
+    return "\n".join(lines) + "\n"
+
+
+def _without_tables(text: str, *headers: str) -> str:
+    lines = text.splitlines()
+    for h in headers:
+        start, end = _table_span(lines, h)
+        del lines[start:end]
+    return "\n".join(lines) + "\n"
+
+
+def _hover(tmp_path, text=None, name="sc.toml") -> Path:
+    if text is None:
+        text = (CONFIGS / "scenarios" / "hover.toml").read_text()
+    return _write(tmp_path, name, text.replace('"../', f'"{CONFIGS}/'))
+
+
+def test_scenarios_carry_the_processes_mocap_model():
+    """[noise] values went to [mocap], [rover.mocap] and [attitude_estimate]."""
+    sc = load_scenario(CONFIGS / "scenarios" / "paper_sec5.toml")
+    assert sc.mocap == MocapFaults(position_std_m=1e-5, attitude_std_deg=0.0)
+    assert sc.rover_mocap == MocapFaults(position_std_m=1e-5, attitude_std_deg=0.0)
+    assert sc.mocap_rate_hz == sc.rover_mocap_rate_hz == 100.0
+    assert sc.attitude_estimate == AttitudeEstimate(0.2, (0.0, 0.0, 0.0), 0.05, (0.0, 0.0, 0.0))
+    sc = load_scenario(CONFIGS / "scenarios" / "realistic_mocap.toml")
+    assert sc.mocap.position_std_m == sc.rover_mocap.position_std_m == 1e-3
+    assert sc.attitude_estimate.noise_std_deg == 0.5
+    assert not hasattr(sc, "noise")
+
+
+def test_scenario_mocap_faults_are_read_as_in_drone_toml(tmp_path):
+    text = (CONFIGS / "scenarios" / "hover.toml").read_text()
+    for key, value in [("latency_ms", "20.0"), ("jitter_ms", "5.0"), ("loss_fraction", "0.1"),
+                       ("dropouts", '[{t_s = 2.0, duration_s = 0.5}, '
+                                    '{t_s = 8.0, duration_s = "permanent"}]'),
+                       ("freezes", "[{t_s = 3.0, duration_s = 1.0}]"),
+                       ("glitches", "[{t_s = 4.0, offset_m = [0.5, 0.0, -0.1]}]"),
+                       ("rate_hz", "50"), ("attitude_std_deg", "0.1")]:
+        text = _set_in_table(text, "mocap", key, value)
+    text = _set_in_table(text, "rover.mocap", "loss_fraction", "0.25")
+    text = _set_in_table(text, "attitude_estimate", "bias_deg", "[0.1, -0.2, 0.3]")
+    sc = load_scenario(_hover(tmp_path, text))
+    assert sc.mocap == MocapFaults(
+        position_std_m=1e-5, attitude_std_deg=0.1, latency_s=0.02, jitter_s=0.005,
+        loss_fraction=0.1, dropouts=(Window(2.0, 0.5), Window(8.0, math.inf)),
+        freezes=(Window(3.0, 1.0),), glitches=(Glitch(4.0, (0.5, 0.0, -0.1)),))
+    assert sc.mocap_rate_hz == 50.0 and sc.rover_mocap_rate_hz == 100.0
+    assert sc.rover_mocap.loss_fraction == 0.25 and sc.rover_mocap.dropouts == ()
+    assert sc.attitude_estimate.bias_deg == (0.1, -0.2, 0.3)
+
+
+def test_drone_tomls_tables_read_the_same_in_a_scenario(tmp_path):
+    """One parser: drone.toml's [mocap] and [attitude_estimate], pasted into a scenario,
+    give the scenario the drone's values."""
+    drone_path = CONFIGS / "sitl" / "drone.toml"
+    drone = load_drone_sitl(drone_path)
+    dlines = drone_path.read_text().splitlines()
+    lines = (CONFIGS / "scenarios" / "hover.toml").read_text().splitlines()
+    for header in ("mocap", "attitude_estimate"):
+        a, b = _table_span(dlines, header)
+        start, end = _table_span(lines, header)
+        lines[start:end] = dlines[a:b]
+    sc = load_scenario(_hover(tmp_path, "\n".join(lines) + "\n"))
+    assert sc.mocap == drone.mocap and sc.mocap_rate_hz == drone.mocap_rate_hz
+    assert sc.attitude_estimate == drone.attitude_estimate
+    assert isinstance(drone.attitude_estimate, AttitudeEstimate)
+
+
+def test_missing_tables_take_drone_tomls_values(tmp_path):
+    text = _without_tables((CONFIGS / "scenarios" / "hover.toml").read_text(),
+                           "mocap", "rover.mocap", "attitude_estimate")
+    sc = load_scenario(_hover(tmp_path, text))
+    assert sc.mocap == sc.rover_mocap == DEFAULT_MOCAP
+    assert sc.mocap_rate_hz == sc.rover_mocap_rate_hz == DEFAULT_MOCAP_RATE_HZ
+    assert sc.attitude_estimate == DEFAULT_ATTITUDE_ESTIMATE
+    # the defaults are drone.toml's (and rover.toml's) zero-fault tables
+    drone = load_drone_sitl(CONFIGS / "sitl" / "drone.toml")
+    rover = load_rover_sitl(CONFIGS / "sitl" / "rover.toml")
+    assert drone.mocap == rover.mocap == DEFAULT_MOCAP
+    assert drone.mocap_rate_hz == rover.mocap_rate_hz == DEFAULT_MOCAP_RATE_HZ
+    assert drone.attitude_estimate == DEFAULT_ATTITUDE_ESTIMATE
+    assert DEFAULT_MOCAP.latency_s == DEFAULT_MOCAP.jitter_s == DEFAULT_MOCAP.loss_fraction == 0
+    assert not (DEFAULT_MOCAP.dropouts or DEFAULT_MOCAP.freezes or DEFAULT_MOCAP.glitches)
+
+
+OLD_NOISE = """[noise]
+position_std_m = 2.0e-5
+attitude_std_deg = 0.3
+attitude_bias_deg = [0.1, 0.0, -0.1]
+rover_position_std_m = 4.0e-5
+"""
+
+
+def test_old_noise_table_says_what_to_write_instead(tmp_path):
+    text = _without_tables((CONFIGS / "scenarios" / "hover.toml").read_text(),
+                           "mocap", "rover.mocap", "attitude_estimate")
+    old = _hover(tmp_path, text + "\n" + OLD_NOISE, "old.toml")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(old)
+    msg = str(e.value)
+    assert msg.startswith(f"{old}: table [noise] is no longer read")
+    for moved in ("noise.position_std_m goes to mocap.position_std_m",
+                  "noise.rover_position_std_m goes to rover.mocap.position_std_m",
+                  "noise.attitude_std_deg goes to attitude_estimate.noise_std_deg",
+                  "noise.attitude_bias_deg to attitude_estimate.bias_deg"):
+        assert moved in msg
+    # what it says to write loads, with the old values where they belong
+    suggested = msg.split("for this file write:\n\n", 1)[1]
+    sc = load_scenario(_hover(tmp_path, text + "\n" + suggested, "new.toml"))
+    assert sc.mocap == MocapFaults(position_std_m=2e-5, attitude_std_deg=0.0)
+    assert sc.rover_mocap == MocapFaults(position_std_m=4e-5, attitude_std_deg=0.0)
+    assert sc.mocap_rate_hz == sc.rover_mocap_rate_hz == sc.control_hz
+    assert sc.attitude_estimate == replace(DEFAULT_ATTITUDE_ESTIMATE, noise_std_deg=0.3,
+                                           bias_deg=(0.1, 0.0, -0.1))
+    # [noise] next to the new tables is refused too
+    both = _hover(tmp_path, (CONFIGS / "scenarios" / "hover.toml").read_text() + OLD_NOISE,
+                  "both.toml")
+    with pytest.raises(ConfigError, match=r"table \[noise\] is no longer read"):
+        load_scenario(both)
+
+
+@pytest.mark.parametrize("table,key,value,named", [
+    ("mocap", "position_std_m", "nan", "mocap.position_std_m"),
+    ("mocap", "position_std_m", "-1.0e-3", "mocap.position_std_m"),
+    ("mocap", "rate_hz", "0", "mocap.rate_hz"),
+    ("mocap", "latency_ms", '"ten"', "mocap.latency_ms"),
+    ("mocap", "loss_fraction", "1.5", "mocap.loss_fraction"),
+    ("mocap", "jitter_ms", None, "mocap.jitter_ms"),
+    ("mocap", "rate_hz", "100\nrate = 5", "mocap.rate"),
+    ("mocap", "dropouts", "[{t_s = -1.0, duration_s = 0.2}]", "mocap.dropouts[0].t_s"),
+    ("mocap", "dropouts", "{t_s = 1.0, duration_s = 0.2}", "mocap.dropouts"),
+    ("mocap", "freezes", '[{t_s = 1.0, duration_s = "forever"}]',
+     "mocap.freezes[0].duration_s"),
+    ("mocap", "glitches", "[{t_s = 1.0, offset_m = [0.5, 0.0]}]", "mocap.glitches[0].offset_m"),
+    ("mocap", "glitches", "[{t_s = 1.0, offset_m = [0.5, 0, 0], size = 1}]",
+     "mocap.glitches[0].size"),
+    ("rover.mocap", "position_std_m", "2.0", "rover.mocap.position_std_m"),
+    ("rover.mocap", "latency_ms", None, "rover.mocap.latency_ms"),
+    ("attitude_estimate", "noise_std_deg", "25.0", "attitude_estimate.noise_std_deg"),
+    ("attitude_estimate", "bias_deg", "[0.0, 0.0]", "attitude_estimate.bias_deg"),
+])
+def test_bad_mocap_values_name_file_and_key(tmp_path, table, key, value, named):
+    text = _set_in_table((CONFIGS / "scenarios" / "hover.toml").read_text(), table, key, value)
+    bad = _hover(tmp_path, text, "bad.toml")
+    with pytest.raises(ConfigError) as e:
+        load_scenario(bad)
+    assert str(e.value).startswith(f"{bad}: ") and f"'{named}'" in str(e.value)
+
+
+def test_config_is_a_leaf_of_the_package():
+    """sitl_vehicle/config/ imports no other sitl_vehicle module (everyone imports it)."""
+    import ast
+    for path in sorted((ROOT / "sitl_vehicle" / "config").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                if name.split(".")[0] == "sitl_vehicle":
+                    assert name.startswith("sitl_vehicle.config"), f"{path.name} imports {name}"
