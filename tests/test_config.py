@@ -308,3 +308,16 @@ def test_config_is_a_leaf_of_the_package():
             for name in names:
                 if name.split(".")[0] == "sitl_vehicle":
                     assert name.startswith("sitl_vehicle.config"), f"{path.name} imports {name}"
+
+
+def test_bad_mocap_value_in_drone_toml_names_file_and_key(tmp_path):
+    """The processes' files go through the same [mocap] parser."""
+    text = _set_in_table((CONFIGS / "sitl" / "drone.toml").read_text(), "mocap",
+                         "loss_fraction", "-0.1")
+    bad = _hover(tmp_path, text, "drone.toml")
+    with pytest.raises(ConfigError, match=r"drone\.toml: key 'mocap\.loss_fraction' = -0\.1"):
+        load_drone_sitl(bad)
+    text = _set_in_table((CONFIGS / "sitl" / "rover.toml").read_text(), "mocap", "rate_hz", None)
+    bad = _hover(tmp_path, text, "rover.toml")
+    with pytest.raises(ConfigError, match=r"rover\.toml: key 'mocap\.rate_hz' is missing"):
+        load_rover_sitl(bad)
