@@ -139,7 +139,7 @@ class FlightCore:
         self._record("mocap_in", p, t_capture_s, t_rx_s)
         if self._frozen("motion capture", self.mocap, p, self.cmdr.in_air):
             return "frozen"
-        if self.cmdr.armed and self._gated("motion capture", self.mocap, self.mocap_gate, p,
+        if self.cmdr.armed and self.inputs is not None and self._gated("motion capture", self.mocap, self.mocap_gate, p,
                                            t_capture_s, t_rx_s, self.ap.p_hat()) == "reject":
             return "reject"
         self.mocap.add(t_capture_s, t_rx_s, p)
