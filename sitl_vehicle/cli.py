@@ -53,10 +53,12 @@ def _fmt(v, scale=1.0, unit=""):
 def cmd_sim(args) -> int:
     from sitl_vehicle.config import ConfigError, load_scenario
     from sitl_vehicle.lockstep.sim import run
+    from sitl_vehicle.world.setup import make_params
     try:
         sc = load_scenario(args.scenario, args.set, {"gains": args.gains,
                                                       "vehicle": args.vehicle,
                                                       "guidance": args.guidance})
+        make_params(sc)                   # its [params] checked before anything flies
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

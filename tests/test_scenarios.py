@@ -73,3 +73,29 @@ def test_heavy_landing_is_reported_as_crash():
     m = run(sc, 1).metrics
     assert m["exit_reason"] == "crashed" and not m["success"]
     assert m["touchdown_speed_mps"] > 0.3
+
+
+def test_latency_jitter_and_loss_land_within_three_centimetres():
+    # [mocap] and [rover.mocap]: 50 ms latency, 10 ms jitter, 5 % loss, fused at their
+    # own time in the same flight core as the processes' (EHGO_EV_DELAY = 50 from [params])
+    sc = load_scenario(SCENARIOS / "mocap_latency.toml")
+    assert sc.mocap.latency_s == 0.05 and sc.rover_mocap.loss_fraction == 0.05
+    assert dict(sc.params) == {"EHGO_EV_DELAY": 50.0}
+    res = run(sc, 1)
+    m = res.metrics
+    assert m["exit_reason"] == "landed_on_rover", res.events
+    assert m["touchdown_horizontal_error_m"] <= 0.03
+    assert any("late" in text for _, text in res.events)      # the fusion path was flown
+
+
+def test_scenario_params_are_checked_by_name(tmp_path):
+    from sitl_vehicle.config import ConfigError
+    from sitl_vehicle.world.setup import make_params
+    bad = tmp_path / "bad.toml"
+    bad.write_text((SCENARIOS / "hover.toml").read_text().replace(
+        "vehicle = \"../vehicle", f"vehicle = \"{SCENARIOS.parent}/vehicle").replace(
+        "gains = \"../", f"gains = \"{SCENARIOS.parent}/").replace(
+        "guidance = \"../", f"guidance = \"{SCENARIOS.parent}/") + "\n[params]\nNO_SUCH = 1.0\n")
+    sc = load_scenario(bad)
+    with pytest.raises(ConfigError, match="params.NO_SUCH"):
+        make_params(sc)

@@ -46,6 +46,9 @@ class Scenario:
     rover_mocap: MocapFaults             # [rover.mocap]: the rover's
     rover_mocap_rate_hz: float
     attitude_estimate: AttitudeEstimate  # [attitude_estimate]
+    # [params]: vehicle parameters by their MAVLink names (EHGO_EV_DELAY = 50.0), as a
+    # ground station would set them; checked against the parameter list when flown
+    params: tuple[tuple[str, float], ...] = ()
 
     @property
     def ticks_per_control(self) -> int:
@@ -160,11 +163,28 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None,
         rover_mocap=rover_mocap, rover_mocap_rate_hz=rover_mocap_rate_hz,
         attitude_estimate=(DEFAULT_ATTITUDE_ESTIMATE if att is None
                            else _attitude_estimate(att)),
+        params=_params(top.optional_table("params")),
     )
     sim.done(), ini.done(), mis.done()
     top.done()
     _check(sc, refs["gains"])
     return sc
+
+
+def _params(t: _Table | None) -> tuple[tuple[str, float], ...]:
+    if t is None:
+        return ()
+    out = []
+    for key in sorted(t.data):
+        v = t.data[key]
+        if isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, (int, float)):
+            raise t._err(key, f"must be a number, got {type(v).__name__} {v!r}")
+        out.append((key, float(v)))
+        t.seen.add(key)
+    t.done()
+    return tuple(out)
 
 
 def with_gains(sc: Scenario, **changes: Any) -> Scenario:

@@ -10,15 +10,13 @@ fusion (fusion.DelayedFusion), dead reckoning through gaps, the rover estimate, 
 Commander (modes, failsafes, land detector), the EHGO (29)-(32) and the controller
 (33)-(36). No sockets, no wall clock, no environment: what it has to say comes back
 as values (``take_events``). The lockstep runner (lockstep/sim.py) and the drone
-process (processes/drone.py) run this same class; ``Recorder`` and ``replay`` show
-that they do, to the last bit.
+process (processes/drone.py) run this same class; recording.py records what a core
+was fed and feeds it to another, to show that they do, to the last bit.
 """
 from __future__ import annotations
 
 import math
-import pickle
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -87,7 +85,7 @@ class FlightCore:
         self.inputs: Inputs | None = None
         self.guidance = None                 # the Commander's Guidance of the last tick
         self.events: list[tuple[str, str]] = []
-        self.recorder: Recorder | None = None
+        self.recorder = None                 # recording.Recorder, if recording
         self._airborne_pending = setup.airborne
         if setup.airborne:
             c = self.cmdr
@@ -544,50 +542,3 @@ class FlightCore:
                         f"samples ({jump:.2f} m off): estimate restarted on it")
             track.clear()
         return verdict
-
-
-class Recorder:
-    """Every input of a flight core, with the tick it came before, and every output:
-    a pickle stream (a header with the CoreSetup, then (k, name, args) and
-    (k, 'out', w_des) records), so the same inputs can be fed to another core."""
-
-    def __init__(self, path: str | Path, setup: CoreSetup):
-        self.f = open(path, "wb")
-        pickle.dump(("setup", setup), self.f)
-
-    def input(self, k: int, name: str, args: tuple) -> None:
-        pickle.dump((k, name, tuple(np.array(a, copy=True) if isinstance(a, np.ndarray) else a
-                                    for a in args)), self.f)
-
-    def output(self, k: int, w_des: np.ndarray) -> None:
-        pickle.dump((k, "out", w_des.copy()), self.f)
-
-    def close(self) -> None:
-        self.f.close()
-
-
-def read_recording(path: str | Path) -> tuple[CoreSetup, list]:
-    records = []
-    with open(path, "rb") as f:
-        _, setup = pickle.load(f)
-        while True:
-            try:
-                records.append(pickle.load(f))
-            except EOFError:
-                break
-    return setup, records
-
-
-def replay(core: FlightCore, records: list) -> tuple[np.ndarray, np.ndarray]:
-    """Feed recorded inputs to ``core``: (the recorded rotor commands, the core's),
-    each (n_ticks, 6)."""
-    recorded, ours = [], []
-    for k, name, args in records:
-        if name == "out":
-            recorded.append(args)
-            continue
-        out = getattr(core, name)(*args)
-        if name == "step":
-            ours.append(np.array(out, copy=True))
-    n = min(len(recorded), len(ours))
-    return np.array(recorded[:n]), np.array(ours[:n])

@@ -21,29 +21,20 @@ import time
 import numpy as np
 from numba import njit
 
-from sitl_vehicle.config import Scenario, VehicleSettings
+from sitl_vehicle.config import Scenario
 from sitl_vehicle.core.flight_core import FlightCore
+from sitl_vehicle.recording import Recorder
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.lockstep.metrics import compute_metrics
 from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
                                           SimResult, cols)
-from sitl_vehicle.params import ParamStore
 from sitl_vehicle.world.mocap import MocapEmulator
 from sitl_vehicle.world.plant import CS_EVENT, CS_EVENT_T, N_STATE, TouchdownEvent, disturbance_eval
 from sitl_vehicle.world.rover import make_path, rover_pva
-from sitl_vehicle.world.setup import core_setup, world_from_scenario
+from sitl_vehicle.world.setup import core_setup, make_params, world_from_scenario
 from sitl_vehicle.world.world import DroneWorld
 
 POST_TOUCHDOWN_S = 1.0   # keep simulating this long after touchdown (riding the rover)
-
-
-def make_params(sc: Scenario) -> ParamStore:
-    """The vehicle's parameters in a scenario: its gains and guidance, PX4's defaults
-    for the rest, then the scenario's [params] table (names as over MAVLink)."""
-    params = ParamStore(sc.gains, sc.guidance, VehicleSettings())
-    for name, value in getattr(sc, "params", {}).items():
-        params.set(name, value)
-    return params
 
 
 class Lockstep:
@@ -82,12 +73,15 @@ class Lockstep:
         return self.core.step(eul, acc)
 
 
-def run(sc: Scenario, seed: int, progress=None) -> SimResult:
+def run(sc: Scenario, seed: int, progress=None, record: str | None = None) -> SimResult:
     """Fly the scenario in lockstep. ``progress(t_s)`` is called about once a
-    simulated second, if given."""
+    simulated second, if given; ``record`` names a file for every input and output
+    of the flight core (flight_core.Recorder)."""
     wall0 = time.perf_counter()
     ls = Lockstep(sc, seed)
     world, core = ls.world, ls.core
+    if record is not None:
+        core.recorder = Recorder(record, core.setup)
     dt = ls.dt
     n_ticks = int(round(sc.duration_s * sc.control_hz))
     landing_wanted = sc.mission_kind == "land_on_rover"
@@ -135,6 +129,8 @@ def run(sc: Scenario, seed: int, progress=None) -> SimResult:
         if progress is not None and int(t) != last_progress:
             last_progress = int(t)
             progress(t)
+    if core.recorder is not None:
+        core.recorder.close()
     series = series[:k_end]
     _lumped_model_error(series, world.plant, sc.vehicle)
     metrics = compute_metrics(sc, seed, series, world.cs, exit_reason, t_request, land,

@@ -29,7 +29,8 @@ from pymavlink.dialects.v20 import common as M
 from sitl_vehicle.codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
 from sitl_vehicle.config import DroneSitlConfig
 from sitl_vehicle.core.autopilot import Autopilot
-from sitl_vehicle.core.flight_core import FlightCore, Recorder
+from sitl_vehicle.core.flight_core import FlightCore
+from sitl_vehicle.recording import Recorder
 from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
@@ -48,7 +49,7 @@ STALL_PAUSE_NS = 500_000_000     # a loop stall this long pauses vehicle time
 class DroneVehicle:
     def __init__(self, cfg: DroneSitlConfig, speed: float = 1.0, log_dir: str | None = None,
                  seed: int = 0, params_file: str | None = None, run_for_s: float | None = None,
-                 record_core: str | None = None):
+                 record_core: str | None = None, param_overrides: tuple = ()):
         self.cfg = cfg
         self.speed = speed
         self.run_for_s = run_for_s
@@ -58,6 +59,8 @@ class DroneVehicle:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.params_file = Path(params_file) if params_file else self.log_dir / "params.txt"
         params = ParamStore(cfg.gains, cfg.guidance, cfg.settings)
+        for name, value in param_overrides:        # a scenario's [params]
+            params.set(name, value)
         if params_file and Path(params_file).exists():
             params.load(params_file)
         ws = world_from_sitl(cfg)
@@ -343,18 +346,22 @@ class DroneVehicle:
 
 def main_drone(args) -> int:
     from sitl_vehicle.config import ConfigError, load_drone_sitl, load_scenario
-    from sitl_vehicle.world.setup import sitl_with_scenario
+    from sitl_vehicle.world.setup import apply_scenario_params, sitl_with_scenario
     try:
         cfg = load_drone_sitl(args.config, args.set)
+        overrides = ()
         if getattr(args, "scenario", None):
-            cfg = sitl_with_scenario(cfg, load_scenario(args.scenario))
+            sc = load_scenario(args.scenario)
+            cfg, overrides = sitl_with_scenario(cfg, sc), sc.params
+            apply_scenario_params(ParamStore(cfg.gains, cfg.guidance, cfg.settings), sc)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     try:
         v = DroneVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
                          params_file=args.params, run_for_s=args.duration,
-                         record_core=getattr(args, "record_core", None))
+                         record_core=getattr(args, "record_core", None),
+                         param_overrides=overrides)
     except Exception as e:
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 2

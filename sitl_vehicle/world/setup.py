@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from sitl_vehicle.config import Scenario
+from sitl_vehicle.config import ConfigError, Scenario, VehicleSettings
 from sitl_vehicle.core.flight_core import CoreSetup
-from sitl_vehicle.params import ParamStore
+from sitl_vehicle.params import ParamError, ParamStore
 from sitl_vehicle.world.world import SensorModel, WorldSetup
 
 
@@ -55,3 +55,21 @@ def core_setup(vehicle, params: ParamStore, control_hz: int, world: WorldSetup) 
     return CoreSetup(vehicle=vehicle, param_values=dict(params.values), control_hz=control_hz,
                      initial_position_ned_m=tuple(world.initial_position_ned_m),
                      airborne=world.airborne)
+
+
+def make_params(sc: Scenario) -> ParamStore:
+    """The vehicle's parameters in a scenario: its gains and guidance, PX4's defaults
+    for the rest, then the scenario's [params] table (names as over MAVLink)."""
+    params = ParamStore(sc.gains, sc.guidance, VehicleSettings())
+    apply_scenario_params(params, sc)
+    return params
+
+
+def apply_scenario_params(params: ParamStore, sc: Scenario) -> None:
+    """The scenario's [params] into a parameter store; a bad name or value is a
+    ConfigError naming the file and the key."""
+    for name, value in sc.params:
+        try:
+            params.set(name, value)
+        except (ParamError, KeyError) as e:
+            raise ConfigError(f"{sc.file}: key 'params.{name}' {e}") from None

@@ -1,0 +1,103 @@
+"""The house rules the architecture section of the README states, checked on the
+source: no import circles (lazy imports inside functions count), the flight core
+imports nothing of the edges, config is a leaf, and no source file is over 600 lines."""
+import ast
+from pathlib import Path
+
+from conftest import ROOT
+
+PACKAGES = ("sitl_vehicle", "bridge", "gcs")
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for f in (ROOT / pkg).rglob("*.py"):
+            rel = f.relative_to(ROOT).with_suffix("")
+            parts = list(rel.parts)
+            if parts[-1] == "__init__":
+                parts = parts[:-1]
+            out[".".join(parts)] = f
+    return out
+
+
+def _imports(name: str, f: Path, known: set[str]) -> set[str]:
+    tree = ast.parse(f.read_text())
+    pkg = name if f.name == "__init__.py" else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            targets = [base] + [f"{base}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", "") == "__import__":
+            raise AssertionError(f"{f}: __import__ hides an import")
+        else:
+            continue
+        for t in targets:
+            while t and t not in known:
+                t = t.rsplit(".", 1)[0] if "." in t else ""
+            if t and t != name:
+                found.add(t)
+    return found
+
+
+def _graph():
+    mods = _modules()
+    return {m: _imports(m, f, set(mods)) for m, f in mods.items()}
+
+
+def test_no_import_circles():
+    g = _graph()
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(g[m]):
+            # a package's __init__ re-exporting its own submodules is no circle
+            if n.startswith(m + ".") or m.startswith(n + "."):
+                continue
+            if state.get(n) == 1:
+                raise AssertionError("import circle: " + " -> ".join(stack[stack.index(n):] + [n]))
+            if n not in state:
+                visit(n)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(g):
+        if m not in state:
+            visit(m)
+
+
+def test_flight_core_and_config_import_nothing_of_the_edges():
+    g = _graph()
+    edges = ("sitl_vehicle.mavlink", "sitl_vehicle.processes", "sitl_vehicle.world",
+             "sitl_vehicle.lockstep", "sitl_vehicle.zenoh_io", "sitl_vehicle.codecs",
+             "sitl_vehicle.recording", "bridge", "gcs")
+    for m, deps in g.items():
+        if m.startswith("sitl_vehicle.core"):
+            bad = [d for d in deps if d.startswith(edges)]
+            assert not bad, f"{m} imports {bad}"
+        if m.startswith("sitl_vehicle.config"):
+            bad = [d for d in deps if not d.startswith("sitl_vehicle.config")]
+            assert not bad, f"{m} (config is a leaf) imports {bad}"
+    # and the core has no clock, socket, environment or file system
+    for f in (ROOT / "sitl_vehicle" / "core").glob("*.py"):
+        tree = ast.parse(f.read_text())
+        names = {a.name.split(".")[0] for n in ast.walk(tree)
+                 if isinstance(n, (ast.Import, ast.ImportFrom))
+                 for a in (n.names if isinstance(n, ast.Import) else [ast.alias(n.module or "")])}
+        assert not names & {"time", "socket", "select", "os", "zenoh", "pymavlink",
+                            "pickle", "pathlib"}, f"{f.name}: {names}"
+
+
+def test_no_source_file_over_600_lines():
+    long = [(str(f.relative_to(ROOT)), n) for f in _modules().values()
+            if (n := len(f.read_text().splitlines())) > 600]
+    assert not long, long
