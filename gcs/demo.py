@@ -8,7 +8,11 @@ import json
 import time
 from pathlib import Path
 
-from .cli import CliError, cmd_down, do_takeoff, land_on_rover, link_for, say, start_system
+from .actions import do_takeoff, land_on_rover
+from .common import CliError, say
+from .logs import plot_run
+from .session import cmd_down, link_for, start_system
+from .supervisor import close_zenoh
 
 
 def cmd_demo(args) -> int:
@@ -38,10 +42,8 @@ def cmd_demo(args) -> int:
         say(f"demo: FAILED: {e}")
     finally:
         g.close()
-        from .cli import close_zenoh
         close_zenoh()
         cmd_down(argparse.Namespace(session=str(sess_path)))
-    from .logs import plot_run
     for f in plot_run(Path(session["run_dir"])):
         say(f"demo: wrote {f}")
     say(f"demo: {'done' if rc == 0 else 'failed'} in {time.monotonic() - t0:.1f} s")

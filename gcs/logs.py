@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .cli import CliError, say
+from .common import CliError, say
 
 os.environ.setdefault("MAVLINK20", "1")
 

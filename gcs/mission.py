@@ -6,10 +6,12 @@ from __future__ import annotations
 import math
 import time
 import tomllib
-from pathlib import Path
 
-from .cli import (CliError, _result, _with_link, do_arm, do_takeoff, land_on_rover, say,
-                  supervisor_state)
+from .actions import do_arm, do_takeoff, land_on_rover, report_result
+from .common import CliError, say
+from .rover import set_path
+from .session import with_link
+from .supervisor import supervisor_state
 
 STEPS = ("arm", "disarm", "takeoff", "wait", "goto", "track", "land", "land_on_rover", "hold",
          "rtl", "param", "rover_path")
@@ -64,7 +66,7 @@ def _holds(session, g, sysid, cond: str, st: dict) -> bool:
 def cmd_mission(args) -> int:
     m = load_mission(args.file)
     if args.action == "upload":
-        return _with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
+        return with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
 
     def run(session, g, sysid):
         speed = session["speed"]
@@ -82,23 +84,22 @@ def cmd_mission(args) -> int:
             elif what == "goto":
                 from pymavlink.dialects.v20 import common as M
                 x, y, z = st["ned_m"]
-                _result(g, g.command_int(192, M.MAV_FRAME_LOCAL_NED, int(round(x * 1e4)),
+                report_result(g, g.command_int(192, M.MAV_FRAME_LOCAL_NED, int(round(x * 1e4)),
                                          int(round(y * 1e4)), z, -1, 0, 0, math.nan,
                                          sysid=sysid), f"go to {st['ned_m']}")
             elif what == "track":
-                _result(g, g.command(32, session["rover_id"], st.get("offset_m", 1.0),
+                report_result(g, g.command(32, session["rover_id"], st.get("offset_m", 1.0),
                                      sysid=sysid), "track the rover")
             elif what == "hold":
-                _result(g, g.set_mode(4, 3, sysid), "hold")
+                report_result(g, g.set_mode(4, 3, sysid), "hold")
             elif what == "rtl":
-                _result(g, g.command(20, sysid=sysid), "return")
+                report_result(g, g.command(20, sysid=sysid), "return")
             elif what == "land":
-                _result(g, g.command(21, sysid=sysid), "land")
+                report_result(g, g.command(21, sysid=sysid), "land")
             elif what == "land_on_rover":
                 land_on_rover(session, g, sysid, wait=st.get("wait", False),
                               offset=st.get("offset_m"), timeout_s=st.get("timeout_s", 120))
             elif what == "param":
-                from .cli import cmd_param  # noqa: F401  (same semantics as 'gcs param set')
                 from pymavlink.dialects.v20 import common as M
                 g.m.mav.param_set_send(sysid, 1, st["name"].encode(), float(st["value"]),
                                        M.MAV_PARAM_TYPE_REAL32)
@@ -106,7 +107,6 @@ def cmd_mission(args) -> int:
                         is None:
                     raise CliError(f"no answer setting {st['name']}")
             elif what == "rover_path":
-                from .rover import set_path
                 set_path(g, session["rover_id"], st["name"], st.get("speed_mps", 0.3),
                          st.get("size_m", 1.2))
             elif what == "wait":
@@ -134,7 +134,7 @@ def cmd_mission(args) -> int:
                            f"{', '.join(failed)}")
         say(f"mission {m.get('name', args.file)}: all {len(m.get('check', []))} checks hold")
         return 0
-    return _with_link(args, run)
+    return with_link(args, run)
 
 
 def check(session, g, sysid, c) -> tuple[bool, str]:

@@ -6,9 +6,19 @@ import select
 import sys
 import time
 
-from .cli import CliError, say
+from .common import CliError, say
+from .session import with_link
 
 PATHS = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5}
+
+
+def cmd_rover(args) -> int:
+    """``gcs rover drive`` and ``gcs rover path NAME``."""
+    def run(session, g, rid):
+        if args.action == "path":
+            return set_path(g, rid, args.name, args.speed, args.size)
+        return drive(g, rid, args.duration)
+    return with_link(args, run, role="rover")
 
 
 def set_path(g, rover_id: int, name: str, speed: float, size: float) -> int:

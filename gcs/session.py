@@ -1,0 +1,209 @@
+"""``gcs up`` and ``gcs down``: start the vehicle, the rover and the bridge as processes,
+wait until they are ready, keep what was started in a session file and stop it again;
+and the MAVLink link to the vehicles of a running session."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .common import CliError, say
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_SESSION = Path("runs") / ".gcs" / "session.json"
+BASE_PORTS = {"gcs": 14550, "gcs_local": 18570, "api": 14540, "api_local": 14580,
+              "bridge": 14560, "z_drone": 7450, "z_rover": 7451, "z_bridge": 7452,
+              "rover_gcs_local": 18571, "rover_api_local": 14581}
+
+
+def load_session(path: Path) -> dict:
+    if not path.exists():
+        raise CliError(f"no running system (no {path}); start one with 'gcs up'")
+    return json.loads(path.read_text())
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+        return True
+    except OSError:
+        return False
+
+
+def cmd_up(args) -> int:
+    sess_path = Path(args.session)
+    if sess_path.exists():
+        s = json.loads(sess_path.read_text())
+        if any(_alive(p["pid"]) for p in s["procs"]):
+            raise CliError(f"a system is already running ({sess_path}); 'gcs down' first")
+    session = start_system(args)
+    sess_path.parent.mkdir(parents=True, exist_ok=True)
+    sess_path.write_text(json.dumps(session, indent=1))
+    say(f"up: vehicle sysid {session['drone_id']}, rover sysid {session['rover_id']}, bridge "
+        f"on namespace {session['namespace']}; ground station port udp {session['ports']['gcs']}"
+        f"; speed x{session['speed']:g}; logs in {session['run_dir']}")
+    for p in session["procs"]:
+        say(f"  {p['name']:7s} pid {p['pid']:7d}  log {p['log']}")
+    return 0
+
+
+def start_system(args) -> dict:
+    off = args.port_offset
+    ports = {k: v + off for k, v in BASE_PORTS.items()}
+    run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    speed = args.speed
+    py = sys.executable
+    common = ["--speed", str(speed), "--log-dir", str(run_dir)]
+    drone = [py, "-m", "sitl_vehicle.cli", "drone", *common,
+             "--set", f"mavlink.gcs_port={ports['gcs']}",
+             "--set", f"mavlink.gcs_local_port={ports['gcs_local']}",
+             "--set", f"mavlink.api_port={ports['api']}",
+             "--set", f"mavlink.api_local_port={ports['api_local']}",
+             "--set", f"mavlink.bridge_port={ports['bridge']}",
+             "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_drone"]}"]']
+    if args.drone_config:
+        drone += ["--config", args.drone_config]
+    rover = [py, "-m", "sitl_vehicle.cli", "rover", *common,
+             "--set", f"mavlink.gcs_port={ports['gcs']}",
+             "--set", f"mavlink.gcs_local_port={ports['rover_gcs_local']}",
+             "--set", f"mavlink.api_port={ports['api']}",
+             "--set", f"mavlink.api_local_port={ports['rover_api_local']}",
+             "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_rover"]}"]',
+             "--set", f"rover.start_mode={args.rover_mode}"]
+    if args.rover_config:
+        rover += ["--config", args.rover_config]
+    bridge = [py, "-m", "bridge.main", "--vehicle-port", str(ports["bridge"]),
+              "--gcs-port", str(ports["gcs"]), "--connect", f"tcp/127.0.0.1:{ports['z_drone']}",
+              "--connect", f"tcp/127.0.0.1:{ports['z_rover']}",
+              "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}"]
+    key = getattr(args, "signing_key", None)
+    if key:
+        from sitl_vehicle.mavlink.links import parse_key
+        try:
+            parse_key(key)
+        except ValueError as e:
+            raise CliError(f"--signing-key: {e}") from None
+        for argv in (drone, rover, bridge):     # the rover is commanded too
+            argv += ["--set", f"security.signing_key={key}"]
+    for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
+                        (args.set_bridge, bridge)):
+        for kv in extra or []:
+            argv += ["--set", kv]
+    procs = []
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    try:
+        for name, argv in (("vehicle", drone), ("rover", rover), ("bridge", bridge)):
+            log = run_dir / f"{name}.log"
+            f = open(log, "w")
+            p = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env,
+                                 start_new_session=True)
+            procs.append({"name": name, "pid": p.pid, "log": str(log), "popen": p})
+            _wait_ready(procs[-1], timeout=120)
+        session = {"ports": ports, "speed": speed, "run_dir": str(run_dir), "namespace": "sitl",
+                   "drone_id": 1, "rover_id": 2, "signing_key": key or "",
+                   "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
+        _wait_link(session, timeout=15)
+        return session
+    except BaseException:
+        for p in procs:
+            if p["popen"].poll() is None:
+                p["popen"].terminate()
+        for p in procs:
+            try:
+                p["popen"].wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p["popen"].kill()
+        raise
+
+
+def _wait_ready(p: dict, timeout: float) -> None:
+    t0 = time.monotonic()
+    last = 0.0
+    while time.monotonic() - t0 < timeout:
+        text = Path(p["log"]).read_text(errors="replace")
+        if "READY" in text:
+            return
+        if p["popen"].poll() is not None:
+            raise CliError(f"{p['name']} exited ({p['popen'].returncode}):\n{text[-2000:]}")
+        if time.monotonic() - last > 5:
+            if last:
+                say(f"  waiting for {p['name']} ({time.monotonic() - t0:.0f} s; the first start "
+                    "compiles the flight core)")
+            last = time.monotonic()
+        time.sleep(0.1)
+    raise CliError(f"{p['name']} not ready within {timeout:.0f} s; see {p['log']}")
+
+
+def link_for(session: dict):
+    """The MAVLink link of a session; it signs when the session has a key."""
+    from .link import GcsLink
+    g = GcsLink(session["ports"]["gcs"], speed=session["speed"])
+    if session.get("signing_key"):
+        from sitl_vehicle.mavlink.links import setup_signing
+        setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]), link_id=9,
+                      sign_outgoing=True)
+    return g
+
+
+def _wait_link(session: dict, timeout: float) -> None:
+    from pymavlink.dialects.v20 import common as M
+    g = link_for(session)
+    try:
+        port = session["ports"]["gcs"]
+        if g.recv(["HEARTBEAT"], timeout, session["drone_id"]) is None:
+            raise CliError(f"no vehicle heard on udp {port} within {timeout:.0f} s")
+        if g.recv(["HEARTBEAT"], timeout, session["rover_id"]) is None:
+            raise CliError(f"no rover heard on udp {port} within {timeout:.0f} s")
+        ok = g.wait(lambda m: m.onboard_control_sensors_health &
+                    M.MAV_SYS_STATUS_SENSOR_VISION_POSITION, timeout, ("SYS_STATUS",),
+                    session["drone_id"])
+        if ok is None:
+            raise CliError(f"the vehicle has no motion capture after {timeout:.0f} s "
+                           "(is the bridge connected to the vehicles' zenoh endpoints?)")
+    finally:
+        g.close()
+
+
+def cmd_down(args) -> int:
+    path = Path(args.session)
+    s = load_session(path)
+    for p in reversed(s["procs"]):
+        if _alive(p["pid"]):
+            os.kill(p["pid"], signal.SIGTERM)
+    t0 = time.monotonic()
+    for p in reversed(s["procs"]):
+        while _alive(p["pid"]) and time.monotonic() - t0 < 10:
+            try:
+                os.waitpid(p["pid"], os.WNOHANG)
+            except ChildProcessError:
+                pass
+            time.sleep(0.05)
+        if _alive(p["pid"]):
+            os.kill(p["pid"], signal.SIGKILL)
+            say(f"  {p['name']} did not stop in 10 s: killed")
+        else:
+            say(f"  {p['name']} stopped")
+    path.unlink()
+    say(f"down: logs kept in {s['run_dir']}")
+    return 0
+
+
+def with_link(args, fn, role: str = "drone") -> int:
+    """Open the link of the running session, wait for the heartbeat of ``args.sysid``
+    (default: the session's drone, or with ``role="rover"`` its rover) and return
+    ``fn(session, link, sysid)``."""
+    session = load_session(Path(args.session))
+    g = link_for(session)
+    try:
+        sysid = args.sysid or session[f"{role}_id"]
+        if g.recv(["HEARTBEAT"], 10, sysid) is None:
+            who = "rover" if role == "rover" else "vehicle"
+            raise CliError(f"no {who} heard on udp {session['ports']['gcs']} within 10 s")
+        return fn(session, g, sysid)
+    finally:
+        g.close()
