@@ -24,7 +24,7 @@ from .demo import cmd_demo
 from .logs import cmd_log
 from .mission import cmd_mission
 from .params import cmd_param
-from .rover import cmd_rover
+from .rover import PATHS, ROVER_MODES, cmd_rover
 from .session import DEFAULT_SESSION, cmd_down, cmd_up
 from .status import cmd_status
 from .supervisor import close_zenoh
@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--run-dir")
     up.add_argument("--port-offset", type=int, default=0,
                     help="add this to every port (to run a second system beside the first)")
-    up.add_argument("--rover-mode", default="AUTO", choices=("AUTO", "HOLD", "MANUAL"))
+    up.add_argument("--rover-mode", default="AUTO", choices=sorted(ROVER_MODES))
     up.add_argument("--drone-config")
     up.add_argument("--rover-config")
     up.add_argument("--set-drone", action="append", metavar="KEY=VALUE")
@@ -89,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "for 0.2 s, 'gcs failure motor wrong -i 1 --value 0.8' leaves rotor 1 "
                     "at 80 %% thrust, 'gcs failure mocap ok' clears. README, Failure injection."))
     p.add_argument("unit", choices=tuple(FAILURE_UNITS))
-    p.add_argument("type", choices=FAILURE_TYPES)
+    p.add_argument("type", choices=tuple(FAILURE_TYPES))
     p.add_argument("-i", "--instance", type=int, default=0, help="motor 1..6 (0: all)")
     p.add_argument("--duration", type=float, help="seconds of a dropout or freeze "
                                                   "(default: until 'ok')")
@@ -119,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "space stop, q quit")
     d.add_argument("--duration", type=float)
     pp = rs.add_parser("path")
-    pp.add_argument("name", choices=("paper", "static", "line", "circle", "figure8", "random"))
+    pp.add_argument("name", choices=tuple(PATHS))
     pp.add_argument("--speed", type=float, default=0.3)
     pp.add_argument("--size", type=float, default=1.2)
     p.set_defaults(func=cmd_rover)

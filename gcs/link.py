@@ -16,25 +16,49 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
-RESULT_NAMES = {0: "accepted", 1: "temporarily rejected", 2: "denied", 3: "unsupported",
-                4: "failed", 5: "in progress", 6: "cancelled"}
-LANDED = {0: "undefined", 1: "on ground", 2: "in air", 3: "taking off", 4: "landing"}
+from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult  # noqa: E402
+
+GCS_SYSID = 255                                # the usual ground-station system id
+GCS_COMPID = M.MAV_COMP_ID_MISSIONPLANNER
+AUTOPILOT = M.MAV_COMP_ID_AUTOPILOT1           # the component commands go to
 
 
 def mode_name(custom_mode: int) -> str:
-    from sitl_vehicle.core.modes import FlightMode
+    """The PX4 name of a HEARTBEAT custom_mode ("AUTO.LOITER"), or "main/sub"."""
     try:
         return FlightMode.from_custom_mode(custom_mode).px4_name
     except ValueError:
         main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-        return {(1, 0): "MANUAL", (4, 4): "AUTO", (4, 3): "HOLD"}.get((main, sub),
-                                                                       f"{main}/{sub}")
+        return f"{main}/{sub}"
+
+
+def landed_name(landed_state: int) -> str:
+    """MAV_LANDED_STATE in words ("on ground"), or "?"."""
+    try:
+        state = LandedState(landed_state)
+    except ValueError:
+        return "?"
+    if state is LandedState.TAKEOFF:
+        return "taking off"                    # as gcs has always printed it
+    return state.name.replace("_", " ").lower()
+
+
+def result_name(result: int) -> str:
+    """MAV_RESULT in words ("temporarily rejected"), or the number."""
+    try:
+        return MavResult(result).name.replace("_", " ").lower()
+    except ValueError:
+        return str(result)
+
+
+def armed(heartbeat) -> bool:
+    return bool(heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
 class GcsLink:
-    def __init__(self, port: int = 14550, sysid: int = 255, speed: float = 1.0):
+    def __init__(self, port: int = 14550, sysid: int = GCS_SYSID, speed: float = 1.0):
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid,
-                                            source_component=190, dialect="common")
+                                            source_component=GCS_COMPID, dialect="common")
         self.speed = speed
         self.texts: list[str] = []
         self.text_log: list[tuple[float, int, str]] = []
@@ -112,19 +136,26 @@ class GcsLink:
     def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
         """COMMAND_LONG; returns the MAV_RESULT, or None without an answer."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        return self._until_ack(cmd, lambda: self.m.mav.command_long_send(sysid, 1, cmd, 0, *p),
-                               sysid, timeout)
+        return self._until_ack(
+            cmd, lambda: self.m.mav.command_long_send(sysid, AUTOPILOT, cmd, 0, *p), sysid,
+            timeout)
 
     def command_int(self, cmd: int, frame: int, x: int, y: int, z: float, *params,
                     sysid: int = 1, timeout: float = 5.0):
         """COMMAND_INT; returns the MAV_RESULT, or None without an answer."""
         p = [float(v) for v in params] + [0.0] * (4 - len(params))
         return self._until_ack(
-            cmd, lambda: self.m.mav.command_int_send(sysid, 1, frame, cmd, 0, 0, *p, x, y, z),
+            cmd, lambda: self.m.mav.command_int_send(sysid, AUTOPILOT, frame, cmd, 0, 0, *p, x,
+                                                     y, z),
             sysid, timeout)
 
     def set_mode(self, main: int, sub: int = 0, sysid: int = 1):
-        return self.command(176, 1, main, sub, sysid=sysid)
+        """MAV_CMD_DO_SET_MODE with a PX4 (main, sub) mode; returns the MAV_RESULT."""
+        return self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub,
+                            sysid=sysid)
+
+    def set_flight_mode(self, mode: FlightMode, sysid: int = 1):
+        return self.set_mode(*mode.value, sysid=sysid)
 
     def local_position(self, sysid=1, timeout=3.0):
         return self.latest("LOCAL_POSITION_NED", sysid, timeout)

@@ -7,8 +7,12 @@ import math
 import time
 import tomllib
 
-from .actions import do_arm, do_takeoff, land_on_rover, report_result
-from .common import CliError, say
+from sitl_vehicle.core.modes import LandedState
+
+from .actions import (do_arm, do_takeoff, follow_rover, go_to, hold, land, land_on_rover,
+                      return_to_launch)
+from .common import EXIT_OK, CliError, say
+from .link import AUTOPILOT, M, armed, mode_name
 from .rover import set_path
 from .session import with_link
 from .supervisor import supervisor_state
@@ -17,8 +21,9 @@ STEPS = ("arm", "disarm", "takeoff", "wait", "goto", "track", "land", "land_on_r
          "rtl", "param", "rover_path")
 CONDITIONS = ("time", "altitude_above", "near", "landed", "disarmed", "mode", "hover")
 CHECKS = ("landed_on_rover_within_m", "landed", "disarmed", "mode", "near")
-MISSION_CMDS = {"takeoff": 22, "waypoint": 16, "loiter": 19, "land": 21, "land_on_rover": 21,
-                "rtl": 20}
+MISSION_CMDS = {"takeoff": M.MAV_CMD_NAV_TAKEOFF, "waypoint": M.MAV_CMD_NAV_WAYPOINT,
+                "loiter": M.MAV_CMD_NAV_LOITER_TIME, "land": M.MAV_CMD_NAV_LAND,
+                "land_on_rover": M.MAV_CMD_NAV_LAND, "rtl": M.MAV_CMD_NAV_RETURN_TO_LAUNCH}
 
 
 def load_mission(path: str) -> dict:
@@ -42,7 +47,6 @@ def load_mission(path: str) -> dict:
 
 
 def _holds(session, g, sysid, cond: str, st: dict) -> bool:
-    from .link import mode_name
     if cond == "time":
         return False
     lp = g.last.get((sysid, "LOCAL_POSITION_NED"))
@@ -55,9 +59,9 @@ def _holds(session, g, sysid, cond: str, st: dict) -> bool:
     if cond == "hover":
         return lp is not None and math.hypot(lp.vx, lp.vy, lp.vz) < st.get("tol_mps", 0.05)
     if cond == "landed":
-        return ess is not None and ess.landed_state == 1
+        return ess is not None and ess.landed_state == LandedState.ON_GROUND
     if cond == "disarmed":
-        return hb is not None and not hb.base_mode & 128
+        return hb is not None and not armed(hb)
     if cond == "mode":
         return hb is not None and mode_name(hb.custom_mode) == st["value"]
     raise CliError(f"unknown condition {cond}")
@@ -67,74 +71,75 @@ def cmd_mission(args) -> int:
     m = load_mission(args.file)
     if args.action == "upload":
         return with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
+    return with_link(args, lambda s, g, sysid: run_mission(s, g, sysid, m, args.file))
 
-    def run(session, g, sysid):
-        speed = session["speed"]
-        t_start = time.monotonic()
-        total = m.get("timeout_s", 600.0) / speed
-        for i, st in enumerate(m.get("step", []), 1):
-            if time.monotonic() - t_start > total:
-                raise CliError(f"mission timed out after {m.get('timeout_s', 600)} s")
-            what = st["do"]
-            say(f"step {i}: {what} " + " ".join(f"{k}={v}" for k, v in st.items() if k != "do"))
-            if what in ("arm", "disarm"):
-                do_arm(session, g, sysid, what == "arm")
-            elif what == "takeoff":
-                do_takeoff(session, g, sysid, st.get("alt_m", 1.5), wait=st.get("wait", True))
-            elif what == "goto":
-                from pymavlink.dialects.v20 import common as M
-                x, y, z = st["ned_m"]
-                report_result(g, g.command_int(192, M.MAV_FRAME_LOCAL_NED, int(round(x * 1e4)),
-                                         int(round(y * 1e4)), z, -1, 0, 0, math.nan,
-                                         sysid=sysid), f"go to {st['ned_m']}")
-            elif what == "track":
-                report_result(g, g.command(32, session["rover_id"], st.get("offset_m", 1.0),
-                                     sysid=sysid), "track the rover")
-            elif what == "hold":
-                report_result(g, g.set_mode(4, 3, sysid), "hold")
-            elif what == "rtl":
-                report_result(g, g.command(20, sysid=sysid), "return")
-            elif what == "land":
-                report_result(g, g.command(21, sysid=sysid), "land")
-            elif what == "land_on_rover":
-                land_on_rover(session, g, sysid, wait=st.get("wait", False),
-                              offset=st.get("offset_m"), timeout_s=st.get("timeout_s", 120))
-            elif what == "param":
-                from pymavlink.dialects.v20 import common as M
-                g.m.mav.param_set_send(sysid, 1, st["name"].encode(), float(st["value"]),
-                                       M.MAV_PARAM_TYPE_REAL32)
-                if g.recv(["PARAM_VALUE"], 3, sysid, cond=lambda p: p.param_id == st["name"]) \
-                        is None:
-                    raise CliError(f"no answer setting {st['name']}")
-            elif what == "rover_path":
-                set_path(g, session["rover_id"], st["name"], st.get("speed_mps", 0.3),
-                         st.get("size_m", 1.2))
-            elif what == "wait":
-                cond = st["until"]
-                limit = st.get("timeout_s", 60.0)
-                t0 = time.monotonic()
-                while True:
-                    g.pump(0.05)
-                    el = (time.monotonic() - t0) * speed
-                    if cond == "time" and el >= st["value"]:
-                        break
-                    if cond != "time" and _holds(session, g, sysid, cond, st):
-                        break
-                    if cond != "time" and el > limit:
-                        raise CliError(f"step {i}: '{cond}' did not hold within {limit:g} s "
-                                       "(vehicle time)")
-        failed = []
-        for c in m.get("check", []):
-            ok, detail = check(session, g, sysid, c)
-            say(f"check {c['kind']} {c.get('value', '')}: {'ok' if ok else 'FAILED'} {detail}")
-            if not ok:
-                failed.append(c["kind"])
-        if failed:
-            raise CliError(f"mission {m.get('name', args.file)}: {len(failed)} check(s) failed: "
-                           f"{', '.join(failed)}")
-        say(f"mission {m.get('name', args.file)}: all {len(m.get('check', []))} checks hold")
-        return 0
-    return with_link(args, run)
+
+def run_mission(session, g, sysid, m: dict, path: str) -> int:
+    """The steps in order, then the checks; a CliError when one fails."""
+    t_start = time.monotonic()
+    total = m.get("timeout_s", 600.0) / session["speed"]
+    for i, st in enumerate(m.get("step", []), 1):
+        if time.monotonic() - t_start > total:
+            raise CliError(f"mission timed out after {m.get('timeout_s', 600)} s")
+        say(f"step {i}: {st['do']} " + " ".join(f"{k}={v}" for k, v in st.items() if k != "do"))
+        _run_step(session, g, sysid, i, st)
+    failed = []
+    for c in m.get("check", []):
+        ok, detail = check(session, g, sysid, c)
+        say(f"check {c['kind']} {c.get('value', '')}: {'ok' if ok else 'FAILED'} {detail}")
+        if not ok:
+            failed.append(c["kind"])
+    if failed:
+        raise CliError(f"mission {m.get('name', path)}: {len(failed)} check(s) failed: "
+                       f"{', '.join(failed)}")
+    say(f"mission {m.get('name', path)}: all {len(m.get('check', []))} checks hold")
+    return EXIT_OK
+
+
+def _run_step(session, g, sysid, i: int, st: dict) -> None:
+    what = st["do"]
+    if what in ("arm", "disarm"):
+        do_arm(session, g, sysid, what == "arm")
+    elif what == "takeoff":
+        do_takeoff(session, g, sysid, st.get("alt_m", 1.5), wait=st.get("wait", True))
+    elif what == "goto":
+        go_to(g, sysid, st["ned_m"], f"go to {st['ned_m']}")
+    elif what == "track":
+        follow_rover(session, g, sysid, st.get("offset_m", 1.0), "track the rover")
+    elif what == "hold":
+        hold(g, sysid)
+    elif what == "rtl":
+        return_to_launch(g, sysid, "return")
+    elif what == "land":
+        land(g, sysid)
+    elif what == "land_on_rover":
+        land_on_rover(session, g, sysid, wait=st.get("wait", False),
+                      offset=st.get("offset_m"), timeout_s=st.get("timeout_s", 120))
+    elif what == "param":
+        g.m.mav.param_set_send(sysid, AUTOPILOT, st["name"].encode(), float(st["value"]),
+                               M.MAV_PARAM_TYPE_REAL32)
+        if g.recv(["PARAM_VALUE"], 3, sysid, cond=lambda p: p.param_id == st["name"]) is None:
+            raise CliError(f"no answer setting {st['name']}")
+    elif what == "rover_path":
+        set_path(g, session["rover_id"], st["name"], st.get("speed_mps", 0.3),
+                 st.get("size_m", 1.2))
+    elif what == "wait":
+        _wait_step(session, g, sysid, i, st)
+
+
+def _wait_step(session, g, sysid, i: int, st: dict) -> None:
+    cond = st["until"]
+    limit = st.get("timeout_s", 60.0)
+    t0 = time.monotonic()
+    while True:
+        g.pump(0.05)
+        el = (time.monotonic() - t0) * session["speed"]
+        if cond == "time" and el >= st["value"]:
+            return
+        if cond != "time" and _holds(session, g, sysid, cond, st):
+            return
+        if cond != "time" and el > limit:
+            raise CliError(f"step {i}: '{cond}' did not hold within {limit:g} s (vehicle time)")
 
 
 def check(session, g, sysid, c) -> tuple[bool, str]:
@@ -147,12 +152,10 @@ def check(session, g, sysid, c) -> tuple[bool, str]:
             return False, f"(supervisor: {st['phase']})"
         e = st["result"]["touchdown_horizontal_error_m"]
         return e <= c["value"], f"(touchdown {e * 100:.1f} cm from the centre)"
-    return _holds(session, g, sysid, {"landed": "landed", "disarmed": "disarmed",
-                                      "mode": "mode", "near": "near"}[k], c), ""
+    return _holds(session, g, sysid, k, c), ""       # the other checks are conditions
 
 
 def upload(g, sysid, m, path) -> int:
-    from pymavlink.dialects.v20 import common as M
     items = m.get("item", [])
     if not items:
         raise CliError(f"{path}: no [[item]] to upload")
@@ -162,12 +165,12 @@ def upload(g, sysid, m, path) -> int:
         if kind not in MISSION_CMDS:
             raise CliError(f"{path}: item {i + 1}: kind must be one of {', '.join(MISSION_CMDS)}")
         x, y, z = it.get("ned_m", [0.0, 0.0, 0.0])
+        precland = M.PRECISION_LAND_MODE_REQUIRED if kind == "land_on_rover" else 0
         msgs.append(M.MAVLink_mission_item_int_message(
-            sysid, 1, i, M.MAV_FRAME_LOCAL_NED, MISSION_CMDS[kind], 0, 1,
-            float(it.get("seconds", it.get("hold_s", 0.0))),
-            2.0 if kind == "land_on_rover" else 0.0, 0.0, math.nan, int(round(x * 1e4)),
-            int(round(y * 1e4)), float(z), 0))
-    g.m.mav.mission_count_send(sysid, 1, len(msgs), 0)
+            sysid, AUTOPILOT, i, M.MAV_FRAME_LOCAL_NED, MISSION_CMDS[kind], 0, 1,
+            float(it.get("seconds", it.get("hold_s", 0.0))), float(precland), 0.0, math.nan,
+            int(round(x * 1e4)), int(round(y * 1e4)), float(z), M.MAV_MISSION_TYPE_MISSION))
+    g.m.mav.mission_count_send(sysid, AUTOPILOT, len(msgs), M.MAV_MISSION_TYPE_MISSION)
     for _ in range(len(msgs)):
         req = g.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 5, sysid)
         if req is None:
@@ -177,8 +180,8 @@ def upload(g, sysid, m, path) -> int:
                            f"{'; '.join(g.texts[-2:])}")
         g.m.mav.send(msgs[req.seq])
     ack = g.recv(["MISSION_ACK"], 5, sysid)
-    if ack is None or ack.type != 0:
+    if ack is None or ack.type != M.MAV_MISSION_ACCEPTED:
         raise CliError(f"mission upload refused: {ack.type if ack else 'no answer'} "
                        f"{'; '.join(g.texts[-2:])}")
     say(f"uploaded {len(msgs)} mission items")
-    return 0
+    return EXIT_OK

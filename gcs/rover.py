@@ -1,15 +1,20 @@
 """The rover from the ground station: keyboard teleop through MANUAL_CONTROL, and the
-scripted paths (the rover's custom command 31010, README)."""
+scripted paths (the rover's custom command CMD_SET_PATH, README)."""
 from __future__ import annotations
 
 import select
 import sys
 import time
 
-from .common import CliError, say
+from sitl_vehicle.core.modes import MavResult
+from sitl_vehicle.processes.rover import CMD_SET_PATH, MODES as ROVER_MODES
+from sitl_vehicle.world.rover import CODES, EXTERNAL
+
+from .common import EXIT_OK, CliError, say
 from .session import with_link
 
-PATHS = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5}
+# the scripted paths by name; EXTERNAL (a rover known from outside) is no path to set
+PATHS = {name: code for name, code in CODES.items() if code != EXTERNAL}
 
 
 def cmd_rover(args) -> int:
@@ -24,17 +29,17 @@ def cmd_rover(args) -> int:
 def set_path(g, rover_id: int, name: str, speed: float, size: float) -> int:
     if speed <= 0 or size <= 0:
         raise CliError("--speed and --size must be positive")
-    res = g.command(31010, PATHS[name], speed, size, sysid=rover_id)
-    if res != 0:
+    res = g.command(CMD_SET_PATH, PATHS[name], speed, size, sysid=rover_id)
+    if res != MavResult.ACCEPTED:
         raise CliError(f"the rover refused the path: {g.reason or res}")
     say(f"rover: {name} at {speed:g} m/s, size {size:g} m (AUTO)")
-    return 0
+    return EXIT_OK
 
 
 def drive(g, rover_id: int, duration: float | None = None) -> int:
     """w/s: north/south, a/d: west/east, space: stop, q: quit. Keys set the stick;
     it is sent at 20 Hz (the rover stops 0.5 s after the last message)."""
-    if g.set_mode(1, 0, sysid=rover_id) != 0:
+    if g.set_mode(*ROVER_MODES["MANUAL"], sysid=rover_id) != MavResult.ACCEPTED:
         raise CliError(f"the rover refused MANUAL: {g.reason}")
     tty = sys.stdin.isatty()
     old = None
@@ -65,6 +70,6 @@ def drive(g, rover_id: int, duration: float | None = None) -> int:
         if old is not None:
             import termios
             termios.tcsetattr(sys.stdin, termios.TCSADRAIN, old)
-        g.set_mode(4, 3, sysid=rover_id)
+        g.set_mode(*ROVER_MODES["HOLD"], sysid=rover_id)
     say("rover: HOLD")
-    return 0
+    return EXIT_OK

@@ -9,14 +9,14 @@ import sys
 import time
 from pathlib import Path
 
-from .common import CliError, say
+from .common import EXIT_OK, CliError, say
+from .link import armed, landed_name, mode_name
 from .session import link_for, load_session
 from .supervisor import zenoh_session
 
 
 def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None) -> dict:
     """Collect the latest of everything for about ``seconds`` of wall time."""
-    from .link import LANDED, mode_name
     d, r = session["drone_id"], session["rover_id"]
     t_end = time.monotonic() + seconds
     while time.monotonic() < t_end:
@@ -26,10 +26,10 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None) -> dic
     hb = L.get((d, "HEARTBEAT"))
     if hb is not None:
         out["mode"] = mode_name(hb.custom_mode)
-        out["armed"] = bool(hb.base_mode & 128)
+        out["armed"] = armed(hb)
     ess = L.get((d, "EXTENDED_SYS_STATE"))
     if ess is not None:
-        out["landed_state"] = LANDED.get(ess.landed_state, "?")
+        out["landed_state"] = landed_name(ess.landed_state)
     lp = L.get((d, "LOCAL_POSITION_NED"))
     if lp is not None:
         out["position_ned_m"] = [round(lp.x, 3), round(lp.y, 3), round(lp.z, 3)]
@@ -155,9 +155,9 @@ def cmd_status(args, watch: bool = False) -> int:
             else:
                 say(_fmt_status(s))
             if not watch or (args.duration and time.monotonic() - t0 >= args.duration):
-                return 0
+                return EXIT_OK
     except KeyboardInterrupt:
-        return 0
+        return EXIT_OK
     finally:
         w.close()
         g.close()
