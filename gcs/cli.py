@@ -16,6 +16,7 @@ Exit codes: 0 done, 1 refused or failed (the vehicle's reason is printed), 2 bad
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 
 from .actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
@@ -36,11 +37,24 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--session", default=str(DEFAULT_SESSION),
                     help="session file of 'gcs up' (default runs/.gcs/session.json)")
     sub = ap.add_subparsers(dest="command", required=True)
+    _add_session(sub)
+    _add_flight(sub)
+    _add_failure(sub)
+    _add_param(sub)
+    _add_mission(sub)
+    _add_rover(sub)
+    _add_log(sub)
+    _add_demo(sub)
+    return ap
 
-    def with_sysid(p):
-        p.add_argument("--sysid", type=int, help="vehicle system id (default: the drone)")
-        return p
 
+def _with_sysid(p):
+    p.add_argument("--sysid", type=int, help="vehicle system id (default: the drone)")
+    return p
+
+
+def _add_session(sub) -> None:
+    """up, down, status, watch."""
     up = sub.add_parser("up", help="start vehicle, rover and bridge")
     up.add_argument("--speed", type=float, default=1.0)
     up.add_argument("--run-dir")
@@ -58,31 +72,38 @@ def build_parser() -> argparse.ArgumentParser:
     up.set_defaults(func=cmd_up)
     sub.add_parser("down", help="stop what 'gcs up' started").set_defaults(func=cmd_down)
     for name in ("status", "watch"):
-        p = with_sysid(sub.add_parser(name, help=f"{name} the system"))
+        p = _with_sysid(sub.add_parser(name, help=f"{name} the system"))
         p.add_argument("--json", action="store_true")
         p.add_argument("--duration", type=float, help="watch: stop after this many seconds")
-        p.set_defaults(func=lambda a, w=(name == "watch"): cmd_status(a, w))
+        p.set_defaults(func=functools.partial(cmd_status, watch=name == "watch"))
+
+
+def _add_flight(sub) -> None:
+    """arm, disarm, hold, rtl, abort, takeoff, goto, track, land."""
     for name in ("arm", "disarm", "hold", "rtl", "abort"):
-        with_sysid(sub.add_parser(name)).set_defaults(func=cmd_simple)
-    p = with_sysid(sub.add_parser("takeoff"))
+        _with_sysid(sub.add_parser(name)).set_defaults(func=cmd_simple)
+    p = _with_sysid(sub.add_parser("takeoff"))
     p.add_argument("--alt", type=float, default=1.5)
     p.add_argument("--no-wait", action="store_true")
     p.set_defaults(func=cmd_simple)
-    p = with_sysid(sub.add_parser("goto", help="go to a local NED position (z down)"))
+    p = _with_sysid(sub.add_parser("goto", help="go to a local NED position (z down)"))
     for k in ("x", "y", "z"):
         p.add_argument(k, type=float)
     p.add_argument("--no-wait", action="store_true")
     p.set_defaults(func=cmd_simple)
-    p = with_sysid(sub.add_parser("track", help="track the rover from above"))
+    p = _with_sysid(sub.add_parser("track", help="track the rover from above"))
     p.add_argument("--offset", type=float, default=1.0)
     p.set_defaults(func=cmd_simple)
-    p = with_sysid(sub.add_parser("land"))
+    p = _with_sysid(sub.add_parser("land"))
     p.add_argument("--on-rover", action="store_true")
     p.add_argument("--direct", action="store_true",
                    help="with --on-rover: the vehicle's own PRECLAND, without the supervisor")
     p.add_argument("--no-wait", action="store_true")
     p.set_defaults(func=cmd_simple)
-    p = with_sysid(sub.add_parser(
+
+
+def _add_failure(sub) -> None:
+    p = _with_sysid(sub.add_parser(
         "failure", help="inject a failure (MAV_CMD_INJECT_FAILURE; SYS_FAILURE_EN must be 1)",
         description="Inject a failure into the simulated world, as PX4's 'failure' command: "
                     "'gcs failure mocap off --duration 0.2' drops the drone's motion capture "
@@ -98,7 +119,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "glitch offset x y z (m)")
     p.add_argument("--rover", action="store_true", help="the rover's motion capture")
     p.set_defaults(func=cmd_simple)
-    p = with_sysid(sub.add_parser("param"))
+
+
+def _add_param(sub) -> None:
+    p = _with_sysid(sub.add_parser("param"))
     ps = p.add_subparsers(dest="action", required=True)
     ps.add_parser("list")
     ps.add_parser("get").add_argument("name")
@@ -108,12 +132,18 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_parser("save").add_argument("file")
     ps.add_parser("load").add_argument("file")
     p.set_defaults(func=cmd_param)
-    p = with_sysid(sub.add_parser("mission"))
+
+
+def _add_mission(sub) -> None:
+    p = _with_sysid(sub.add_parser("mission"))
     ms = p.add_subparsers(dest="action", required=True)
     ms.add_parser("run").add_argument("file")
     ms.add_parser("upload").add_argument("file")
     p.set_defaults(func=cmd_mission)
-    p = with_sysid(sub.add_parser("rover"))
+
+
+def _add_rover(sub) -> None:
+    p = _with_sysid(sub.add_parser("rover"))
     rs = p.add_subparsers(dest="action", required=True)
     d = rs.add_parser("drive", help="keyboard teleop: w/s north/south, a/d west/east, "
                                     "space stop, q quit")
@@ -123,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--speed", type=float, default=0.3)
     pp.add_argument("--size", type=float, default=1.2)
     p.set_defaults(func=cmd_rover)
+
+
+def _add_log(sub) -> None:
     p = sub.add_parser("log")
     ls = p.add_subparsers(dest="action", required=True)
     ls.add_parser("list")
@@ -132,13 +165,15 @@ def build_parser() -> argparse.ArgumentParser:
     le.add_argument("run", nargs="?")
     le.add_argument("--csv", action="store_true", required=True)
     p.set_defaults(func=cmd_log)
+
+
+def _add_demo(sub) -> None:
     p = sub.add_parser("demo", help="up, take off, hover, land on the moving rover, plots, down")
     p.add_argument("--speed", type=float, default=2.0)
     p.add_argument("--run-dir")
     p.add_argument("--port-offset", type=int, default=0)
     p.add_argument("--alt", type=float, default=1.5)
     p.set_defaults(func=cmd_demo)
-    return ap
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -91,6 +91,7 @@ def _plain(v):
 
 
 def plot_run(run: Path) -> list[Path]:
+    """Figures like the paper's Figs. 6-9 from the run's drone (and rover) tlog."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -101,19 +102,33 @@ def plot_run(run: Path) -> list[Path]:
     d = read_tlog(drones[0])
     r = read_tlog(rovers[0]) if rovers else {}
     sysid = int(drones[0].stem.replace("drone", "") or 1)
-
-    def series(msgs, src, fields):
-        rows = [(m._timestamp, *[getattr(m, f) for f in fields]) for m in msgs
-                if m.get_srcSystem() == src]
-        return np.array(rows) if rows else np.zeros((0, 1 + len(fields)))
-    lp = series(d.get("LOCAL_POSITION_NED", []), sysid, ("x", "y", "z"))
-    rp = series(r.get("LOCAL_POSITION_NED", []), sysid + 1, ("x", "y", "z")) if r else \
+    lp = _series(d.get("LOCAL_POSITION_NED", []), sysid, ("x", "y", "z"))
+    rp = _series(r.get("LOCAL_POSITION_NED", []), sysid + 1, ("x", "y", "z")) if r else \
         np.zeros((0, 4))
     if len(lp) == 0:
         raise CliError(f"{run}: the drone tlog has no LOCAL_POSITION_NED")
-    t0 = lp[0, 0]
     files = []
-    # tracking error to the rover (Fig. 6)
+    for name, draw in (("fig6_tracking_error.png", lambda: _tracking(plt, run, lp, rp)),
+                       ("fig7_8_disturbance_estimates.png",
+                        lambda: _disturbances(plt, d.get("DEBUG_VECT", []), sysid, lp[0, 0])),
+                       ("fig9_trajectories_3d.png", lambda: _trajectories(plt, lp, rp))):
+        fig = draw()
+        f = run / name
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        files.append(f)
+    return files
+
+
+def _series(msgs, src, fields):
+    rows = [(m._timestamp, *[getattr(m, f) for f in fields]) for m in msgs
+            if m.get_srcSystem() == src]
+    return np.array(rows) if rows else np.zeros((0, 1 + len(fields)))
+
+
+def _tracking(plt, run: Path, lp, rp):
+    """The tracking error to the rover (Fig. 6)."""
+    t0 = lp[0, 0]
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     if len(rp) > 1:
         ri = np.stack([np.interp(lp[:, 0], rp[:, 0], rp[:, i]) for i in (1, 2, 3)], axis=1)
@@ -131,12 +146,11 @@ def plot_run(run: Path) -> list[Path]:
     for a in axs:
         a.grid(alpha=0.3)
         a.legend(fontsize=7)
-    f = run / "fig6_tracking_error.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
-    # disturbance estimates (Figs. 7 and 8)
-    dv = d.get("DEBUG_VECT", [])
+    return fig
+
+
+def _disturbances(plt, dv, sysid: int, t0: float):
+    """The EHGO's disturbance estimates (Figs. 7 and 8)."""
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for ax, name, unit in ((axs[0], "VSIG_XI", "rad/s^2"), (axs[1], "SIG_RHO", "m/s^2")):
         s = np.array([(m._timestamp, m.x, m.y, m.z) for m in dv
@@ -150,11 +164,11 @@ def plot_run(run: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     axs[1].set_xlabel("t (s)")
-    f = run / "fig7_8_disturbance_estimates.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
-    # 3-D trajectories (Fig. 9)
+    return fig
+
+
+def _trajectories(plt, lp, rp):
+    """The 3-D trajectories (Fig. 9)."""
     fig = plt.figure(figsize=(7, 5.5))
     ax = fig.add_subplot(projection="3d")
     ax.plot(lp[:, 1], lp[:, 2], -lp[:, 3], "--", label="hexrotor")
@@ -165,8 +179,4 @@ def plot_run(run: Path) -> list[Path]:
     ax.set_ylabel("east (m)")
     ax.set_zlabel("up (m)")
     ax.legend(fontsize=8)
-    f = run / "fig9_trajectories_3d.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
-    return files
+    return fig
