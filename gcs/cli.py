@@ -69,6 +69,9 @@ def _add_session(sub) -> None:
     up.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits: the "
                                           "vehicle then takes only signed messages; gcs "
                                           "and the bridge sign with it (kept in the session)")
+    up.add_argument("--scenario", metavar="FILE",
+                    help="scenario TOML (e.g. configs/scenarios/experiment_like.toml), passed "
+                         "as an absolute path to the vehicle and the rover")
     up.set_defaults(func=cmd_up)
     sub.add_parser("down", help="stop what 'gcs up' started").set_defaults(func=cmd_down)
     for name in ("status", "watch"):

@@ -4,14 +4,13 @@ stop everything."""
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 from .actions import do_takeoff, land_on_rover
-from .common import CliError, say
+from .common import EXIT_FAILED, EXIT_OK, CliError, say
 from .logs import plot_run
-from .session import cmd_down, link_for, start_system
+from .session import cmd_down, link_for, save_session, start_system
 from .supervisor import close_zenoh
 
 
@@ -19,15 +18,15 @@ def cmd_demo(args) -> int:
     sess_path = Path(args.session)
     up = argparse.Namespace(speed=args.speed, run_dir=args.run_dir, port_offset=args.port_offset,
                             rover_mode="AUTO", drone_config=None, rover_config=None,
-                            set_drone=None, set_rover=None, set_bridge=None, signing_key=None)
+                            set_drone=None, set_rover=None, set_bridge=None, signing_key=None,
+                            scenario=None)
     t0 = time.monotonic()
     say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at x{args.speed:g} "
         "speed ...")
     session = start_system(up)
-    sess_path.parent.mkdir(parents=True, exist_ok=True)
-    sess_path.write_text(json.dumps(session, indent=1))
+    save_session(sess_path, session)
     g = link_for(session)
-    rc = 1
+    rc = EXIT_FAILED
     try:
         say(f"demo: up in {time.monotonic() - t0:.1f} s; logs in {session['run_dir']}")
         do_takeoff(session, g, session["drone_id"], args.alt)
@@ -37,7 +36,7 @@ def cmd_demo(args) -> int:
             g.pump(0.05)
         say(f"demo: hovered {hover_s:g} s; requesting the landing on the moving rover")
         land_on_rover(session, g, session["drone_id"], wait=True)
-        rc = 0
+        rc = EXIT_OK
     except CliError as e:
         say(f"demo: FAILED: {e}")
     finally:
@@ -46,5 +45,5 @@ def cmd_demo(args) -> int:
         cmd_down(argparse.Namespace(session=str(sess_path)))
     for f in plot_run(Path(session["run_dir"])):
         say(f"demo: wrote {f}")
-    say(f"demo: {'done' if rc == 0 else 'failed'} in {time.monotonic() - t0:.1f} s")
+    say(f"demo: {'done' if rc == EXIT_OK else 'failed'} in {time.monotonic() - t0:.1f} s")
     return rc

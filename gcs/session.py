@@ -11,7 +11,10 @@ import sys
 import time
 from pathlib import Path
 
-from .common import CliError, say
+from sitl_vehicle.mavlink.links import parse_key, setup_signing
+
+from .common import EXIT_OK, CliError, say
+from .link import GcsLink, M
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSION = Path("runs") / ".gcs" / "session.json"
@@ -34,6 +37,11 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def save_session(path: Path, session: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(session, indent=1))
+
+
 def cmd_up(args) -> int:
     sess_path = Path(args.session)
     if sess_path.exists():
@@ -41,24 +49,50 @@ def cmd_up(args) -> int:
         if any(_alive(p["pid"]) for p in s["procs"]):
             raise CliError(f"a system is already running ({sess_path}); 'gcs down' first")
     session = start_system(args)
-    sess_path.parent.mkdir(parents=True, exist_ok=True)
-    sess_path.write_text(json.dumps(session, indent=1))
+    save_session(sess_path, session)
     say(f"up: vehicle sysid {session['drone_id']}, rover sysid {session['rover_id']}, bridge "
         f"on namespace {session['namespace']}; ground station port udp {session['ports']['gcs']}"
         f"; speed x{session['speed']:g}; logs in {session['run_dir']}")
     for p in session["procs"]:
         say(f"  {p['name']:7s} pid {p['pid']:7d}  log {p['log']}")
-    return 0
+    return EXIT_OK
 
 
 def start_system(args) -> dict:
-    off = args.port_offset
-    ports = {k: v + off for k, v in BASE_PORTS.items()}
+    """Start the vehicle, the rover and the bridge (each waited for until READY), then
+    wait for their link; returns the session. What was started is stopped again when
+    anything fails."""
+    ports = {k: v + args.port_offset for k, v in BASE_PORTS.items()}
     run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    speed = args.speed
+    argvs = process_argvs(args, ports, run_dir)
+    procs = []
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    try:
+        for name, argv in argvs.items():
+            log = run_dir / f"{name}.log"
+            f = open(log, "w")
+            p = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env,
+                                 start_new_session=True)
+            procs.append({"name": name, "pid": p.pid, "log": str(log), "popen": p})
+            _wait_ready(procs[-1], timeout=120)
+        session = {"ports": ports, "speed": args.speed, "run_dir": str(run_dir),
+                   "namespace": "sitl", "drone_id": 1, "rover_id": 2,
+                   "signing_key": args.signing_key or "",
+                   "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
+        _wait_link(session, timeout=15)
+        return session
+    except BaseException:
+        _stop_started(procs)
+        raise
+
+
+def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
+    """The command lines of the vehicle, the rover and the bridge, in start order."""
     py = sys.executable
-    common = ["--speed", str(speed), "--log-dir", str(run_dir)]
+    common = ["--speed", str(args.speed), "--log-dir", str(run_dir)]
+    if args.scenario:                           # the processes run in ROOT: an absolute path
+        common += ["--scenario", str(Path(args.scenario).resolve())]
     drone = [py, "-m", "sitl_vehicle.cli", "drone", *common,
              "--set", f"mavlink.gcs_port={ports['gcs']}",
              "--set", f"mavlink.gcs_local_port={ports['gcs_local']}",
@@ -81,44 +115,29 @@ def start_system(args) -> dict:
               "--gcs-port", str(ports["gcs"]), "--connect", f"tcp/127.0.0.1:{ports['z_drone']}",
               "--connect", f"tcp/127.0.0.1:{ports['z_rover']}",
               "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}"]
-    key = getattr(args, "signing_key", None)
-    if key:
-        from sitl_vehicle.mavlink.links import parse_key
+    if args.signing_key:
         try:
-            parse_key(key)
+            parse_key(args.signing_key)
         except ValueError as e:
             raise CliError(f"--signing-key: {e}") from None
         for argv in (drone, rover, bridge):     # the rover is commanded too
-            argv += ["--set", f"security.signing_key={key}"]
+            argv += ["--set", f"security.signing_key={args.signing_key}"]
     for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
                         (args.set_bridge, bridge)):
         for kv in extra or []:
             argv += ["--set", kv]
-    procs = []
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    try:
-        for name, argv in (("vehicle", drone), ("rover", rover), ("bridge", bridge)):
-            log = run_dir / f"{name}.log"
-            f = open(log, "w")
-            p = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env,
-                                 start_new_session=True)
-            procs.append({"name": name, "pid": p.pid, "log": str(log), "popen": p})
-            _wait_ready(procs[-1], timeout=120)
-        session = {"ports": ports, "speed": speed, "run_dir": str(run_dir), "namespace": "sitl",
-                   "drone_id": 1, "rover_id": 2, "signing_key": key or "",
-                   "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
-        _wait_link(session, timeout=15)
-        return session
-    except BaseException:
-        for p in procs:
-            if p["popen"].poll() is None:
-                p["popen"].terminate()
-        for p in procs:
-            try:
-                p["popen"].wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p["popen"].kill()
-        raise
+    return {"vehicle": drone, "rover": rover, "bridge": bridge}
+
+
+def _stop_started(procs: list[dict]) -> None:
+    for p in procs:
+        if p["popen"].poll() is None:
+            p["popen"].terminate()
+    for p in procs:
+        try:
+            p["popen"].wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            p["popen"].kill()
 
 
 def _wait_ready(p: dict, timeout: float) -> None:
@@ -141,17 +160,14 @@ def _wait_ready(p: dict, timeout: float) -> None:
 
 def link_for(session: dict):
     """The MAVLink link of a session; it signs when the session has a key."""
-    from .link import GcsLink
     g = GcsLink(session["ports"]["gcs"], speed=session["speed"])
     if session.get("signing_key"):
-        from sitl_vehicle.mavlink.links import setup_signing
         setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]), link_id=9,
                       sign_outgoing=True)
     return g
 
 
 def _wait_link(session: dict, timeout: float) -> None:
-    from pymavlink.dialects.v20 import common as M
     g = link_for(session)
     try:
         port = session["ports"]["gcs"]
@@ -190,7 +206,7 @@ def cmd_down(args) -> int:
             say(f"  {p['name']} stopped")
     path.unlink()
     say(f"down: logs kept in {s['run_dir']}")
-    return 0
+    return EXIT_OK
 
 
 def with_link(args, fn, role: str = "drone") -> int:
