@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import CliError, say
+from .common import EXIT_OK, CliError, say
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -58,7 +58,7 @@ def cmd_log(args) -> int:
             tl = sorted(r.glob("*.tlog"))
             size = sum(f.stat().st_size for f in tl) / 1e6
             say(f"{r}  {', '.join(f.name for f in tl)}  {size:.1f} MB")
-        return 0
+        return EXIT_OK
     run = _pick(args.run)
     if args.action == "export":
         n = 0
@@ -75,11 +75,11 @@ def cmd_log(args) -> int:
                                     m.get_srcComponent(), *[_plain(getattr(m, k)) for k in fields]])
                 n += 1
             say(f"exported {tl.name} -> {out_dir}/ ({n} message types so far)")
-        return 0
+        return EXIT_OK
     files = plot_run(run)
     for f in files:
         say(f"wrote {f}")
-    return 0
+    return EXIT_OK
 
 
 def _plain(v):

@@ -2,6 +2,8 @@
 supervisor's requests (land, abort, status)."""
 from __future__ import annotations
 
+from sitl_vehicle.zenoh_io import open_session, query_json
+
 from .common import CliError
 
 _ZS: dict = {}
@@ -10,7 +12,6 @@ _ZS: dict = {}
 def zenoh_session(session: dict):
     """One zenoh session per process, to the bridge (opening one per request would
     make every peer handle a new connection each time)."""
-    from sitl_vehicle.zenoh_io import open_session
     key = session["ports"]["z_bridge"]
     if key not in _ZS:
         _ZS[key] = open_session((), [f"tcp/127.0.0.1:{key}"])
@@ -27,7 +28,6 @@ def close_zenoh() -> None:
 
 
 def supervisor_request(session: dict, payload: dict, timeout: float = 5.0) -> dict:
-    from sitl_vehicle.zenoh_io import query_json
     r = query_json(zenoh_session(session), f"{session['namespace']}/landing/request",
                    payload, timeout)
     if r is not None:
