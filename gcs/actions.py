@@ -1,0 +1,212 @@
+"""The flight commands: arm, disarm, takeoff, hold, rtl, goto, track, land (also on the
+rover, through the landing supervisor or directly), abort, and failure injection. Each
+waits for the vehicle's answer and prints it; a refusal is a CliError with the
+vehicle's reason. ``gcs mission`` runs its steps with the same functions."""
+from __future__ import annotations
+
+import math
+import time
+
+from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
+
+from .common import EXIT_OK, CliError, say
+from .link import M, armed, result_name
+from .session import with_link
+from .supervisor import supervisor_request, supervisor_state
+
+DEFAULT_HOME_AMSL_M = 488.0   # the origin in configs/sitl/drone.toml, without a HOME_POSITION
+FAILURE_UNITS = {"mocap": M.FAILURE_UNIT_SENSOR_VIO, "vio": M.FAILURE_UNIT_SENSOR_VIO,
+                 "motor": M.FAILURE_UNIT_SYSTEM_MOTOR}
+FAILURE_TYPES = {"ok": M.FAILURE_TYPE_OK, "off": M.FAILURE_TYPE_OFF,
+                 "stuck": M.FAILURE_TYPE_STUCK, "garbage": M.FAILURE_TYPE_GARBAGE,
+                 "wrong": M.FAILURE_TYPE_WRONG, "slow": M.FAILURE_TYPE_SLOW,
+                 "delayed": M.FAILURE_TYPE_DELAYED, "intermittent": M.FAILURE_TYPE_INTERMITTENT}
+
+
+# ---------------------------------------------------------------------- answers and waits
+def report_result(g, res, what: str) -> int:
+    """Print an accepted command; raise the vehicle's reason for anything else."""
+    if res == MavResult.ACCEPTED:
+        say(f"{what}: accepted")
+        return EXIT_OK
+    if res is None:
+        raise CliError(f"{what}: no answer from the vehicle")
+    raise CliError(f"the vehicle refused to {what}: {g.reason or result_name(res)}")
+
+
+def wait_for(g, session, sysid, pred, vehicle_timeout_s: float, what: str, types):
+    wall = vehicle_timeout_s / session["speed"]
+    t0 = time.monotonic()
+    last = t0
+    while time.monotonic() - t0 < wall:
+        m = g.recv(list(types), 0.5, sysid)
+        if m is not None and pred(m):
+            return m
+        if time.monotonic() - last > 5:
+            say(f"  ... waiting for {what} ({(time.monotonic() - t0) * session['speed']:.0f} s)")
+            last = time.monotonic()
+    raise CliError(f"timed out after {vehicle_timeout_s:.0f} s (vehicle time) waiting for {what}")
+
+
+# ---------------------------------------------------------------------- commands
+def do_arm(session, g, sysid, arm=True):
+    res = g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1 if arm else 0, sysid=sysid)
+    return report_result(g, res, "arm" if arm else "disarm")
+
+
+def do_takeoff(session, g, sysid, alt=1.5, wait=True):
+    ok = g.wait(lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK,
+                5, ("SYS_STATUS",), sysid)
+    if ok is None:
+        say("  the vehicle reports pre-arm checks failing; trying anyway")
+    hb = g.latest("HEARTBEAT", sysid, 2)
+    if hb is not None and not armed(hb):
+        do_arm(session, g, sysid)
+    home = g.latest("HOME_POSITION", sysid, 0.5)
+    lp = g.latest("LOCAL_POSITION_NED", sysid, 2)
+    z0 = lp.z if lp is not None else 0.0           # the ground, or the rover's platform
+    alt_amsl = (home.altitude / 1000.0 if home else DEFAULT_HOME_AMSL_M) - z0 + alt
+    res = g.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_amsl,
+                    sysid=sysid)
+    report_result(g, res, f"take off to {alt:.2f} m")
+    if wait:
+        wait_for(g, session, sysid, lambda m: abs(m.z - (z0 - alt)) < 0.05 and abs(m.vz) < 0.1,
+                 30, f"the hover {alt:.2f} m up", ("LOCAL_POSITION_NED",))
+        say(f"hovering at {alt:.2f} m")
+    return EXIT_OK
+
+
+def go_to(g, sysid, ned_m, what: str) -> int:
+    """MAV_CMD_DO_REPOSITION to a local NED position (x, y in 1e-4 m, z in m)."""
+    x, y, z = ned_m
+    res = g.command_int(M.MAV_CMD_DO_REPOSITION, M.MAV_FRAME_LOCAL_NED, int(round(x * 1e4)),
+                        int(round(y * 1e4)), z, -1, 0, 0, math.nan, sysid=sysid)
+    return report_result(g, res, what)
+
+
+def follow_rover(session, g, sysid, offset_m: float, what: str) -> int:
+    res = g.command(M.MAV_CMD_DO_FOLLOW, session["rover_id"], offset_m, sysid=sysid)
+    return report_result(g, res, what)
+
+
+def hold(g, sysid) -> int:
+    return report_result(g, g.set_flight_mode(FlightMode.AUTO_LOITER, sysid), "hold")
+
+
+def return_to_launch(g, sysid, what: str) -> int:
+    return report_result(g, g.command(M.MAV_CMD_NAV_RETURN_TO_LAUNCH, sysid=sysid), what)
+
+
+def land(g, sysid) -> int:
+    return report_result(g, g.command(M.MAV_CMD_NAV_LAND, sysid=sysid), "land")
+
+
+def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeout_s=120):
+    """Through the landing supervisor (or with ``direct`` the vehicle's own PRECLAND);
+    with ``wait``, until the supervisor reports the touchdown."""
+    if direct:
+        res = g.command(M.MAV_CMD_NAV_LAND, 0, M.PRECISION_LAND_MODE_REQUIRED, sysid=sysid)
+        return report_result(g, res, "land on the rover")
+    req = {"action": "land"}
+    if offset is not None:
+        req["z_offset_m"] = offset
+    r = supervisor_request(session, req)
+    if not r["accepted"]:
+        raise CliError(f"the landing supervisor refused: {r['reason']}")
+    say("landing on the rover: tracking it from above")
+    if not wait:
+        return EXIT_OK
+    wall = timeout_s / session["speed"]
+    t0 = time.monotonic()
+    phase = "approach"
+    while time.monotonic() - t0 < wall:
+        g.pump(0.1)
+        st = supervisor_state(session)
+        if st["phase"] != phase:
+            phase = st["phase"]
+            say(f"  supervisor: {phase}")
+        if phase == "landed":
+            _say_touchdown(st["result"])
+            return EXIT_OK
+        if phase == "aborted":
+            raise CliError(f"the landing was aborted: {st['reason']}")
+        time.sleep(0.2)
+    raise CliError(f"timed out after {timeout_s:.0f} s (vehicle time) waiting for the landing")
+
+
+def _say_touchdown(res: dict) -> None:
+    e = res["touchdown_error_m"]
+    say(f"landed on the rover: touchdown error [{e[0] * 100:.1f}, {e[1] * 100:.1f}, "
+        f"{e[2] * 100:.1f}] cm ({res['touchdown_horizontal_error_m'] * 100:.1f} cm "
+        f"horizontal), handoff {res['t_handoff_s'] - res['t_request_s']:.1f} s and "
+        f"touchdown {res['t_touchdown_s'] - res['t_request_s']:.1f} s after the request")
+
+
+def do_failure(g, session, sysid, args) -> int:
+    """MAV_CMD_INJECT_FAILURE, like PX4's ``failure <unit> <type> -i <instance>``."""
+    if args.rover:
+        sysid = session["rover_id"]
+    vals = list(args.value or [])
+    if len(vals) > 3:
+        raise CliError("at most three --value numbers (param5..param7)")
+    vals += [math.nan] * (3 - len(vals))
+    res = g.command(M.MAV_CMD_INJECT_FAILURE, FAILURE_UNITS[args.unit], FAILURE_TYPES[args.type],
+                    args.instance, args.duration if args.duration is not None else math.nan,
+                    *vals, sysid=sysid)
+    what = f"{args.unit} {args.type}" + (f" -i {args.instance}" if args.instance else "")
+    return report_result(g, res, f"inject failure {what}")
+
+
+# ---------------------------------------------------------------------- the subcommands
+def _goto(session, g, sysid, args) -> int:
+    target = (args.x, args.y, args.z)
+    go_to(g, sysid, target, f"go to [{args.x}, {args.y}, {args.z}]")
+    if not args.no_wait:
+        wait_for(g, session, sysid, lambda m: math.dist((m.x, m.y, m.z), target) < 0.05,
+                 60, "the position", ("LOCAL_POSITION_NED",))
+        say("arrived")
+    return EXIT_OK
+
+
+def _land(session, g, sysid, args) -> int:
+    if args.on_rover:
+        return land_on_rover(session, g, sysid, wait=not args.no_wait, direct=args.direct)
+    land(g, sysid)
+    if not args.no_wait:
+        wait_for(g, session, sysid, lambda m: m.landed_state == LandedState.ON_GROUND, 60,
+                 "the landing", ("EXTENDED_SYS_STATE",))
+        say("landed")
+    return EXIT_OK
+
+
+def _abort(session, g, sysid, args) -> int:
+    r = supervisor_request(session, {"action": "abort"})
+    say(f"abort: {r['reason']}")
+    if not r["accepted"]:
+        hold(g, sysid)
+    return EXIT_OK
+
+
+SUBCOMMANDS = {
+    "arm": lambda session, g, sysid, args: do_arm(session, g, sysid, True),
+    "disarm": lambda session, g, sysid, args: do_arm(session, g, sysid, False),
+    "takeoff": lambda session, g, sysid, args: do_takeoff(session, g, sysid, args.alt,
+                                                          wait=not args.no_wait),
+    "hold": lambda session, g, sysid, args: hold(g, sysid),
+    "rtl": lambda session, g, sysid, args: return_to_launch(g, sysid, "return to launch"),
+    "goto": _goto,
+    "failure": lambda session, g, sysid, args: do_failure(g, session, sysid, args),
+    "track": lambda session, g, sysid, args: follow_rover(
+        session, g, sysid, args.offset, f"track the rover {args.offset:.2f} m above"),
+    "land": _land,
+    "abort": _abort,
+}
+
+
+def cmd_simple(args) -> int:
+    """The one-shot flight subcommands (``SUBCOMMANDS``) on the running session."""
+    def run(session, g, sysid):
+        if args.command not in SUBCOMMANDS:
+            raise CliError(f"unknown command {args.command}")
+        return SUBCOMMANDS[args.command](session, g, sysid, args)
+    return with_link(args, run)
