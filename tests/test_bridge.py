@@ -109,6 +109,7 @@ def test_supervisor_refuses_and_aborts():
     assert sup.phase is Phase.ABORTED and "drone" in sup.reason
 
 
+@pytest.mark.processes
 def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
     """Ten seconds of the vehicles' motion capture through the bridge into a UDP
     socket standing in for the vehicle's bridge port."""
@@ -147,6 +148,7 @@ def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
         fake.close()
 
 
+@pytest.mark.processes
 def test_end_to_end_landing_requested_over_zenoh(make_stack):
     st = make_stack(speed=2.0, rover_extra=("--set", "rover.start_mode=AUTO"))
     g = Gcs(st)
@@ -188,6 +190,7 @@ def test_end_to_end_landing_requested_over_zenoh(make_stack):
         zs.close()
 
 
+@pytest.mark.processes
 def test_two_pairs_fly_at_once_each_on_its_own_namespace(tmp_path):
     a = Stack(tmp_path / "a", ns="pair_a", drone_id=1, rover_id=2)
     b = Stack(tmp_path / "b", ns="pair_b", drone_id=3, rover_id=4)

@@ -3,7 +3,11 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT, SCENARIOS
+
+pytestmark = pytest.mark.processes
 
 
 def _cli(*args, timeout=240):

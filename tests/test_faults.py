@@ -11,6 +11,8 @@ from faultlib import (DELAYED, INTERMITTENT, MOTOR, NAN, OFF, OK, STUCK, VIO, WR
                       report)
 from pymavlink.dialects.v20 import common as MAV
 
+pytestmark = pytest.mark.processes
+
 ACC = MAV.MAV_RESULT_ACCEPTED
 
 

@@ -9,9 +9,13 @@ import re
 import socket
 import time
 
+import pytest
+
 from harness import Gcs
 from pymavlink.dialects.v20 import common as M
 from test_vehicle_mavlink import _takeoff, make_stack  # noqa: F401
+
+pytestmark = pytest.mark.processes
 
 N_FRAMES = 100_000
 

@@ -12,6 +12,8 @@ import pytest
 
 from conftest import ROOT
 
+pytestmark = pytest.mark.processes
+
 BASE = [14550, 18570, 14540, 14580, 14560, 7450, 7451, 7452, 18571, 14581]
 
 

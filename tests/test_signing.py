@@ -4,10 +4,14 @@ dropped and counted) and still sends telemetry that an unsigned client can read.
 import math
 import time
 
+import pytest
+
 from harness import Gcs
 from pymavlink.dialects.v20 import common as M
 from sitl_vehicle.mavlink.links import setup_signing
 from test_vehicle_mavlink import make_stack  # noqa: F401
+
+pytestmark = pytest.mark.processes
 
 KEY = bytes(range(32))
 WRONG = bytes(range(1, 33))

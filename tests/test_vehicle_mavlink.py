@@ -12,6 +12,9 @@ import pytest
 from harness import Gcs, Stack
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as MAV
+
+pytestmark = pytest.mark.processes
+
 NAN = math.nan
 HOME_ALT = 488.0
 

@@ -13,6 +13,7 @@ from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
+pytestmark = pytest.mark.processes
 
 
 def wait_for(pred, timeout, what):

@@ -3,9 +3,13 @@ rejected measurements, the geofence."""
 import math
 import time
 
+import pytest
+
 from harness import Gcs, Stack
 from pymavlink.dialects.v20 import common as MAV
 from test_vehicle_mavlink import _takeoff, make_stack  # noqa: F401  (fixture)
+
+pytestmark = pytest.mark.processes
 
 NAN = math.nan
 
