@@ -30,18 +30,15 @@ def test_rover_modes_manual_auto_hold(make_stack):
     p1 = g.local_position(sysid=2)
     assert p1.x - p0.x > 3.0 and abs(p1.y - p0.y) < 0.05 and p1.vx > 1.0
     # the stick released: it stops within a second
-    time.sleep(1.0)
-    p2 = g.local_position(sysid=2)
-    assert abs(p2.vx) < 0.05
+    p2 = g.wait(lambda m: abs(m.vx) < 0.05, 1.0, sysid=2)
+    assert p2 is not None, "the rover did not stop within 1 s of the stick's release"
     # AUTO: the scripted figure eight, from where it is
     assert g.set_mode(4, 4, sysid=2) == MAV.MAV_RESULT_ACCEPTED
-    time.sleep(2.0)
-    p3 = g.local_position(sysid=2)
-    assert math.hypot(p3.vx, p3.vy) > 0.2
+    p3 = g.wait(lambda m: math.hypot(m.vx, m.vy) > 0.2, 2.0, sysid=2)
+    assert p3 is not None, "the rover did not move within 2 s of AUTO"
     assert g.set_mode(4, 3, sysid=2) == MAV.MAV_RESULT_ACCEPTED
-    time.sleep(1.0)
-    p4 = g.local_position(sysid=2)
-    assert math.hypot(p4.vx, p4.vy) < 0.05
+    p4 = g.wait(lambda m: math.hypot(m.vx, m.vy) < 0.05, 1.0, sysid=2)
+    assert p4 is not None, "the rover did not stop within 1 s of HOLD"
     assert g.set_mode(9, 9, sysid=2) == MAV.MAV_RESULT_DENIED
     assert g.recv(["GLOBAL_POSITION_INT"], 3, sysid=2) is not None
 
