@@ -170,6 +170,16 @@ class ParamStore:
     def set(self, name: str, value: float) -> float:
         """Set one parameter; raises ParamError (and keeps the old value) when the
         name is unknown or the value is not finite, of the wrong type or out of range."""
+        trial = dict(self.values)
+        trial[name] = self._coerce(name, value)
+        self._check(trial)
+        self.values = trial
+        self.version += 1
+        return self.values[name]
+
+    @staticmethod
+    def _coerce(name: str, value: float) -> float | int:
+        """One value checked on its own (name, type, range), as it is stored."""
         spec = BY_NAME.get(name)
         if spec is None:
             raise ParamError(f"unknown parameter {name!r}")
@@ -182,12 +192,7 @@ class ParamStore:
             value = int(value)
         if not spec.lo <= value <= spec.hi:
             raise ParamError(f"{name}: {value} out of range [{spec.lo:g}, {spec.hi:g}]")
-        trial = dict(self.values)
-        trial[name] = float(value) if spec.kind == FLOAT else int(value)
-        self._check(trial)
-        self.values = trial
-        self.version += 1
-        return self.values[name]
+        return float(value) if spec.kind == FLOAT else int(value)
 
     @staticmethod
     def _check(v: dict) -> None:
@@ -255,12 +260,11 @@ class ParamStore:
         Path(path).write_text("# ehgo-sitl parameters\n" + "\n".join(lines) + "\n")
 
     def load(self, path: str | Path) -> list[str]:
-        """Load a file written by save(); every line is validated, nothing changes if one
-        is bad. Returns the names that changed."""
-        trial = ParamStore.__new__(ParamStore)
-        trial.__dict__ = dict(self.__dict__)
-        trial.values = dict(self.values)
-        changed = []
+        """Load a file written by save(); every line is validated on its own, then the
+        cross-checks (fence box, landing radii) on the whole set, so a file that save()
+        wrote always loads; nothing changes if anything is bad. Returns the names that
+        changed."""
+        trial, order = dict(self.values), []
         for i, line in enumerate(Path(path).read_text().splitlines(), 1):
             line = line.strip()
             if not line or line.startswith("#"):
@@ -273,12 +277,15 @@ class ParamStore:
             except ValueError:
                 raise ParamError(f"{path}:{i}: {parts[1]!r} is not a number") from None
             try:
-                old = trial.values.get(parts[0])
-                trial.set(parts[0], val)
+                trial[parts[0]] = self._coerce(parts[0], val)
+                order.append(parts[0])
             except ParamError as e:
                 raise ParamError(f"{path}:{i}: {e}") from None
-            if old != trial.values[parts[0]]:
-                changed.append(parts[0])
-        self.values = trial.values
+        try:
+            self._check(trial)
+        except ParamError as e:
+            raise ParamError(f"{path}: {e}") from None
+        changed = [n for n in dict.fromkeys(order) if trial[n] != self.values[n]]  # file order
+        self.values = trial
         self.version += 1
         return changed

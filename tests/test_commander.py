@@ -600,11 +600,6 @@ def test_geofence_breach_runs_gf_action(code, mode):
     assert s.c.mode is mode                                         # no return by itself
 
 
-@pytest.mark.xfail(strict=True, reason="bug: one failsafe slot (Commander.failsafe) for "
-                   "motion capture, ground station and fence: with motion capture and the "
-                   "ground station lost together, the mocap landing and FS_GCS_ACT=hold "
-                   "take the slot from each other every tick; the mode flips LAND -> LOITER "
-                   "within each tick and ends in LOITER, so the blind vehicle never lands")
 def test_motion_capture_and_ground_station_lost_together_still_land():
     s = airborne(Sim())
     s.v[2] = 0.5                         # descending blind: not yet landed
@@ -620,10 +615,6 @@ def test_motion_capture_and_ground_station_lost_together_still_land():
     assert s.events() == []              # each failsafe announced once, not every tick
 
 
-@pytest.mark.xfail(strict=True, reason="bug: one failsafe slot for the ground station and "
-                   "the fence: lost link and fence breach together re-announce both and "
-                   "re-run both actions every tick (LOITER then LAND), a STATUSTEXT flood, "
-                   "and each re-entry of LAND moves its hold point to where the drone is")
 def test_ground_station_lost_and_fence_breach_together_are_announced_once():
     s = airborne(Sim())
     s.v[2] = 0.5                         # descending: not yet landed

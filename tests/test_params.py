@@ -211,7 +211,8 @@ def test_gains_reflect_set_values(ps):
     ps.set("CTL_TILT_MAX", 30.0)
     g = ps.gains()
     assert g.beta == (20.0, 8.0) and g.gamma == (3.0, 2.5)
-    assert g.alpha3 == (12.0, 6.75, 4.5) and g.alpha4 == (12.0, 6.75, 4.5, 2.0)
+    # EHGO_ALPHA1..4 are the rover block's alpha4; alpha3 stays the gains file's
+    assert g.alpha3 == (10.0, 6.75, 4.5) and g.alpha4 == (12.0, 6.75, 4.5, 2.0)
     assert g.actuator_model is False
     assert g.saturation.pc1_m == 150.0 and g.saturation.rho1_m == 30.0
     assert g.max_tilt_deg == 30.0
@@ -277,10 +278,6 @@ def test_a_bad_line_fails_the_whole_load_and_changes_nothing(ps, tmp_path, body,
     assert ps.version == 0
 
 
-@pytest.mark.xfail(strict=True, reason="bug: load() applies a saved file line by line with "
-                   "the cross-checks on every line, so a valid store whose fence was moved "
-                   "past the old one (GF_X_MIN saved before GF_X_MAX) or whose LND_RADIUS was "
-                   "raised above the old LND_PAUSE_R cannot read back its own save()")
 @pytest.mark.parametrize("moves", [
     (("GF_X_MAX", 70.0), ("GF_X_MIN", 60.0)),          # the fence box moved north
     (("LND_PAUSE_R", 0.6), ("LND_RADIUS", 0.5)),       # both landing radii raised

@@ -83,7 +83,7 @@ class Commander:
     mission_t0: float | None = None
     mission_reached: list[int] = field(default_factory=list)
     rtl_phase: int = 0
-    failsafe: str = ""
+    failsafes: set = field(default_factory=set)   # active: mocap_land, gcs, fence
     t_mocap_lost: float | None = None
     events: list[str] = field(default_factory=list)
     last: Inputs | None = None
@@ -369,18 +369,29 @@ class Commander:
                         np.array([vxy, vxy, cmd.z_speed_mps]), Motors.FLY, snap_z=cmd.snap_z)
 
     # ------------------------------------------------------------------ failsafes
+    # Each failsafe has its own flag (they can be active together: a blind drone that
+    # has also lost its ground station must still land), and an action never
+    # downgrades a landing: hold or return do not interrupt AUTO.LAND or AUTO.PRECLAND
+    # (as PX4's data-link loss action does not), a fence "land" does.
+    LANDINGS = (FlightMode.AUTO_LAND, FlightMode.AUTO_PRECLAND)
+
     def _failsafe_action(self, inp: Inputs, action: str, why: str) -> None:
         if not self.armed or not self.in_air or action == "none":
             return
         target = {"hold": FlightMode.AUTO_LOITER, "land": FlightMode.AUTO_LAND,
                   "rtl": FlightMode.AUTO_RTL}[action]
-        if self.mode is not target and not (target is FlightMode.AUTO_RTL and
-                                             self.mode is FlightMode.AUTO_LAND):
+        if self.mode is not target and not (target is not FlightMode.AUTO_LAND and
+                                             self.mode in self.LANDINGS):
             self._enter(inp, target, why)
 
     def _failsafes(self, inp: Inputs) -> None:
-        st = self.settings
-        # motion capture: hold on the prediction, then land in place
+        self._mocap_failsafe(inp)
+        self._gcs_failsafe(inp)
+        self._fence_failsafe(inp)
+
+    def _mocap_failsafe(self, inp: Inputs) -> None:
+        """Motion capture lost: hold on the prediction, then land in place."""
+        st, fs = self.settings, self.failsafes
         if inp.mocap_age_s > st.mocap_timeout_s:
             if self.t_mocap_lost is None:
                 self.t_mocap_lost = inp.t_s
@@ -389,46 +400,55 @@ class Commander:
                 elif self.armed and self.in_air:
                     self._say(f"failsafe: motion capture lost for {inp.mocap_age_s:.2f} s, "
                               "holding on the observer's prediction")
-                    if self.mode is not FlightMode.AUTO_LAND:
+                    if self.mode is not FlightMode.AUTO_LAND:    # blind: no precland
                         self._enter(inp, FlightMode.AUTO_LOITER, "motion capture lost")
                 else:
                     self._say("motion capture lost")
-            elif self.failsafe != "mocap_land" and \
+            elif "mocap_land" not in fs and \
                     inp.t_s - self.t_mocap_lost > st.mocap_hold_s and self.in_air:
-                self.failsafe = "mocap_land"
-                self._enter(inp, FlightMode.AUTO_LAND, "motion capture still lost")
+                fs.add("mocap_land")
+                if self.mode is not FlightMode.AUTO_LAND:
+                    self._enter(inp, FlightMode.AUTO_LAND, "motion capture still lost")
         elif self.t_mocap_lost is not None:
             self._say("motion capture back")
             self.t_mocap_lost = None
-            if self.failsafe == "mocap_land":
-                self.failsafe = ""
-        # ground station link
+            fs.discard("mocap_land")
+
+    def _gcs_failsafe(self, inp: Inputs) -> None:
+        st, fs = self.settings, self.failsafes
         if inp.gcs_age_s is not None and inp.gcs_age_s > st.gcs_timeout_s:
-            if self.failsafe != "gcs":
-                self.failsafe = "gcs"
+            if "gcs" not in fs:
+                fs.add("gcs")
                 if st.gcs_except_mission and self.mode is FlightMode.AUTO_MISSION:
                     self._say("failsafe: ground station lost; the mission flies on "
                               "(COM_DLL_EXCEPT)")
                 else:
                     self._say(f"failsafe: ground station lost, action {st.gcs_action}")
                     self._failsafe_action(inp, st.gcs_action, "ground station lost")
-        elif self.failsafe == "gcs":
-            self.failsafe = ""
+        elif "gcs" in fs:
+            fs.discard("gcs")
             self._say("ground station back")
-        # geofence
+
+    def _fence_failsafe(self, inp: Inputs) -> None:
+        st, fs = self.settings, self.failsafes
         lo, hi = np.array(st.fence_min_ned_m), np.array(st.fence_max_ned_m)
         out = bool(np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi))
-        if out and self.failsafe != "fence":
-            self.failsafe = "fence"
+        if out and "fence" not in fs:
+            fs.add("fence")
             self._say(f"failsafe: geofence breach at {np.round(inp.p_ned, 2).tolist()}, "
                       f"action {st.fence_action}")
             self._failsafe_action(inp, st.fence_action, "geofence breach")
-        elif not out and self.failsafe == "fence":
-            self.failsafe = ""
+        elif not out:
+            fs.discard("fence")
+
+    @property
+    def failsafe(self) -> str:
+        """The active failsafes, comma-separated ('' when none)."""
+        return ",".join(sorted(self.failsafes))
 
     @property
     def fence_breached(self) -> bool:
-        return self.failsafe == "fence"
+        return "fence" in self.failsafes
 
     # ------------------------------------------------------------------ missions
     def set_mission(self, items: list[MissionItem]) -> None:
