@@ -34,6 +34,10 @@ class Inputs:
     rel_z_m: float               # drone z relative to the reference source
     rel_vz_mps: float
     offset_z_m: float            # current filtered offset z
+    # horizontal distance drone - rover platform from this tick's measurements (the
+    # motion-capture samples, as PX4's precland uses the target's measured position);
+    # None: use the estimates
+    rover_dist_meas_m: float | None = None
 
 
 @dataclass
@@ -350,6 +354,8 @@ class Commander:
         rover_fresh = inp.rover_age_s <= self.settings.rover_timeout_s
         d = math.inf if inp.rover_p_ned is None else \
             float(np.hypot(*(inp.p_ned[0:2] - inp.rover_p_ned[0:2])))
+        if inp.rover_dist_meas_m is not None:
+            d = inp.rover_dist_meas_m
         prev = self.land.phase
         self.land, cmd = landing_step(self.land, self.guidance.landing, inp.t_s, d,
                                       inp.offset_z_m, rover_fresh=rover_fresh,

@@ -218,7 +218,7 @@ class FlightCore:
             self._start_airborne()
         late = self._drone_measurement(t)
         r_meas, reacquired, rover_fused = self._rover_measurement(t, late)
-        inp = self._commander_inputs(t, late)
+        inp = self._commander_inputs(t, late, r_meas)
         gd = self.guidance = self.cmdr.tick(inp)
         if reacquired and self.source is RefSource.ROVER:
             # the rover estimate was restarted: a change of coordinates for the EHGO
@@ -315,8 +315,10 @@ class FlightCore:
             est.update(r_meas)
         return r_meas, reacquired, False
 
-    def _commander_inputs(self, t: float, late: bool) -> Inputs:
+    def _commander_inputs(self, t: float, late: bool, r_meas) -> Inputs:
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
+        d_meas = None if r_meas is None or late or self.mocap_gap_ticks else \
+            float(np.hypot(*(self.p_meas[0:2] - r_meas[0:2])))
         rel = self.ap.chi[RHO1:RHO1 + 3]
         resid = self.fusion.horizon_residual() if late else self.residual_m()
         self.inputs = Inputs(
@@ -327,7 +329,7 @@ class FlightCore:
             observer_ok=resid < 0.05 and math.isfinite(resid),
             gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
             rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
-            offset_z_m=float(self.off[2]))
+            offset_z_m=float(self.off[2]), rover_dist_meas_m=d_meas)
         return self.inputs
 
     def _control(self, gd, yc: np.ndarray, late: bool) -> np.ndarray:
