@@ -24,12 +24,13 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from sitl_vehicle.config import CONFIG_DIR, ConfigError, LandingParams, _Table, _read_toml
+from sitl_vehicle.config import CONFIG_DIR, ConfigError, _Table, _read_toml
 from sitl_vehicle.config import _apply_overrides, _guidance, _signing_key, _zenoh
+from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.zenoh_io import open_session
 
 from .relay import COMPANION_COMPONENT, MocapRelay
-from .supervisor import Inputs, Phase, Supervisor, SupervisorParams, VehicleView
+from .supervisor import Inputs, Supervisor, SupervisorParams, VehicleView
 
 
 def load_bridge_config(path, overrides=None) -> dict:
@@ -192,16 +193,19 @@ class Bridge:
             return
         self.relay.send_mavlink(msg)
 
-    def statustext(self, text: str) -> None:
-        print(f"[bridge {self.now():8.2f}] {text}", flush=True)
+    def statustext(self, text: str, severity: str = "info") -> None:
+        """To the console and, chunked (mavlink/statustext.py), to the ground station."""
+        if not hasattr(self, "_announcer"):
+            self._announcer = Announcer("bridge ", self._to_gcs, self.now)
+        self._announcer.say(text, severity)
+
+    def _to_gcs(self, m) -> None:
         port = self.cfg["gcs_port"]
         if port:
-            for i in range(0, len(text), 50):
-                m = M.MAVLink_statustext_message(M.MAV_SEVERITY_INFO, text[i:i + 50].encode())
-                try:
-                    self.gcs_sock.sendto(m.pack(self.gcs_mav), ("127.0.0.1", port))
-                except OSError:
-                    pass
+            try:
+                self.gcs_sock.sendto(m.pack(self.gcs_mav), ("127.0.0.1", port))
+            except OSError:
+                pass
 
     def stats(self) -> dict:
         now = time.monotonic()

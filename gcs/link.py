@@ -62,6 +62,7 @@ class GcsLink:
         self.speed = speed
         self.texts: list[str] = []
         self.text_log: list[tuple[float, int, str]] = []
+        self._chunks: dict[tuple, dict[int, str]] = {}
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
 
@@ -79,9 +80,27 @@ class GcsLink:
         key = (msg.get_srcSystem(), msg.get_type())
         self.last[key] = msg
         if msg.get_type() == "STATUSTEXT":
-            self.texts.append(msg.text)
-            self.text_log.append((time.time(), msg.get_srcSystem(), msg.text))
-            del self.text_log[:-50]
+            text = self._reassemble(msg)
+            if text is not None:
+                self.texts.append(text)
+                self.text_log.append((time.time(), msg.get_srcSystem(), text))
+                del self.text_log[:-50]
+
+    def _reassemble(self, msg) -> str | None:
+        """A whole STATUSTEXT line: chunks of one id (chunk_seq 0, 1, ...) are joined
+        until one shorter than the 50-byte field; a line without an id is whole."""
+        sid = getattr(msg, "id", 0)
+        if not sid:
+            return msg.text
+        key = (msg.get_srcSystem(), msg.get_srcComponent(), sid)
+        parts = self._chunks.setdefault(key, {})
+        parts[getattr(msg, "chunk_seq", 0)] = msg.text
+        if len(msg.text.encode("utf-8", "replace")) >= 50:
+            if len(self._chunks) > 20:          # ends lost on the way: forget the oldest
+                self._chunks.pop(next(iter(self._chunks)))
+            return None
+        del self._chunks[key]
+        return "".join(parts[i] for i in sorted(parts))
 
     def pump(self, timeout: float = 0.1):
         """Read one message (or none within timeout), keeping the heartbeat going."""

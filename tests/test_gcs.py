@@ -162,3 +162,31 @@ def test_signed_session_signs_every_command_and_an_unsigned_one_is_dropped(tmp_p
         gcs(session, "down")
         for log in (tmp_path / "run").glob("*.log"):
             print(f"--- {log.name}\n{log.read_text()[-2000:]}")
+
+
+def test_up_in_a_scenario_world_then_land_on_the_rover(tmp_path):
+    """One world description for both runners: `gcs up --scenario` starts the processes
+    in experiment_like's world (the drone hovering armed at its start, the rover on its
+    figure eight), and `gcs land --on-rover` lands on the moving rover."""
+    session = tmp_path / "session.json"
+    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
+            str(tmp_path / "run"), "--scenario", "configs/scenarios/experiment_like.toml")
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        s = None
+        for _ in range(40):                       # until the first status has the rover
+            r = gcs(session, "status", "--json")
+            if r.returncode == 0:
+                s = json.loads(r.stdout.strip().splitlines()[-1])
+                if s.get("rover_position_ned_m") and s.get("mode") == "AUTO.LOITER":
+                    break
+            time.sleep(0.25)
+        assert s is not None and s["armed"] and s["mode"] == "AUTO.LOITER", s
+        assert abs(s["position_ned_m"][0] + 1.5) < 0.1 and abs(s["position_ned_m"][2] + 1.5) < 0.1
+        r = gcs(session, "land", "--on-rover")
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "landed on the rover" in r.stdout, r.stdout
+    finally:
+        gcs(session, "down")
+        for log in (tmp_path / "run").glob("*.log"):
+            print(f"--- {log.name}\n{log.read_text()[-3000:]}")

@@ -35,14 +35,13 @@ from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.server import DroneServer
+from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.mavlink.telemetry import DroneTelemetry
 from sitl_vehicle.params import ParamStore
 from sitl_vehicle.world.rover import EXTERNAL
 from sitl_vehicle.world.setup import core_setup, world_from_sitl
 from sitl_vehicle.world.world import DroneWorld
 
-SEVERITY = {"info": M.MAV_SEVERITY_INFO, "warning": M.MAV_SEVERITY_WARNING,
-            "critical": M.MAV_SEVERITY_CRITICAL, "notice": M.MAV_SEVERITY_NOTICE}
 STALL_PAUSE_NS = 500_000_000     # a loop stall this long pauses vehicle time
 
 
@@ -81,7 +80,7 @@ class DroneVehicle:
         self.jitter_us: list[float] = []
         self.stop = False
         self.links: list[UdpLink] = []
-        self._warn_window, self._warn_count, self._warn_suppressed = 0.0, 0, 0
+        self.announcer = Announcer("", self.send_all, lambda: self.t)
         self.zenoh_decode_errors = 0
 
     # ------------------------------------------------------------------ setup
@@ -313,30 +312,9 @@ class DroneVehicle:
 
     # ------------------------------------------------------------------ MAVLink out
     def say(self, text: str, severity: str = "info") -> None:
-        """STATUSTEXT to every link (and the console). Warnings are rate-limited to 10
-        a second, so a flood of bad input cannot flood the ground station; what is
-        held back is counted and reported once a second."""
-        if severity == "warning":
-            now = time.monotonic()
-            if now - self._warn_window >= 1.0:
-                if self._warn_suppressed:
-                    n, self._warn_suppressed = self._warn_suppressed, 0
-                    self._warn_window = now
-                    self._warn_count = 0
-                    self.say(f"{n} more warnings suppressed in the last second", "notice")
-                self._warn_window, self._warn_count = now, 0
-            self._warn_count += 1
-            if self._warn_count > 10:
-                self._warn_suppressed += 1
-                return
-        text = text[:200]
-        print(f"[{self.t:8.2f}] {severity.upper()}: {text}", flush=True)
-        if hasattr(self, "links"):
-            sev = SEVERITY[severity]
-            chunks = [text[i:i + 50] for i in range(0, len(text), 50)] or [""]
-            sid = (self.core.k % 65535) + 1 if len(chunks) > 1 else 0
-            for i, ch in enumerate(chunks):
-                self.send_all(M.MAVLink_statustext_message(sev, ch.encode(), sid, i))
+        """STATUSTEXT to every link and the console (mavlink/statustext.py: chunked,
+        warnings rate-limited)."""
+        self.announcer.say(text, severity)
 
     def send_all(self, msg) -> None:
         for ln in self.links:

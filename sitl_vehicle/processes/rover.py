@@ -22,6 +22,7 @@ from pymavlink.dialects.v20 import common as M
 from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
 from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
+from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.world.rover import CODES, EXTERNAL, make_path
 from sitl_vehicle.mavlink.geodesy import local_to_global
 
@@ -68,6 +69,7 @@ class RoverVehicle:
         self.t = 0.0
         self.k = 0
         self.stop = False
+        self.announcer = Announcer("", self._send, lambda: self.t)
         self.seq = 0
         self.next_send = {k: 0.0 for k in cfg.rates}
         self.armed = False
@@ -253,13 +255,12 @@ class RoverVehicle:
         self.say(f"rover: {text}")
         return int(res)
 
-    def say(self, text: str) -> None:
-        print(f"[{self.t:8.2f}] {text}", flush=True)
-        if hasattr(self, "links"):
-            self._send(M.MAVLink_statustext_message(M.MAV_SEVERITY_INFO, text[:50].encode()))
+    def say(self, text: str, severity: str = "info") -> None:
+        """STATUSTEXT (chunked, mavlink/statustext.py) and the console."""
+        self.announcer.say(text, severity)
 
     def _send(self, msg) -> None:
-        for ln in self.links:
+        for ln in getattr(self, "links", []):
             ln.send(msg)
 
     def _telemetry(self, t: float) -> None:
