@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 
-from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA, XI2
 from numba import njit
 
+from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA
 from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_matrix
 from sitl_vehicle.lockstep.record import COL, ExitReason, cols
 from sitl_vehicle.world.plant import CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ
@@ -63,85 +63,102 @@ def _varsigma_loop(xs, th_r_dot, th_r_ddot, th_r_dot_hat, sig_xi, dtau, inertia)
 
 def compute_metrics(sc, seed, series, cs, exit_reason, t_request, land, event_tick,
                     dt, model) -> dict:
+    """The metrics of a run (the windows are in the module docstring); the estimation
+    error series ride along under ``_series_estimation_errors`` for the plots."""
     t = series[:, 0]
-    p = series[:, cols("x", 3)]
-    rover = series[:, cols("rover", 3)]
-    chi = series[:, cols("chi", 30)]
-    z_off = sc.guidance.landing.z_offset_m
     end_flight = event_tick if event_tick is not None else len(t)
-    m: dict = {"scenario": sc.name, "seed": seed, "success": False,
-               "exit_reason": exit_reason.value}
-    t_handoff = land.t_handoff_s
-    m["t_request_s"] = t_request
-    m["t_handoff_s"] = t_handoff
     landing = sc.mission_kind == "land_on_rover"
-    if event_tick is not None:
-        m["t_touchdown_s"] = float(cs[CS_EVENT_T])
-        m["touchdown_error_m"] = [float(v) for v in cs[CS_EVENT_REL:CS_EVENT_REL + 3]]
-        m["touchdown_horizontal_error_m"] = float(math.hypot(*cs[CS_EVENT_REL:CS_EVENT_REL + 2]))
-        m["touchdown_speed_mps"] = float(cs[CS_EVENT_VZ])
-    else:
-        m["t_touchdown_s"] = None
-        m["touchdown_error_m"] = None
-        m["touchdown_horizontal_error_m"] = None
-        m["touchdown_speed_mps"] = None
-    m["success"] = (exit_reason is ExitReason.LANDED_ON_ROVER) if landing else \
-        (exit_reason is ExitReason.COMPLETED)
-    # tracking
+    t_handoff = land.t_handoff_s
+    m: dict = {"scenario": sc.name, "seed": seed,
+               "success": (exit_reason is ExitReason.LANDED_ON_ROVER) if landing else
+               (exit_reason is ExitReason.COMPLETED),
+               "exit_reason": exit_reason.value,
+               "t_request_s": t_request, "t_handoff_s": t_handoff}
+    m.update(_touchdown_metrics(cs, event_tick))
     if landing and t_request is not None:
-        # error to the reference actually commanded: rover + the (filtered) offset
-        ref = rover + series[:, cols("off", 3)]
-        err = p - ref
-        k_req = int(round(t_request / dt))
-        k_stop = int(round(t_handoff / dt)) if t_handoff is not None else end_flight
-        norm = np.linalg.norm(err, axis=1)
-        # converged: the approach is over (the offset is within 5 cm of its target
-        # horizontally) and the drone is within 0.2 m of the reference
-        off_xy = np.linalg.norm(series[:, cols("off", 2)], axis=1)
-        below = np.nonzero((norm[k_req:end_flight] < 0.2)
-                           & (off_xy[k_req:end_flight] < 0.05))[0]
-        if below.size:
-            k_conv = k_req + int(below[0])
-            k_a = min(k_conv + int(round(1.0 / dt)), max(end_flight - 1, k_conv))
-            m["t_converged_s"] = float(t[k_conv])
-            m["tracking_window_s"] = [float(t[k_a]), float(t[max(end_flight - 1, k_a)])]
-            m["tracking_rms_m"] = _rms(err[k_a:end_flight])
-            m["tracking_max_m"] = float(norm[k_a:end_flight].max()) if end_flight > k_a \
-                else None
-        else:
-            m["t_converged_s"] = None
-            m["tracking_window_s"] = None
-            m["tracking_rms_m"] = None
-            m["tracking_max_m"] = None
-        k_est0 = k_req + int(round(2.0 / dt))
-        k_est1 = k_stop
+        m.update(_landing_tracking_metrics(series, t_request, end_flight, dt))
+        k_est0 = int(round(t_request / dt)) + int(round(2.0 / dt))
+        k_est1 = int(round(t_handoff / dt)) if t_handoff is not None else end_flight
     else:
-        hold = np.array(sc.initial_position_ned_m)
-        err = p - hold
-        k_a = int(round(1.0 / dt))
-        m["tracking_window_s"] = [float(t[min(k_a, len(t) - 1)]), float(t[end_flight - 1])]
-        m["tracking_rms_m"] = _rms(err[k_a:end_flight])
-        m["hover_max_error_m"] = float(np.max(np.linalg.norm(err[k_a:end_flight], axis=1))) \
-            if end_flight > k_a else None
-        k_est0, k_est1 = k_a, end_flight
-    # estimation errors
-    sig_err = chi[:, SIG_RHO:SIG_RHO + 3] - series[:, cols("sigrho_true", 3)]
-    vs_true = varsigma_truth(series, dt, model.inertia)
-    vs_err = chi[:, VARSIGMA:VARSIGMA + 3] - vs_true
-    m["estimation_window_s"] = [float(t[min(k_est0, len(t) - 1)]),
-                                float(t[max(min(k_est1, len(t)) - 1, 0)])]
-    m["sigma_rho_err_rms"] = _rms(sig_err[k_est0:k_est1])
-    m["varsigma_xi_err_rms"] = _rms(vs_err[k_est0:k_est1])
-    # attitude, motors, estimator saturation over the flight (until touchdown)
-    eul = series[:end_flight, cols("x", 9)][:, 6:9]
-    tilt = np.degrees(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
-    m["max_tilt_deg"] = float(tilt.max()) if tilt.size else 0.0
-    w = series[:end_flight, cols("wdes", 6)]
-    wmax, wmin = sc.vehicle.motor_speed_max_radps, sc.vehicle.motor_speed_min_radps
-    hit = np.any((w >= wmax - 1e-6) | (w <= wmin + 1e-6), axis=1)
-    m["motor_saturation_fraction"] = float(hit.mean()) if hit.size else 0.0
-    nsat = series[:end_flight, COL["diag16"]]
-    m["estimate_saturation_fraction"] = float((nsat > 0).mean()) if nsat.size else 0.0
+        m.update(_hover_tracking_metrics(series, sc.initial_position_ned_m, end_flight, dt))
+        k_est0, k_est1 = int(round(1.0 / dt)), end_flight
+    est, sig_err, vs_err = _estimation_metrics(series, k_est0, k_est1, dt, model.inertia)
+    m.update(est)
+    m.update(_actuator_metrics(series, end_flight, sc.vehicle))
     m["sim_time_s"] = float(t[-1] + dt) if t.size else 0.0
     m["_series_estimation_errors"] = (sig_err, vs_err)
     return m
+
+
+def _touchdown_metrics(cs, event_tick) -> dict:
+    """Where and how fast the drone met a surface (the plant's contact event), or Nones."""
+    if event_tick is None:
+        return {"t_touchdown_s": None, "touchdown_error_m": None,
+                "touchdown_horizontal_error_m": None, "touchdown_speed_mps": None}
+    rel = cs[CS_EVENT_REL:CS_EVENT_REL + 3]
+    return {"t_touchdown_s": float(cs[CS_EVENT_T]),
+            "touchdown_error_m": [float(v) for v in rel],
+            "touchdown_horizontal_error_m": float(math.hypot(*rel[:2])),
+            "touchdown_speed_mps": float(cs[CS_EVENT_VZ])}
+
+
+def _landing_tracking_metrics(series, t_request, end_flight, dt) -> dict:
+    """The error to the reference actually commanded (rover + the filtered offset), from
+    1 s after convergence to the touchdown (or the end)."""
+    t = series[:, 0]
+    err = series[:, cols("x", 3)] - (series[:, cols("rover", 3)] + series[:, cols("off", 3)])
+    k_req = int(round(t_request / dt))
+    norm = np.linalg.norm(err, axis=1)
+    # converged: the approach is over (the offset is within 5 cm of its target
+    # horizontally) and the drone is within 0.2 m of the reference
+    off_xy = np.linalg.norm(series[:, cols("off", 2)], axis=1)
+    below = np.nonzero((norm[k_req:end_flight] < 0.2)
+                       & (off_xy[k_req:end_flight] < 0.05))[0]
+    if not below.size:
+        return {"t_converged_s": None, "tracking_window_s": None,
+                "tracking_rms_m": None, "tracking_max_m": None}
+    k_conv = k_req + int(below[0])
+    k_a = min(k_conv + int(round(1.0 / dt)), max(end_flight - 1, k_conv))
+    return {"t_converged_s": float(t[k_conv]),
+            "tracking_window_s": [float(t[k_a]), float(t[max(end_flight - 1, k_a)])],
+            "tracking_rms_m": _rms(err[k_a:end_flight]),
+            "tracking_max_m": float(norm[k_a:end_flight].max()) if end_flight > k_a
+            else None}
+
+
+def _hover_tracking_metrics(series, hold_ned, end_flight, dt) -> dict:
+    """The error to the hold point, from 1 s to the end of the flight."""
+    t = series[:, 0]
+    err = series[:, cols("x", 3)] - np.array(hold_ned)
+    k_a = int(round(1.0 / dt))
+    return {"tracking_window_s": [float(t[min(k_a, len(t) - 1)]), float(t[end_flight - 1])],
+            "tracking_rms_m": _rms(err[k_a:end_flight]),
+            "hover_max_error_m": float(np.max(np.linalg.norm(err[k_a:end_flight], axis=1)))
+            if end_flight > k_a else None}
+
+
+def _estimation_metrics(series, k_est0, k_est1, dt, inertia):
+    """The RMS errors of the EHGO's sigma_rho and varsigma_xi (truth under (9), see
+    varsigma_truth) over [k_est0, k_est1); also returns both error series."""
+    t = series[:, 0]
+    chi = series[:, cols("chi", 30)]
+    sig_err = chi[:, SIG_RHO:SIG_RHO + 3] - series[:, cols("sigrho_true", 3)]
+    vs_err = chi[:, VARSIGMA:VARSIGMA + 3] - varsigma_truth(series, dt, inertia)
+    m = {"estimation_window_s": [float(t[min(k_est0, len(t) - 1)]),
+                                 float(t[max(min(k_est1, len(t)) - 1, 0)])],
+         "sigma_rho_err_rms": _rms(sig_err[k_est0:k_est1]),
+         "varsigma_xi_err_rms": _rms(vs_err[k_est0:k_est1])}
+    return m, sig_err, vs_err
+
+
+def _actuator_metrics(series, end_flight, vehicle) -> dict:
+    """Attitude, motor and estimator saturation over the flight (until the touchdown)."""
+    eul = series[:end_flight, cols("x", 9)][:, 6:9]
+    tilt = np.degrees(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
+    w = series[:end_flight, cols("wdes", 6)]
+    wmax, wmin = vehicle.motor_speed_max_radps, vehicle.motor_speed_min_radps
+    hit = np.any((w >= wmax - 1e-6) | (w <= wmin + 1e-6), axis=1)
+    nsat = series[:end_flight, COL["diag16"]]
+    return {"max_tilt_deg": float(tilt.max()) if tilt.size else 0.0,
+            "motor_saturation_fraction": float(hit.mean()) if hit.size else 0.0,
+            "estimate_saturation_fraction": float((nsat > 0).mean()) if nsat.size else 0.0}
