@@ -21,14 +21,34 @@ def _marks(ax, metrics):
             ax.axvline(metrics[key], color=color, ls=":", lw=1, label=label)
 
 
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _finish(axs, metrics, ncol: int) -> None:
+    for a in axs:
+        _marks(a, metrics)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7, ncol=ncol, loc="upper right")
+
+
 def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[Path]:
+    """Write the run's figures into out_dir (Figs. 2, 3, 6, 1 in this order)."""
     out_dir = Path(out_dir)
+    return [plot_trajectory_3d(series, metrics, out_dir / "fig2_trajectory_3d.png"),
+            plot_disturbance_errors(series, metrics, est_err,
+                                    out_dir / "fig3_disturbance_errors.png"),
+            plot_tracking_error(series, metrics, out_dir / "fig6_tracking_error.png"),
+            plot_rotational(series, metrics, out_dir / "fig1_rotational.png")]
+
+
+def plot_trajectory_3d(series: np.ndarray, metrics: dict, path: Path) -> Path:
+    """Fig. 2: the 3-D trajectories of drone and rover (NED plotted with up positive)."""
     t = series[:, 0]
     p = series[:, cols("x", 3)]
     rover = series[:, cols("rover", 3)]
-    files = []
-
-    # Fig. 2: 3-D trajectories (NED plotted with up positive)
     fig = plt.figure(figsize=(7, 5.5))
     ax = fig.add_subplot(projection="3d")
     ax.plot(p[:, 0], p[:, 1], -p[:, 2], "--", color="tab:blue", label="hexrotor")
@@ -43,12 +63,13 @@ def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[
     ax.set_zlabel("up (m)")
     ax.set_title(f"{metrics['scenario']} seed {metrics['seed']}: {metrics['exit_reason']}")
     ax.legend(loc="upper left", fontsize=8)
-    f = out_dir / "fig2_trajectory_3d.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
+    return _save(fig, path)
 
-    # Fig. 3: disturbance estimation errors, while flying (not after the touchdown)
+
+def plot_disturbance_errors(series: np.ndarray, metrics: dict, est_err, path: Path) -> Path:
+    """Fig. 3: the disturbance estimation errors (sigma_rho, varsigma_xi) while flying,
+    not after the touchdown."""
+    t = series[:, 0]
     sig_err, vs_err = (e.copy() for e in est_err)
     if metrics.get("t_touchdown_s") is not None:
         landed = t >= metrics["t_touchdown_s"]
@@ -65,19 +86,17 @@ def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[
     lim1 = 4 * max(np.nanpercentile(np.abs(vs_err), 95), 1e-3)
     axs[0].set_ylim(-lim0, lim0)
     axs[1].set_ylim(-lim1, lim1)
-    for a in axs:
-        _marks(a, metrics)
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, ncol=4, loc="upper right")
+    _finish(axs, metrics, ncol=4)
     axs[1].set_xlabel("t (s)")
-    f = out_dir / "fig3_disturbance_errors.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
+    return _save(fig, path)
 
-    # tracking error (Fig. 6 style): drone minus the commanded reference
-    # the reference is the anchor (origin) + offset before the landing request,
-    # the rover + offset after it
+
+def plot_tracking_error(series: np.ndarray, metrics: dict, path: Path) -> Path:
+    """Fig. 6 style: the drone minus the commanded reference, which is the anchor
+    (origin) + offset before the landing request and the rover + offset after it."""
+    t = series[:, 0]
+    p = series[:, cols("x", 3)]
+    rover = series[:, cols("rover", 3)]
     ref = series[:, cols("off", 3)].copy()
     if metrics.get("t_request_s") is not None:
         after = t >= metrics["t_request_s"] - 1e-9
@@ -99,16 +118,13 @@ def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[
     if metrics.get("tracking_window_s"):
         for a in axs:
             a.axvspan(*metrics["tracking_window_s"], color="tab:green", alpha=0.07)
-    for a in axs:
-        _marks(a, metrics)
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, ncol=3, loc="upper right")
-    f = out_dir / "fig6_tracking_error.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
+    _finish(axs, metrics, ncol=3)
+    return _save(fig, path)
 
-    # Fig. 1 style: disturbance estimates and attitude tracking
+
+def plot_rotational(series: np.ndarray, metrics: dict, path: Path) -> Path:
+    """Fig. 1 style: the rotational disturbance estimate and the attitude tracking error."""
+    t = series[:, 0]
     chi = series[:, cols("chi", 30)]
     thr = series[:, cols("diag", 3)]
     eul = series[:, cols("x", 9)][:, 6:9]
@@ -119,13 +135,6 @@ def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[
     axs[0].set_ylabel("rad/s^2")
     axs[1].set_ylabel("deg")
     axs[0].set_title("Rotational disturbance estimate and attitude tracking error")
-    for a in axs:
-        _marks(a, metrics)
-        a.grid(alpha=0.3)
-        a.legend(fontsize=7, ncol=3, loc="upper right")
+    _finish(axs, metrics, ncol=3)
     axs[1].set_xlabel("t (s)")
-    f = out_dir / "fig1_rotational.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    files.append(f)
-    return files
+    return _save(fig, path)
