@@ -27,8 +27,10 @@ from pymavlink.dialects.v20 import common as M
 from sitl_vehicle.config import CONFIG_DIR, ConfigError, _Table, _read_toml
 from sitl_vehicle.config import _apply_overrides, _guidance, _signing_key, _zenoh
 from sitl_vehicle.mavlink.statustext import Announcer
+from sitl_vehicle.sync import DEFAULT_TIMEOUT_S
 from sitl_vehicle.zenoh_io import open_session
 
+from .follower import LockstepFollower
 from .relay import COMPANION_COMPONENT, MocapRelay
 from .supervisor import Inputs, Supervisor, SupervisorParams, VehicleView
 
@@ -85,9 +87,21 @@ class Bridge:
         self.parser.robust_parsing = True
         self.undecodable_requests = 0
         self.bad_mavlink = 0
+        self.follower: LockstepFollower | None = None
 
     def now(self) -> float:
+        """Vehicle time in lockstep (the last tick done), else wall time since start."""
+        f = self.follower
+        if f is not None and f.active and f.t_s is not None:
+            return f.t_s
         return time.monotonic() - self.t0
+
+    def clock(self) -> float:
+        """The clock of sample ages: vehicle time in lockstep, else monotonic."""
+        f = self.follower
+        if f is not None and f.active and f.t_s is not None:
+            return f.t_s
+        return time.monotonic()
 
     # ------------------------------------------------------------------ zenoh
     def open(self) -> None:
@@ -100,6 +114,11 @@ class Bridge:
         self.pub_state = self.zs.declare_publisher(f"{ns}/landing/state")
         self.pub_stats = self.zs.declare_publisher(f"{ns}/bridge/stats")
         self.queryable = self.zs.declare_queryable(f"{ns}/landing/request", self._on_request)
+        self._last_state, self._next_state = None, 0.0
+        if c.get("lockstep", True):
+            self.relay.clock = self.clock
+            self.follower = LockstepFollower(self, self.zs, ns, c["rover_timeout_s"])
+            self.relay.on_processed = self.follower.advance
 
     def _on_request(self, query) -> None:
         try:
@@ -159,7 +178,7 @@ class Bridge:
                     v.heard_s = self.now()
 
     def _inputs(self) -> Inputs:
-        now = time.monotonic()
+        now = self.clock()
         lat = self.relay.latest
         st = self.relay.stats
         d = lat.get("drone")
@@ -170,6 +189,23 @@ class Bridge:
                       None if r is None else np.array(r.p_ned_m),
                       math.inf if r is None else now - st["rover"].last_rx_mono,
                       self.vehicle)
+
+    def supervise(self) -> None:
+        """One step of the landing supervisor at now(): its commands to the vehicle,
+        its events to the ground station, its state on zenoh (on change, and every
+        0.5 s of vehicle time)."""
+        with self.lock:
+            actions = self.sup.step(self._inputs())
+            events = self.sup.take_events()
+            state = self.sup.state()
+        for a in actions:
+            self._act(a)
+        for e in events:
+            self.statustext(e)
+        now = self.now()
+        if state != self._last_state or now >= self._next_state or now < self._next_state - 1:
+            self.pub_state.put(json.dumps(state).encode())
+            self._last_state, self._next_state = state, now + 0.5
 
     def _act(self, a) -> None:
         sysid = self.cfg["system_id"]
@@ -208,7 +244,7 @@ class Bridge:
                 pass
 
     def stats(self) -> dict:
-        now = time.monotonic()
+        now = self.clock()           # the relay's clock: vehicle time in lockstep
         out = {"t_s": self.now(), "undecodable_requests": self.undecodable_requests,
                "bad_mavlink": self.bad_mavlink}
         for body, s in self.relay.stats.items():
@@ -231,33 +267,32 @@ class Bridge:
               f"{c['vehicle_port']} local=udp:127.0.0.1:{self.relay.sock.getsockname()[1]} "
               f"zenoh listen={','.join(c['zenoh'].listen) or '-'} "
               f"connect={','.join(c['zenoh'].connect) or '-'}", flush=True)
-        last_state, next_stats, next_state = None, 0.0, 0.0
+        next_stats = 0.0
         try:
             while not self.stop:
                 time.sleep(0.01)
                 self._poll_vehicle()
-                with self.lock:
-                    actions = self.sup.step(self._inputs())
-                    events = self.sup.take_events()
-                    state = self.sup.state()
-                for a in actions:
-                    self._act(a)
-                for e in events:
-                    self.statustext(e)
-                now = self.now()
-                if state != last_state or now >= next_state:
-                    self.pub_state.put(json.dumps(state).encode())
-                    last_state, next_state = state, now + 0.5
+                if self.follower is not None and self.follower.active:
+                    self.follower.advance()      # the supervisor runs on the ticks
+                else:
+                    self.supervise()
+                now = time.monotonic()
                 if now >= next_stats:
                     self.pub_stats.put(json.dumps(self.stats()).encode())
                     next_stats = now + 1.0 / c["stats_hz"]
         finally:
+            if self.follower is not None:
+                self.follower.close()
             self.relay.close()
             try:
                 self.zs.close()
             except Exception:
                 pass
             print("sitl-bridge stopped: " + json.dumps(self.stats()), flush=True)
+            f = self.follower
+            if f is not None and f.ticks:
+                print(f"PROFILE bridge {{\"tick\": {f.tick_s / f.ticks * 1e6:.1f}}} us per tick "
+                      f"({f.ticks} lockstep ticks)", flush=True)
         return 0
 
 
@@ -335,6 +370,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gcs-port", type=int)
     ap.add_argument("--connect", action="append")
     ap.add_argument("--listen", action="append")
+    ap.add_argument("--realtime", action="store_true",
+                    help="wall-clock mode: no lockstep with the drone's ticks (a real "
+                         "motion-capture feed)")
+    ap.add_argument("--lockstep-timeout", type=float, default=DEFAULT_TIMEOUT_S,
+                    help="wait this long (wall s) for a paused rover before declaring it "
+                         f"lost (x0.75; default {DEFAULT_TIMEOUT_S:g})")
     args = ap.parse_args(argv)
     sets = list(args.set)
     if args.namespace:
@@ -352,6 +393,11 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if not 0.1 <= args.lockstep_timeout <= 3600:
+        print("error: --lockstep-timeout must be within [0.1, 3600] s", file=sys.stderr)
+        return 2
+    cfg["lockstep"] = not args.realtime
+    cfg["rover_timeout_s"] = 0.75 * args.lockstep_timeout
     return Bridge(cfg).run()
 
 

@@ -56,6 +56,10 @@ class MocapRelay:
                                        lambda s: self._on("rover", s)),
         ]
         self._t_first_us: dict[str, tuple[int, float]] = {}
+        # every pose decoded, forwarded or dropped (the lockstep waits on these)
+        self.processed_seq = {"drone": -1, "rover": -1}
+        self.clock = time.monotonic        # vehicle time in lockstep (bridge/follower.py)
+        self.on_processed = None           # called after each pose (the lockstep's advance)
 
     def _on(self, body: str, sample) -> None:
         st = self.stats[body]
@@ -65,11 +69,19 @@ class MocapRelay:
         except (DecodeError, Exception):
             st.decode_errors += 1
             return
+        try:
+            self._relay(body, st, pose)
+        finally:
+            self.processed_seq[body] = max(self.processed_seq[body], pose.seq)
+            if self.on_processed is not None:
+                self.on_processed()
+
+    def _relay(self, body: str, st: BodyStats, pose: MocapPose) -> None:
         if st.last_seq >= 0 and (pose.seq <= st.last_seq and st.last_seq - pose.seq < 1 << 30
                                  or pose.t_us <= st.last_t_us):
             st.out_of_order += 1
             return
-        now = time.monotonic()
+        now = self.clock()
         # age check against the publisher's own clock, anchored at the first sample
         t0 = self._t_first_us.setdefault(body, (pose.t_us, now))
         age = (now - t0[1]) - (pose.t_us - t0[0]) / 1e6

@@ -10,7 +10,7 @@ import time
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
 
 from .common import EXIT_OK, CliError, say
-from .link import M, armed, result_name
+from .link import M, VehicleTimer, armed, result_name
 from .session import with_link
 from .supervisor import supervisor_request, supervisor_state
 
@@ -35,15 +35,14 @@ def report_result(g, res, what: str) -> int:
 
 
 def wait_for(g, session, sysid, pred, vehicle_timeout_s: float, what: str, types):
-    wall = vehicle_timeout_s / session["speed"]
-    t0 = time.monotonic()
-    last = t0
-    while time.monotonic() - t0 < wall:
+    timer = VehicleTimer(g, sysid, vehicle_timeout_s)
+    last = time.monotonic()
+    while not timer.expired():
         m = g.recv(list(types), 0.5, sysid)
         if m is not None and pred(m):
             return m
         if time.monotonic() - last > 5:
-            say(f"  ... waiting for {what} ({(time.monotonic() - t0) * session['speed']:.0f} s)")
+            say(f"  ... waiting for {what} ({timer.elapsed():.0f} s)")
             last = time.monotonic()
     raise CliError(f"timed out after {vehicle_timeout_s:.0f} s (vehicle time) waiting for {what}")
 
@@ -116,11 +115,10 @@ def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeo
     say("landing on the rover: tracking it from above")
     if not wait:
         return EXIT_OK
-    wall = timeout_s / session["speed"]
-    t0 = time.monotonic()
+    timer = VehicleTimer(g, sysid, timeout_s)
     phase = "approach"
-    while time.monotonic() - t0 < wall:
-        g.pump(0.1)
+    while not timer.expired():
+        g.drain(0.1)
         st = supervisor_state(session)
         if st["phase"] != phase:
             phase = st["phase"]
@@ -130,7 +128,7 @@ def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeo
             return EXIT_OK
         if phase == "aborted":
             raise CliError(f"the landing was aborted: {st['reason']}")
-        time.sleep(0.2)
+        g.drain(0.2)
     raise CliError(f"timed out after {timeout_s:.0f} s (vehicle time) waiting for the landing")
 
 

@@ -48,6 +48,27 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _speed(text: str) -> float:
+    from sitl_vehicle.sync import parse_speed
+    try:
+        return parse_speed(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: a factor in [0.05, 50] or 'max'") from None
+
+
+def _clock_args(p, speed: float) -> None:
+    p.add_argument("--speed", type=_speed, default=speed,
+                   help=f"vehicle time over wall time (default {speed:g}); 'max': as fast as "
+                        "the machine allows (lockstep only)")
+    p.add_argument("--realtime", action="store_true",
+                   help="wall-clock mode, no lockstep: for a real motion-capture feed")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seeds every random source of the world (noise, loss, jitter, paths)")
+    p.add_argument("--lockstep-timeout", type=float, default=20.0, metavar="S",
+                   help="a paused process is waited for this long (wall s) before it is "
+                        "declared lost (default 20)")
+
+
 def _with_sysid(p):
     p.add_argument("--sysid", type=int, help="vehicle system id (default: the drone)")
     return p
@@ -56,7 +77,7 @@ def _with_sysid(p):
 def _add_session(sub) -> None:
     """up, down, status, watch."""
     up = sub.add_parser("up", help="start vehicle, rover and bridge")
-    up.add_argument("--speed", type=float, default=1.0)
+    _clock_args(up, 1.0)
     up.add_argument("--run-dir")
     up.add_argument("--port-offset", type=int, default=0,
                     help="add this to every port (to run a second system beside the first)")
@@ -140,7 +161,11 @@ def _add_param(sub) -> None:
 def _add_mission(sub) -> None:
     p = _with_sysid(sub.add_parser("mission"))
     ms = p.add_subparsers(dest="action", required=True)
-    ms.add_parser("run").add_argument("file")
+    r = ms.add_parser("run")
+    r.add_argument("file")
+    r.add_argument("--json", action="store_true",
+                   help="last line: one JSON object (passed, checks, touchdown_error_m from "
+                        "the truth, vehicle_time_s, wall_time_s)")
     ms.add_parser("upload").add_argument("file")
     p.set_defaults(func=cmd_mission)
 
@@ -172,7 +197,7 @@ def _add_log(sub) -> None:
 
 def _add_demo(sub) -> None:
     p = sub.add_parser("demo", help="up, take off, hover, land on the moving rover, plots, down")
-    p.add_argument("--speed", type=float, default=2.0)
+    _clock_args(p, 2.0)
     p.add_argument("--run-dir")
     p.add_argument("--port-offset", type=int, default=0)
     p.add_argument("--alt", type=float, default=1.5)

@@ -9,8 +9,9 @@ from pathlib import Path
 
 from .actions import do_takeoff, land_on_rover
 from .common import EXIT_FAILED, EXIT_OK, CliError, say
+from .link import VehicleTimer
 from .logs import plot_run
-from .session import cmd_down, link_for, save_session, start_system
+from .session import cmd_down, link_for, save_session, speed_text, start_system
 from .supervisor import close_zenoh
 
 
@@ -19,10 +20,11 @@ def cmd_demo(args) -> int:
     up = argparse.Namespace(speed=args.speed, run_dir=args.run_dir, port_offset=args.port_offset,
                             rover_mode="AUTO", drone_config=None, rover_config=None,
                             set_drone=None, set_rover=None, set_bridge=None, signing_key=None,
-                            scenario=None)
+                            scenario=None, realtime=args.realtime, seed=args.seed,
+                            lockstep_timeout=args.lockstep_timeout)
     t0 = time.monotonic()
-    say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at x{args.speed:g} "
-        "speed ...")
+    say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at "
+        f"{speed_text(args.speed)} ({'wall clock' if args.realtime else 'lockstep'}) ...")
     session = start_system(up)
     save_session(sess_path, session)
     g = link_for(session)
@@ -31,9 +33,9 @@ def cmd_demo(args) -> int:
         say(f"demo: up in {time.monotonic() - t0:.1f} s; logs in {session['run_dir']}")
         do_takeoff(session, g, session["drone_id"], args.alt)
         hover_s = 3.0
-        t_h = time.monotonic()
-        while time.monotonic() - t_h < hover_s / session["speed"]:
-            g.pump(0.05)
+        timer = VehicleTimer(g, session["drone_id"], hover_s)
+        while not timer.expired():
+            g.drain(0.05)
         say(f"demo: hovered {hover_s:g} s; requesting the landing on the moving rover")
         land_on_rover(session, g, session["drone_id"], wait=True)
         rc = EXIT_OK

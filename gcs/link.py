@@ -55,6 +55,37 @@ def armed(heartbeat) -> bool:
     return bool(heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
 
 
+VEHICLE_TIME_TYPES = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYSTEM_TIME")
+STALLED_S = 30.0          # vehicle time not moving this long (wall s): the vehicle is gone
+
+
+class VehicleTimer:
+    """A wait measured in the vehicle's own time (its time_boot_ms), which runs at
+    whatever pace the lockstep allows: slower on a busy machine, paused with a paused
+    process, far faster at --speed max. A bound in wall time only catches a vehicle
+    whose time stopped for STALLED_S."""
+
+    def __init__(self, g: "GcsLink", sysid: int, seconds: float):
+        self.g, self.sysid, self.seconds = g, sysid, seconds
+        self.t0 = g.vehicle_s(sysid)
+        self.wall0 = time.monotonic()
+
+    def elapsed(self) -> float:
+        now = self.g.vehicle_s(self.sysid)
+        if now is None:
+            return 0.0
+        if self.t0 is None:
+            self.t0 = now
+        return now - self.t0
+
+    def expired(self) -> bool:
+        if self.elapsed() >= self.seconds:
+            return True
+        heard = self.g.vehicle_ms.get(self.sysid)
+        last = heard[1] if heard is not None else self.wall0
+        return time.monotonic() - max(last, self.wall0) > STALLED_S
+
+
 class GcsLink:
     def __init__(self, port: int = 14550, sysid: int = GCS_SYSID, speed: float = 1.0):
         self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid,
@@ -63,8 +94,14 @@ class GcsLink:
         self.texts: list[str] = []
         self.text_log: list[tuple[float, int, str]] = []
         self._chunks: dict[tuple, dict[int, str]] = {}
+        self.vehicle_ms: dict[int, tuple[int, float]] = {}   # sysid: (time_boot_ms, wall)
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
+
+    def vehicle_s(self, sysid: int = 1) -> float | None:
+        """The vehicle's time (s since its start) from its latest telemetry."""
+        v = self.vehicle_ms.get(sysid)
+        return None if v is None else v[0] / 1000.0
 
     def close(self) -> None:
         try:
@@ -79,6 +116,9 @@ class GcsLink:
     def _note(self, msg) -> None:
         key = (msg.get_srcSystem(), msg.get_type())
         self.last[key] = msg
+        tb = getattr(msg, "time_boot_ms", None)
+        if tb is not None and msg.get_type() in VEHICLE_TIME_TYPES:
+            self.vehicle_ms[msg.get_srcSystem()] = (tb, time.monotonic())
         if msg.get_type() == "STATUSTEXT":
             text = self._reassemble(msg)
             if text is not None:
@@ -111,6 +151,14 @@ class GcsLink:
             self._note(msg)
             return msg
         return None
+
+    def drain(self, timeout: float = 0.2) -> None:
+        """Read everything queued (waiting up to timeout for the first message), so
+        what is kept in ``last`` is current, not a backlog from seconds ago."""
+        self.pump(timeout)
+        for _ in range(10000):
+            if self.pump(0.0) is None:
+                return
 
     def recv(self, types, timeout: float, sysid: int = 1, cond=None):
         t0 = time.monotonic()

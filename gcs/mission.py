@@ -3,7 +3,9 @@ only when every check holds) and ``gcs mission upload FILE.toml`` (MAVLink missi
 items). File format in the README; examples under configs/missions/."""
 from __future__ import annotations
 
+import json
 import math
+import sys
 import time
 import tomllib
 
@@ -11,11 +13,11 @@ from sitl_vehicle.core.modes import LandedState
 
 from .actions import (do_arm, do_takeoff, follow_rover, go_to, hold, land, land_on_rover,
                       return_to_launch)
-from .common import EXIT_OK, CliError, say
-from .link import AUTOPILOT, M, armed, mode_name
+from .common import EXIT_FAILED, EXIT_OK, CliError, say
+from .link import AUTOPILOT, M, VehicleTimer, armed, mode_name
 from .rover import set_path
 from .session import with_link
-from .supervisor import supervisor_state
+from .supervisor import TruthWatch, supervisor_state
 
 STEPS = ("arm", "disarm", "takeoff", "wait", "goto", "track", "land", "land_on_rover", "hold",
          "rtl", "param", "rover_path")
@@ -71,15 +73,46 @@ def cmd_mission(args) -> int:
     m = load_mission(args.file)
     if args.action == "upload":
         return with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
-    return with_link(args, lambda s, g, sysid: run_mission(s, g, sysid, m, args.file))
+    if not getattr(args, "json", False):
+        return with_link(args, lambda s, g, sysid: run_mission(s, g, sysid, m, args.file))
+    return with_link(args, lambda s, g, sysid: run_mission_json(s, g, sysid, m, args.file))
 
 
-def run_mission(session, g, sysid, m: dict, path: str) -> int:
-    """The steps in order, then the checks; a CliError when one fails."""
-    t_start = time.monotonic()
-    total = m.get("timeout_s", 600.0) / session["speed"]
+def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
+    """run_mission, then one JSON line: passed, checks, the touchdown error from the
+    truth (drone minus platform top at the end, if it landed on the rover), the
+    vehicle and wall time the mission took."""
+    watch = TruthWatch(session)
+    t_wall, t_v0 = time.monotonic(), g.vehicle_s(sysid)
+    result = {"passed": False, "checks": [], "touchdown_error_m": None}
+    try:
+        rc = run_mission(session, g, sysid, m, path, result["checks"])
+        result["passed"] = rc == EXIT_OK
+    except CliError as e:
+        result["error"] = str(e)
+        print(f"gcs: {e}", file=sys.stderr, flush=True)
+        rc = EXIT_FAILED
+    finally:
+        landed = any(c["name"] == "landed_on_rover_within_m" and c["ok"]
+                     for c in result["checks"])
+        rel = watch.relative()
+        if landed and rel is not None:
+            result["touchdown_error_m"] = rel
+        t_v1 = g.vehicle_s(sysid)
+        result["vehicle_time_s"] = None if t_v0 is None or t_v1 is None else \
+            round(t_v1 - t_v0, 3)
+        result["wall_time_s"] = round(time.monotonic() - t_wall, 3)
+        watch.close()
+        print(json.dumps(result), flush=True)
+    return rc
+
+
+def run_mission(session, g, sysid, m: dict, path: str, checks: list | None = None) -> int:
+    """The steps in order, then the checks; a CliError when one fails. ``checks``
+    collects {name, ok, detail} of each check."""
+    total = VehicleTimer(g, sysid, m.get("timeout_s", 600.0))
     for i, st in enumerate(m.get("step", []), 1):
-        if time.monotonic() - t_start > total:
+        if total.expired():
             raise CliError(f"mission timed out after {m.get('timeout_s', 600)} s")
         say(f"step {i}: {st['do']} " + " ".join(f"{k}={v}" for k, v in st.items() if k != "do"))
         _run_step(session, g, sysid, i, st)
@@ -87,6 +120,8 @@ def run_mission(session, g, sysid, m: dict, path: str) -> int:
     for c in m.get("check", []):
         ok, detail = check(session, g, sysid, c)
         say(f"check {c['kind']} {c.get('value', '')}: {'ok' if ok else 'FAILED'} {detail}")
+        if checks is not None:
+            checks.append({"name": c["kind"], "ok": bool(ok), "detail": detail.strip("() ")})
         if not ok:
             failed.append(c["kind"])
     if failed:
@@ -130,21 +165,21 @@ def _run_step(session, g, sysid, i: int, st: dict) -> None:
 def _wait_step(session, g, sysid, i: int, st: dict) -> None:
     cond = st["until"]
     limit = st.get("timeout_s", 60.0)
-    t0 = time.monotonic()
+    timer = VehicleTimer(g, sysid, limit)
     while True:
-        g.pump(0.05)
-        el = (time.monotonic() - t0) * session["speed"]
+        g.drain(0.05)
+        el = timer.elapsed()
         if cond == "time" and el >= st["value"]:
             return
         if cond != "time" and _holds(session, g, sysid, cond, st):
             return
-        if cond != "time" and el > limit:
+        if timer.expired():
             raise CliError(f"step {i}: '{cond}' did not hold within {limit:g} s (vehicle time)")
 
 
 def check(session, g, sysid, c) -> tuple[bool, str]:
     for _ in range(20):
-        g.pump(0.05)
+        g.drain(0.05)
     k = c["kind"]
     if k == "landed_on_rover_within_m":
         st = supervisor_state(session)

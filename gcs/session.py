@@ -4,6 +4,7 @@ and the MAVLink link to the vehicles of a running session."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -49,14 +50,32 @@ def cmd_up(args) -> int:
         s = json.loads(sess_path.read_text())
         if any(_alive(p["pid"]) for p in s["procs"]):
             raise CliError(f"a system is already running ({sess_path}); 'gcs down' first")
+    if getattr(args, "realtime", False) and not math.isfinite(args.speed):
+        raise CliError("--speed max needs the lockstep (drop --realtime)")
     session = start_system(args)
     save_session(sess_path, session)
     say(f"up: vehicle sysid {session['drone_id']}, rover sysid {session['rover_id']}, bridge "
         f"on namespace {session['namespace']}; ground station port udp {session['ports']['gcs']}"
-        f"; speed x{session['speed']:g}; logs in {session['run_dir']}")
+        f"; speed {session['speed']} ({session.get('clock', 'lockstep')}); logs in "
+        f"{session['run_dir']}")
     for p in session["procs"]:
         say(f"  {p['name']:7s} pid {p['pid']:7d}  log {p['log']}")
     return EXIT_OK
+
+
+def speed_text(speed) -> str:
+    """x2, or max."""
+    if isinstance(speed, str):
+        return speed
+    return "max" if not math.isfinite(speed) else f"x{speed:g}"
+
+
+def speed_factor(session: dict) -> float:
+    """The session's nominal speed (inf at max); vehicle time may run slower."""
+    s = session.get("speed", 1.0)
+    if isinstance(s, str):
+        return math.inf if s == "max" else float(s.lstrip("x"))
+    return float(s)
 
 
 def start_system(args) -> dict:
@@ -77,7 +96,9 @@ def start_system(args) -> dict:
                                  start_new_session=True)
             procs.append({"name": name, "pid": p.pid, "log": str(log), "popen": p})
             _wait_ready(procs[-1], timeout=120)
-        session = {"ports": ports, "speed": args.speed, "run_dir": str(run_dir),
+        session = {"ports": ports, "speed": speed_text(args.speed), "run_dir": str(run_dir),
+                   "clock": "realtime" if getattr(args, "realtime", False) else "lockstep",
+                   "seed": getattr(args, "seed", 0),
                    "namespace": "sitl", "drone_id": 1, "rover_id": 2,
                    "signing_key": args.signing_key or "",
                    "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
@@ -91,7 +112,12 @@ def start_system(args) -> dict:
 def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
     """The command lines of the vehicle, the rover and the bridge, in start order."""
     py = sys.executable
-    common = ["--speed", str(args.speed), "--log-dir", str(run_dir)]
+    common = ["--speed", "max" if not math.isfinite(args.speed) else str(args.speed),
+              "--log-dir", str(run_dir)]
+    clock = ["--realtime"] if getattr(args, "realtime", False) else \
+        ["--lockstep-timeout", str(getattr(args, "lockstep_timeout", 20.0))]
+    wait = [] if getattr(args, "realtime", False) else ["--lockstep-wait", "60"]
+    common += clock + wait
     if args.scenario:                           # the processes run in ROOT: an absolute path
         common += ["--scenario", str(Path(args.scenario).resolve())]
     drone = [py, "-m", "sitl_vehicle.cli", "drone", *common,
@@ -100,7 +126,8 @@ def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
              "--set", f"mavlink.api_port={ports['api']}",
              "--set", f"mavlink.api_local_port={ports['api_local']}",
              "--set", f"mavlink.bridge_port={ports['bridge']}",
-             "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_drone"]}"]']
+             "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_drone"]}"]',
+             "--seed", str(getattr(args, "seed", 0))]
     if args.drone_config:
         drone += ["--config", args.drone_config]
     rover = [py, "-m", "sitl_vehicle.cli", "rover", *common,
@@ -109,13 +136,13 @@ def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
              "--set", f"mavlink.api_port={ports['api']}",
              "--set", f"mavlink.api_local_port={ports['rover_api_local']}",
              "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_rover"]}"]',
-             "--set", f"rover.start_mode={args.rover_mode}"]
+             "--set", f"rover.start_mode={args.rover_mode}", "--seed", str(getattr(args, "seed", 0))]
     if args.rover_config:
         rover += ["--config", args.rover_config]
     bridge = [py, "-m", "bridge.main", "--vehicle-port", str(ports["bridge"]),
               "--gcs-port", str(ports["gcs"]), "--connect", f"tcp/127.0.0.1:{ports['z_drone']}",
               "--connect", f"tcp/127.0.0.1:{ports['z_rover']}",
-              "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}"]
+              "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}", *clock]   # no wait: last
     if args.signing_key:
         try:
             parse_key(args.signing_key)
@@ -161,7 +188,7 @@ def _wait_ready(p: dict, timeout: float) -> None:
 
 def link_for(session: dict):
     """The MAVLink link of a session; it signs when the session has a key."""
-    g = GcsLink(session["ports"]["gcs"], speed=session["speed"])
+    g = GcsLink(session["ports"]["gcs"], speed=speed_factor(session))
     if session.get("signing_key"):
         setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]), link_id=9,
                       sign_outgoing=True)

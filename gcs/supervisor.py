@@ -37,3 +37,38 @@ def supervisor_request(session: dict, payload: dict, timeout: float = 5.0) -> di
 
 def supervisor_state(session: dict) -> dict:
     return supervisor_request(session, {"action": "status"})["state"]
+
+
+class TruthWatch:
+    """The truth of drone and rover as the vehicles publish it on zenoh (not what the
+    autopilot estimates): for a mission's touchdown error."""
+
+    def __init__(self, session: dict, drone: str = "drone", rover: str = "rover"):
+        from sitl_vehicle.codecs import DecodeError, decode_truth
+        self.latest: dict[str, object] = {}
+        zs = zenoh_session(session)
+        ns = session["namespace"]
+
+        def cb(name):
+            def on(sample):
+                try:
+                    self.latest[name] = decode_truth(bytes(sample.payload.to_bytes()))
+                except DecodeError:
+                    pass
+            return on
+        self.subs = [zs.declare_subscriber(f"{ns}/truth/{drone}/state", cb("drone")),
+                     zs.declare_subscriber(f"{ns}/truth/{rover}/state", cb("rover"))]
+
+    def relative(self) -> list[float] | None:
+        """Drone minus rover platform top (NED, m) now, or None."""
+        d, r = self.latest.get("drone"), self.latest.get("rover")
+        if d is None or r is None:
+            return None
+        return [round(a - b, 5) for a, b in zip(d.p_ned_m, r.p_ned_m)]
+
+    def close(self) -> None:
+        for s in self.subs:
+            try:
+                s.undeclare()
+            except Exception:
+                pass

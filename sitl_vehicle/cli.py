@@ -13,6 +13,7 @@ Exit codes: 0 every run succeeded (landed on the rover, or a hover completed),
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import statistics
 import sys
@@ -106,8 +107,17 @@ def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
     from sitl_vehicle.config import CONFIG_DIR
     p.add_argument("--config", default=str(CONFIG_DIR / "sitl" / default_config),
                    help=f"process config (default configs/sitl/{default_config})")
-    p.add_argument("--speed", type=float, default=1.0,
-                   help="speed factor: 4 runs four times faster than real time")
+    p.add_argument("--speed", type=parse_speed_arg, default=1.0,
+                   help="speed factor: 4 runs four times faster than real time; 'max' as "
+                        "fast as the machine allows (lockstep only)")
+    p.add_argument("--realtime", action="store_true",
+                   help="wall-clock mode: no lockstep (for a real motion-capture feed)")
+    p.add_argument("--lockstep-timeout", type=float, default=20.0, metavar="S",
+                   help="wait this long (wall s) for a paused bridge before declaring it "
+                        "lost (default 20)")
+    p.add_argument("--lockstep-wait", type=float, default=0.0, metavar="S",
+                   help="at start, wait up to S (wall s) for the others (the drone for the "
+                        "bridge, the rover for the drone's first tick); gcs up gives 60")
     p.add_argument("--log-dir", help="run folder for the .tlog and the truth log "
                                      "(default: the config's log.dir/<time>)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -119,17 +129,36 @@ def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
                                       "path and motion capture")
 
 
+def parse_speed_arg(text: str) -> float:
+    from sitl_vehicle.sync import parse_speed
+    try:
+        return parse_speed(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e) if "speed" in str(e) else
+                                         f"--speed: {text!r} is not a number or 'max'")
+
+
+def _check_clock(args) -> str | None:
+    if args.realtime and not math.isfinite(args.speed):
+        return "error: --speed max needs the lockstep (drop --realtime)"
+    if not 0.1 <= args.lockstep_timeout <= 3600:
+        return "error: --lockstep-timeout must be within [0.1, 3600] s"
+    return None
+
+
 def cmd_drone(args) -> int:
-    if not 0.05 <= args.speed <= 50:
-        print("error: --speed must be within [0.05, 50]", file=sys.stderr)
+    err = _check_clock(args)
+    if err:
+        print(err, file=sys.stderr)
         return 2
     from sitl_vehicle.processes.drone import main_drone
     return main_drone(args)
 
 
 def cmd_rover(args) -> int:
-    if not 0.05 <= args.speed <= 50:
-        print("error: --speed must be within [0.05, 50]", file=sys.stderr)
+    err = _check_clock(args)
+    if err:
+        print(err, file=sys.stderr)
         return 2
     from sitl_vehicle.processes.rover import main_rover
     return main_rover(args)

@@ -23,6 +23,11 @@ def open_session(listen=(), connect=(), mode: str = "peer"):
     # doubling to 4 s): a restarted bridge is back on the network within ~0.5 s.
     cfg.insert_json5("connect/retry", json.dumps(
         {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}))
+    # A peer silent for the lease is dropped (and its liveliness tokens with it). A
+    # process paused (SIGSTOP, a debugger) for up to the lockstep's bound must stay a
+    # participant, so the lease is a minute; one that dies closes its TCP link and is
+    # dropped at once all the same.
+    cfg.insert_json5("transport/link/tx/lease", "60000")
     return zenoh.open(cfg)
 
 

@@ -63,6 +63,7 @@ class Stack:
     ns: str = "sitl"
     drone_id: int = 1
     rover_id: int = 2
+    realtime: bool = False        # wall-clock mode for all three (no lockstep)
 
     def __post_init__(self):
         (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l,
@@ -71,9 +72,12 @@ class Stack:
                           z_drone=z_drone, z_rover=z_rover, rover_gcs_local=r_gcs_l,
                           rover_api_local=r_api_l, z_bridge=z_bridge)
 
+    def clock_args(self) -> list[str]:
+        return ["--realtime"] if self.realtime else []
+
     def drone_args(self, extra=()) -> list[str]:
         p = self.ports
-        return ["--speed", str(self.speed), "--log-dir", str(self.tmp / "run"),
+        return ["--speed", str(self.speed), *self.clock_args(), "--log-dir", str(self.tmp / "run"),
                 "--set", f"identity.system_id={self.drone_id}",
                 "--set", f"identity.namespace={self.ns}",
                 "--set", f"mavlink.gcs_port={p['gcs']}",
@@ -85,7 +89,8 @@ class Stack:
 
     def rover_args(self, extra=()) -> list[str]:
         p = self.ports
-        return ["rover", "--speed", str(self.speed), "--log-dir", str(self.tmp / "run"),
+        return ["rover", "--speed", str(self.speed), *self.clock_args(), "--log-dir",
+                str(self.tmp / "run"),
                 "--set", f"identity.system_id={self.rover_id}",
                 "--set", f"identity.namespace={self.ns}",
                 "--set", f"mavlink.gcs_port={p['gcs']}",
@@ -101,7 +106,7 @@ class Stack:
                 "--set", f"identity.rover_id={self.rover_id}",
                 "--connect", f"tcp/127.0.0.1:{p['z_drone']}",
                 "--connect", f"tcp/127.0.0.1:{p['z_rover']}",
-                "--listen", f"tcp/127.0.0.1:{p['z_bridge']}", *extra]
+                "--listen", f"tcp/127.0.0.1:{p['z_bridge']}", *self.clock_args(), *extra]
 
     def start(self, name: str, argv: list[str], ready: str = "READY",
               timeout: float = 90.0) -> Proc:

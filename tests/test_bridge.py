@@ -112,8 +112,9 @@ def test_supervisor_refuses_and_aborts():
 @pytest.mark.processes
 def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
     """Ten seconds of the vehicles' motion capture through the bridge into a UDP
-    socket standing in for the vehicle's bridge port."""
-    st = Stack(tmp_path)
+    socket standing in for the vehicle's bridge port: on the wall clock (--realtime),
+    since the vehicle that would close the lockstep is not listening."""
+    st = Stack(tmp_path, realtime=True)
     fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake.bind(("127.0.0.1", 0))
     fake.settimeout(0.2)

@@ -7,7 +7,8 @@ missions.py); FTP is answered at once (px4.ftp_reply).
 
 The server talks to the process (``edge``) through a small interface: ``core``
 (the FlightCore), ``telemetry``, ``say(text, severity)``, ``send_all(msg)``,
-``now_vehicle_s()``, ``inject_failure(p)`` and ``params_file``.
+``now_vehicle_s()``, ``inject_failure(p)``, ``on_marker(k)`` (lockstep, sync.py),
+``gcs_heard_wall`` and ``params_file``.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from sitl_vehicle.mavlink.params_proto import ParamServer
 from sitl_vehicle.mavlink.px4 import command_params, ftp_reply
 from sitl_vehicle.mavlink.telemetry import ID_TO_STREAM
 from sitl_vehicle.params import ParamError
+from sitl_vehicle.sync import MARKER_NAME
 
 MOCAP_TIME_FIELD = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
                     "VISION_POSITION_ESTIMATE": "usec"}
@@ -52,6 +54,11 @@ class DroneServer:
         if typ == "HEARTBEAT":
             if msg.type == M.MAV_TYPE_GCS:
                 self.core.gcs_heartbeat()
+                self.edge.gcs_heard_wall = time.monotonic()
+        elif typ == "NAMED_VALUE_INT":
+            name = msg.name if isinstance(msg.name, str) else msg.name.decode("ascii", "replace")
+            if name.rstrip("\x00") == MARKER_NAME:
+                self.edge.on_marker(int(msg.value))     # the bridge's lockstep marker
         elif typ in MOCAP_TIME_FIELD:
             self._mocap_in(msg)
         elif typ == "LANDING_TARGET":

@@ -16,6 +16,8 @@ faster, sleeping to absolute deadlines.
 """
 from __future__ import annotations
 
+import json
+import math
 import os
 import select
 import signal
@@ -38,18 +40,34 @@ from sitl_vehicle.mavlink.server import DroneServer
 from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.mavlink.telemetry import DroneTelemetry
 from sitl_vehicle.params import ParamStore
+from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, Participants, encode, publisher,
+                               tick_key)
 from sitl_vehicle.world.rover import EXTERNAL
 from sitl_vehicle.world.setup import core_setup, world_from_sitl
 from sitl_vehicle.world.world import DroneWorld
 
 STALL_PAUSE_NS = 500_000_000     # a loop stall this long pauses vehicle time
+GCS_WALL_S = 1.5                 # at --speed max: a GCS heard this recently (wall) is there
 
 
 class DroneVehicle:
     def __init__(self, cfg: DroneSitlConfig, speed: float = 1.0, log_dir: str | None = None,
                  seed: int = 0, params_file: str | None = None, run_for_s: float | None = None,
-                 record_core: str | None = None, param_overrides: tuple = ()):
+                 record_core: str | None = None, param_overrides: tuple = (),
+                 lockstep: bool = True, lockstep_timeout_s: float = DEFAULT_TIMEOUT_S,
+                 lockstep_wait_s: float = 0.0):
         self.cfg = cfg
+        self.lockstep = lockstep            # sync.py: one clock with the rover and bridge
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.lockstep_wait_s = lockstep_wait_s    # at start, for the bridge
+        self.marker = -1                    # the last tick the bridge has done
+        self.peers: Participants | None = None
+        self.bridge_lost = False            # silent past the bound: not waited for
+        self.last_pose_seq = -1
+        self.gcs_heard_wall: float | None = None
+        self.barrier_wait_s = 0.0
+        self.profile: dict[str, float] = {}      # wall s per part of the tick
+        self.wall_start = time.monotonic()
         self.speed = speed
         self.run_for_s = run_for_s
         self.dt = 1.0 / cfg.control_hz
@@ -100,11 +118,14 @@ class DroneVehicle:
         from sitl_vehicle.zenoh_io import Inbox, open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
         ns = c.namespace
-        self.pub_mocap = self.zs.declare_publisher(f"{ns}/mocap/drone/pose")
+        self.pub_mocap = publisher(self.zs, f"{ns}/mocap/drone/pose")
         self.pub_truth = self.zs.declare_publisher(f"{ns}/truth/drone/state")
         self.inbox = Inbox()
         self.sub_rover = self.zs.declare_subscriber(f"{ns}/truth/{c.rover_body}/state",
                                                     self.inbox.callback("rover_truth"))
+        if self.lockstep:
+            self.pub_tick = publisher(self.zs, tick_key(ns))
+            self.peers = Participants(self.zs, ns, "drone")
 
     def close(self) -> None:
         for ln in getattr(self, "links", []):
@@ -115,6 +136,8 @@ class DroneVehicle:
             self.truth_f.close()
         if hasattr(self, "tlog"):
             self.tlog.close()
+        if self.peers is not None:
+            self.peers.close()
         if hasattr(self, "zs"):
             try:
                 self.zs.close()
@@ -126,7 +149,8 @@ class DroneVehicle:
         return (f"READY sitl-vehicle drone sysid={c.system_id} "
                 f"gcs=udp:127.0.0.1:{c.ports['gcs_port']} api=udp:127.0.0.1:{c.ports['api_port']} "
                 f"bridge=udp:127.0.0.1:{c.ports['bridge_port']} "
-                f"zenoh={','.join(c.zenoh.listen) or '-'} speed={self.speed:g} log={self.log_dir}")
+                f"zenoh={','.join(c.zenoh.listen) or '-'} speed={self.speed:g} "
+                f"clock={'lockstep' if self.lockstep else 'realtime'} log={self.log_dir}")
 
     # ------------------------------------------------------------------ loop
     def run(self) -> int:
@@ -137,7 +161,7 @@ class DroneVehicle:
             self._warm_up()
             print(self.ready_line(), flush=True)
             self.say("sitl-vehicle ready", "info")
-            self._loop()
+            self._loop_lockstep() if self.lockstep else self._loop()
         finally:
             self.close()
             self._report()
@@ -176,6 +200,82 @@ class DroneVehicle:
             if self.run_for_s is not None and self.t >= self.run_for_s:
                 break
 
+    def _loop_lockstep(self) -> None:
+        """Lockstep (sync.py): every tick waits for the bridge while it takes part; the
+        wall clock only paces the ticks at --speed (none at 'max') and never makes
+        vehicle time run ahead, so a paused or starved process changes nothing."""
+        self._wait_for_peers()
+        nxt = time.monotonic()
+        self.t0_ns = time.monotonic_ns()
+        while not self.stop:
+            # alone (no bridge in the lockstep), 'max' has no meaning: real time then
+            in_step = not self.bridge_lost and self.peers.has("bridge")
+            period = self.dt / self.speed if math.isfinite(self.speed) else \
+                (0.0 if in_step else self.dt)
+            if period > 0.0:
+                now = time.monotonic()
+                if now < nxt:
+                    self._wait(int(nxt * 1e9))
+                elif now - nxt > period:
+                    self.overruns += 1          # late: the schedule moves, no catch-up
+                    nxt = now
+                nxt += period
+            self.tick()
+            if self.run_for_s is not None and self.t >= self.run_for_s:
+                break
+
+    def _wait_for_peers(self) -> None:
+        """Before tick 0, wait up to --lockstep-wait for the bridge (gcs up starts the
+        three in turn), so that a seeded run starts the same way every time."""
+        t_end = time.monotonic() + self.lockstep_wait_s
+        while not self.stop and not self.peers.has("bridge") and time.monotonic() < t_end:
+            self._poll(0.05)
+
+    def _publish_tick(self, k: int, t: float) -> None:
+        c = self.core.cmdr
+        main, sub = c.mode.value
+        self.tick_payload = encode({"k": k, "t_us": int(round(t * 1e6)),
+                                    "seq": self.last_pose_seq, "armed": int(c.armed),
+                                    "main": main, "sub": sub, "landed": int(c.landed)})
+        self.pub_tick.put(self.tick_payload)
+
+    def _barrier(self, k: int) -> None:
+        """Wait until the bridge has relayed this tick's motion capture and run its
+        supervisor (its LOCKSTEP marker), handling MAVLink meanwhile; not for a bridge
+        that left (its liveliness token went) or stays silent past the bound."""
+        if self.bridge_lost or not self.peers.has("bridge"):
+            return
+        t_wait = time.monotonic()
+        try:
+            self._barrier_wait(k, t_wait + self.lockstep_timeout_s)
+        finally:
+            self.barrier_wait_s += time.monotonic() - t_wait
+
+    def _barrier_wait(self, k: int, t_end: float) -> None:
+        resend = time.monotonic() + RESEND_S
+        while self.marker < k and not self.stop:
+            if time.monotonic() > resend:         # lost on the way (the others ignore a
+                self.pub_tick.put(self.tick_payload)      # tick they have done)
+                resend = time.monotonic() + RESEND_S
+            if not self.peers.has("bridge"):
+                self.say("bridge left the lockstep: vehicle time goes on without it",
+                         "warning")
+                return
+            rem = t_end - time.monotonic()
+            if rem <= 0.0:
+                self.bridge_lost = True
+                self.say(f"bridge silent for {self.lockstep_timeout_s:g} s: declared lost, "
+                         "vehicle time goes on without it", "warning")
+                return
+            self._poll(min(rem, 0.02))
+
+    def on_marker(self, k: int) -> None:
+        """The bridge's LOCKSTEP marker (mavlink/server.py): it has done tick k."""
+        self.marker = max(self.marker, k)
+        if self.bridge_lost:
+            self.bridge_lost = False
+            self.say("bridge back in the lockstep", "notice")
+
     def _report(self) -> None:
         if self.core.recorder is not None:
             self.core.recorder.close()
@@ -191,7 +291,17 @@ class DroneVehicle:
                   f"{np.percentile(lat[:, 0], 99):.2f} ms, capture to use p50 "
                   f"{np.percentile(lat[:, 1], 50):.2f} ms p99 "
                   f"{np.percentile(lat[:, 1], 99):.2f} ms (wall)", flush=True)
-        if self.jitter_us:
+        if self.core.k:
+            print("PROFILE drone " + json.dumps({k: round(v / self.core.k * 1e6, 1)
+                                                 for k, v in self.profile.items()}) +
+                  " us per tick", flush=True)
+        if self.lockstep:
+            wall = max(time.monotonic() - self.wall_start, 1e-9)
+            print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {self.core.k} ticks in "
+                  f"{wall:.1f} s wall ({self.t / wall:.1f}x real time), lockstep: "
+                  f"{self.barrier_wait_s:.1f} s waiting for the bridge, {self.overruns} "
+                  "late ticks", flush=True)
+        elif self.jitter_us:
             j = np.array(self.jitter_us)
             print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {len(j)} ticks, "
                   f"{self.overruns} overruns, jitter p50 {np.percentile(j, 50):.0f} us "
@@ -210,11 +320,24 @@ class DroneVehicle:
             est.update(np.zeros(3))
 
     def now_vehicle_s(self) -> float:
-        """Vehicle time now, between ticks (for receive timestamps)."""
+        """Vehicle time now, between ticks (for receive timestamps): in lockstep the
+        tick's own time (what arrives in its barrier belongs to it)."""
+        if self.lockstep:
+            return self.t
         return max(self.t, (time.monotonic_ns() - self.t0_ns) / 1e9 * self.speed)
 
     def _on_signal(self, signum, frame) -> None:
         self.stop = True
+
+    def _poll(self, timeout_s: float) -> None:
+        """Handle what arrives within timeout_s, returning after the first batch."""
+        try:
+            r, _, _ = select.select(self.links, [], [], timeout_s)
+        except (InterruptedError, ValueError):
+            return
+        for ln in r:
+            for msg, addr in ln.recv():
+                self.server.handle(msg, ln, addr)
 
     def _wait(self, deadline_ns: int) -> None:
         while True:
@@ -231,19 +354,44 @@ class DroneVehicle:
 
     # ------------------------------------------------------------------ one tick
     def tick(self) -> None:
+        prof, clock = self.profile, time.perf_counter
+        c0 = clock()
         for ln in self.links:
             for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
         self._drain_zenoh()
         core, cmdr = self.core, self.core.cmdr
         k = core.k
+        if not math.isfinite(self.speed) and self.gcs_heard_wall is not None and \
+                time.monotonic() - self.gcs_heard_wall < GCS_WALL_S:
+            # at --speed max a ground station's heartbeat is judged in wall time: a
+            # 1 Hz ground station must not look lost when vehicle time runs 20x
+            core.gcs_heartbeat()
         self.t = t = k * self.dt
+        c1 = clock()
         self._world_outputs(k, t)
+        c2 = clock()
+        if self.lockstep:
+            self._publish_tick(k, t)
+            self._barrier(k)
+        c3 = clock()
         eul, acc = self.world.sense()
         was_armed, was_mode = cmdr.armed, cmdr.mode
         w_des = core.step(eul, acc)
+        c4 = clock()
         if not self.world.advance(w_des, t):
             self.say("plant diverged: resetting on the ground", "critical")
+        c5 = clock()
+        self._outputs(t, was_armed, was_mode)
+        c6 = clock()
+        for key, dt in (("mavlink_in", c1 - c0), ("world", c2 - c1 + c5 - c4),
+                        ("lockstep_wait", c3 - c2), ("flight_core", c4 - c3),
+                        ("mavlink_out_logs", c6 - c5)):
+            prof[key] = prof.get(key, 0.0) + dt
+
+    def _outputs(self, t: float, was_armed: bool, was_mode) -> None:
+        """Events as STATUSTEXT, telemetry, mission progress, the truth log."""
+        core, cmdr = self.core, self.core.cmdr
         for severity, text in core.take_events():
             self.say(text, severity)
         if cmdr.armed != was_armed or cmdr.mode is not was_mode:
@@ -300,6 +448,7 @@ class DroneVehicle:
         try:
             for pose in w.emulator.due(t):
                 self.pub_mocap.put(encode_pose(pose))
+                self.last_pose_seq = pose.seq
             self.pub_truth.put(encode_truth(TruthState(int(t * 1e6), tuple(w.x[0:3]),
                                                        tuple(w.x[3:6]))))
         except Exception:
@@ -339,7 +488,10 @@ def main_drone(args) -> int:
         v = DroneVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
                          params_file=args.params, run_for_s=args.duration,
                          record_core=getattr(args, "record_core", None),
-                         param_overrides=overrides)
+                         param_overrides=overrides,
+                         lockstep=not getattr(args, "realtime", False),
+                         lockstep_timeout_s=getattr(args, "lockstep_timeout", DEFAULT_TIMEOUT_S),
+                         lockstep_wait_s=getattr(args, "lockstep_wait", 0.0))
     except Exception as e:
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 2

@@ -13,6 +13,7 @@ import math
 import select
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -23,6 +24,7 @@ from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
 from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.statustext import Announcer
+from sitl_vehicle.sync import Participants, decode, done_key, encode, publisher, tick_key
 from sitl_vehicle.world.rover import CODES, EXTERNAL, make_path
 from sitl_vehicle.mavlink.geodesy import local_to_global
 
@@ -50,8 +52,18 @@ def path_params(name: str, speed: float, size: float, platform_z: float, half: f
 
 class RoverVehicle:
     def __init__(self, cfg: RoverSitlConfig, speed: float = 1.0, log_dir: str | None = None,
-                 seed: int = 0, run_for_s: float | None = None):
+                 seed: int = 0, run_for_s: float | None = None, lockstep: bool = True,
+                 lockstep_wait_s: float = 0.0):
         self.cfg = cfg
+        self.lockstep = lockstep         # driven by the drone's ticks (sync.py) while it runs
+        self.lock = threading.Lock()     # ticks come on zenoh's thread, MAVLink on ours
+        self.offset: float | None = None  # our time minus the drone's, while driven
+        self.last_tick_wall = -math.inf
+        self.wait_until = time.monotonic() + (lockstep_wait_s if lockstep else 0.0)
+        self.last_pose_seq = -1
+        self.peers = None
+        self.tick_s, self.ticks_driven = 0.0, 0
+        self.last_done = -1
         self.speed = speed
         self.run_for_s = run_for_s
         self.rng = np.random.default_rng(seed + 1000)
@@ -94,10 +106,14 @@ class RoverVehicle:
         sign_links(self.links, c.signing_key)
         from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
-        self.pub_mocap = self.zs.declare_publisher(f"{c.namespace}/mocap/{c.body}/pose")
+        self.pub_mocap = publisher(self.zs, f"{c.namespace}/mocap/{c.body}/pose")
         self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
         self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,mode\n")
+        if self.lockstep:
+            self.pub_done = publisher(self.zs, done_key(c.namespace, "rover"))
+            self.sub_tick = self.zs.declare_subscriber(tick_key(c.namespace), self._on_tick)
+            self.peers = Participants(self.zs, c.namespace, "rover")   # after the subscriber
 
     def close(self) -> None:
         for ln in getattr(self, "links", []):
@@ -106,6 +122,8 @@ class RoverVehicle:
             self.tlog.close()
         if hasattr(self, "truth_f"):
             self.truth_f.close()
+        if self.peers is not None:
+            self.peers.close()
         if hasattr(self, "zs"):
             try:
                 self.zs.close()
@@ -122,31 +140,70 @@ class RoverVehicle:
             print(f"READY sitl-vehicle rover sysid={c.system_id} body={c.namespace}/{c.body} "
                   f"gcs=udp:127.0.0.1:{c.ports['gcs_port']} mode={self.mode} "
                   f"zenoh={','.join(c.zenoh.listen) or '-'} log={self.log_dir}", flush=True)
-            period_ns = int(round(self.dt / self.speed * 1e9))
-            t0 = time.monotonic_ns()
-            while not self.stop:
-                deadline = t0 + self.k * period_ns
-                while True:
-                    rem = (deadline - time.monotonic_ns()) / 1e9
-                    if rem <= 0:
-                        break
-                    r, _, _ = select.select(self.links, [], [], rem)
-                    for ln in r:
-                        for msg, addr in ln.recv():
-                            self.handle(msg, ln, addr)
-                self.tick()
-                if self.run_for_s is not None and self.t >= self.run_for_s:
-                    break
+            self._loop()
         finally:
             self.close()
+            if self.ticks_driven:
+                print(f"PROFILE rover {{\"tick\": {self.tick_s / self.ticks_driven * 1e6:.1f}}} "
+                      f"us per tick ({self.ticks_driven} lockstep ticks)", flush=True)
         return 0
 
-    def tick(self) -> None:
+    def _loop(self) -> None:
+        """Driven by the drone's ticks while they come (lockstep: the tick is run on
+        zenoh's thread as it arrives), on our own wall clock at --speed otherwise."""
+        period = self.dt / self.speed if math.isfinite(self.speed) else self.dt
+        nxt = time.monotonic()
+        while not self.stop:
+            r, _, _ = select.select(self.links, [], [], 0.005)
+            with self.lock:
+                for ln in r:
+                    for msg, addr in ln.recv():
+                        self.handle(msg, ln, addr)
+                if self._driven():
+                    nxt = time.monotonic()
+                    continue
+                now = time.monotonic()
+                if now >= nxt:
+                    nxt = nxt + period if now - nxt < period else now + period
+                    self.offset = None
+                    self.tick(self.t + self.dt if self.k else 0.0)
+            if self.run_for_s is not None and self.t >= self.run_for_s:
+                break
+
+    def _driven(self) -> bool:
+        if not self.lockstep:
+            return False
+        if self.k == 0 and time.monotonic() < self.wait_until:
+            return True                 # --lockstep-wait: the drone's first tick, not ours
+        return time.monotonic() - self.last_tick_wall < 1.0 or \
+            (self.peers is not None and self.peers.has("drone"))
+
+    def _on_tick(self, sample) -> None:
+        """A tick of the drone: our world to its time (our own clock continued), then
+        our motion capture, then 'done' (sync.py)."""
+        d = decode(sample.payload)
+        if d is None or not isinstance(d.get("t_us"), int) or not isinstance(d.get("k"), int):
+            return
+        with self.lock:
+            if d["k"] <= self.last_done:          # sent again: our answer was lost
+                self.pub_done.put(encode({"k": self.last_done, "seq": self.last_pose_seq}))
+                return
+            self.last_done = d["k"]
+            c0 = time.perf_counter()
+            self.last_tick_wall = time.monotonic()
+            t_drone = d["t_us"] / 1e6
+            if self.offset is None:
+                self.offset = (self.t + self.dt if self.k else 0.0) - t_drone
+            self.tick(t_drone + self.offset)
+            self.pub_done.put(encode({"k": d.get("k"), "seq": self.last_pose_seq}))
+            self.tick_s += time.perf_counter() - c0
+            self.ticks_driven += 1
+
+    def tick(self, t: float) -> None:
         for ln in self.links:
             for msg, addr in ln.recv():
                 self.handle(msg, ln, addr)
-        self.t = self.k * self.dt
-        t = self.t
+        self.t = t
         if self.mode == "AUTO":
             pva = self.path.pva(t - self.auto_t0)
             self.p = self.auto_origin + pva[0:3]
@@ -168,6 +225,7 @@ class RoverVehicle:
         try:
             for pose in self.emulator.due(t):
                 self.pub_mocap.put(encode_pose(pose))
+                self.last_pose_seq = pose.seq
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
         except Exception:
             pass
@@ -311,7 +369,9 @@ def main_rover(args) -> int:
         return 2
     try:
         return RoverVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
-                            run_for_s=args.duration).run()
+                            run_for_s=args.duration,
+                            lockstep=not getattr(args, "realtime", False),
+                            lockstep_wait_s=getattr(args, "lockstep_wait", 0.0)).run()
     except OSError as e:
         print(f"error: {e} (is another rover using the same ports?)", file=sys.stderr)
         return 1

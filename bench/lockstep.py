@@ -1,0 +1,106 @@
+"""The whole simulated system in lockstep as fast as the machine allows.
+
+    python bench/lockstep.py [--mission configs/missions/land_on_rover.toml]
+                             [--speed max] [--seed 1] [--json]
+
+Starts vehicle, rover and bridge with ``gcs up --speed max`` (lockstep, on a free port
+block), flies the mission with ``gcs mission run --json``, stops everything and prints
+vehicle time over wall time, and where one tick's wall time goes: in the drone (its
+MAVLink in, its world side, the wait for the lockstep, the flight core, its MAVLink out
+and logs), in the rover (its step) and in the bridge (its supervisor and marker). The
+wait of the drone is the round trip through zenoh, the rover, the bridge and MAVLink.
+With ``--json`` the last line is ``{"speedup": ..., ...}``. Target: 10x real time for
+the whole system on 2 cores (the flight core alone runs far faster: bench/flight_core.py).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import random
+import re
+import socket
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+BASE = [14550, 18570, 14540, 14580, 14560, 7450, 7451, 7452, 18571, 14581]
+
+
+def free_offset() -> int:
+    for _ in range(200):
+        off = random.randrange(1000, 30000)
+        ok = True
+        for p in BASE:
+            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
+                s = socket.socket(socket.AF_INET, kind)
+                try:
+                    s.bind(("127.0.0.1", p + off))
+                except OSError:
+                    ok = False
+                finally:
+                    s.close()
+        if ok:
+            return off
+    raise RuntimeError("no free port block")
+
+
+def gcs(session: Path, *args, timeout=600) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(session), *args],
+                          cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def profiles(run_dir: Path) -> dict:
+    out = {}
+    for name in ("vehicle", "rover", "bridge"):
+        log = run_dir / f"{name}.log"
+        text = log.read_text() if log.exists() else ""
+        m = re.search(r"PROFILE (\w+) (\{.*?\})", text)
+        if m:
+            out[m.group(1)] = json.loads(m.group(2))
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--mission", default="configs/missions/land_on_rover.toml")
+    ap.add_argument("--speed", default="max")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="bench-lockstep-"))
+    session = tmp / "session.json"
+    r = gcs(session, "up", "--speed", args.speed, "--seed", str(args.seed), "--port-offset",
+            str(free_offset()), "--run-dir", str(tmp / "run"))
+    if r.returncode != 0:
+        print(r.stdout + r.stderr, file=sys.stderr)
+        return 1
+    try:
+        r = gcs(session, "mission", "run", args.mission, "--json")
+    finally:
+        gcs(session, "down")
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+    if not lines:
+        print(r.stdout + r.stderr, file=sys.stderr)
+        return 1
+    res = json.loads(lines[-1])
+    prof = profiles(tmp / "run")
+    speedup = (res["vehicle_time_s"] or 0.0) / max(res["wall_time_s"], 1e-9)
+    print(f"mission {args.mission}: passed {res['passed']}, {res['vehicle_time_s']:.1f} s of "
+          f"vehicle time in {res['wall_time_s']:.1f} s wall: {speedup:.1f}x real time "
+          f"(target 10x), touchdown error {res['touchdown_error_m']}")
+    for who, parts in prof.items():
+        total = sum(parts.values())
+        shares = ", ".join(f"{k} {v:.0f} us" for k, v in parts.items())
+        print(f"  {who}: {shares} (sum {total:.0f} us per tick)")
+    if args.json:
+        print(json.dumps({"speedup": round(speedup, 2), "passed": res["passed"],
+                          "vehicle_time_s": res["vehicle_time_s"],
+                          "wall_time_s": res["wall_time_s"], "profile_us_per_tick": prof}))
+    return 0 if res["passed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

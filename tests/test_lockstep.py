@@ -1,0 +1,89 @@
+"""Lockstep across the processes (sitl_vehicle/sync.py): a paused vehicle, rover or
+bridge changes nothing, and a seeded mission gives the same touchdown idle or beside
+CPU-bound work. Real processes; what happened is measured on the truth."""
+import json
+import math
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT
+from faultlib import Flight, report
+from test_gcs import free_offset, gcs
+
+pytestmark = pytest.mark.processes
+
+PAUSES = [(name, s) for s in (0.6, 2.0, 10.0) for name in ("drone", "rover", "bridge")]
+
+
+def _worst_xy(f: Flight, t0: float, t1: float) -> float:
+    rel = f.truth.relative(t0, t1)
+    return float(max(math.hypot(*r[0:2]) for r in rel)) if len(rel) else math.nan
+
+
+def test_pausing_any_process_while_following_and_landing_changes_nothing(tmp_path):
+    f = Flight.start(tmp_path, speed=4.0)
+    try:
+        f.takeoff(1.5)
+        f.follow(1.0, settle_s=8.0)
+        t_ref = time.monotonic()
+        f.fly(2.0)
+        base = _worst_xy(f, t_ref, time.monotonic())
+        for name, s in PAUSES:
+            t0 = time.monotonic()
+            f.stall(name, s)
+            f.fly(2.0)
+            worst = _worst_xy(f, t0 - 0.5, time.monotonic())
+            report("lockstep", f"{name} paused {s:g} s, following", f.mode(),
+                   worst_xy=worst, unpaused_xy=base)
+            assert f.mode() == "AUTO.FOLLOW_TARGET", f.logs()
+            assert worst < 0.05, f.logs()
+        # the final descent: the vehicle and then the bridge paused 2 s each
+        assert f.request_landing(1.0)["accepted"], f.logs()
+        assert f.until(lambda: f.mode() == "AUTO.PRECLAND", 30.0), f.logs()
+        f.fly(1.0)
+        f.stall("drone", 2.0)
+        f.stall("bridge", 2.0)
+        f.stall("rover", 2.0)
+        phase, rest, err = f.landing_outcome("lockstep", "descent: each paused 2 s", 60.0)
+        assert phase == "landed" and rest["where"].startswith("platform"), f.logs()
+        assert err < 0.05 and rest["rover_dist_m"] < 0.05, f.logs()
+        text = next(p for p in f.st.procs if p.name == "drone").text()
+        assert "declared lost" not in text and "left the lockstep" not in text, text[-3000:]
+    finally:
+        f.close()
+
+
+def _mission(tmp_path, name: str, load: int) -> dict:
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
+    session = tmp_path / f"{name}.json"
+    try:
+        r = gcs(session, "up", "--speed", "max", "--seed", "7", "--port-offset",
+                str(free_offset()), "--run-dir", str(tmp_path / name))
+        assert r.returncode == 0, r.stdout + r.stderr
+        r = gcs(session, "mission", "run", str(ROOT / "configs/missions/land_on_rover.toml"),
+                "--json")
+        assert r.returncode == 0, r.stdout + r.stderr
+        return json.loads(r.stdout.strip().splitlines()[-1])
+    finally:
+        gcs(session, "down")
+        for p in busy:
+            p.kill()
+            p.wait()
+
+
+def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
+    idle = _mission(tmp_path, "idle", 0)
+    loaded = _mission(tmp_path, "loaded", 4)
+    for res in (idle, loaded):
+        assert res["passed"] and res["touchdown_error_m"] is not None, res
+        assert {c["name"] for c in res["checks"]} >= {"landed_on_rover_within_m", "disarmed"}
+    d = [a - b for a, b in zip(idle["touchdown_error_m"], loaded["touchdown_error_m"])]
+    report("lockstep", "seeded mission idle vs 4 busy processes",
+           f"{idle['wall_time_s']:.1f} s vs {loaded['wall_time_s']:.1f} s wall",
+           touchdown_idle=math.hypot(*idle["touchdown_error_m"][0:2]),
+           touchdown_loaded=math.hypot(*loaded["touchdown_error_m"][0:2]),
+           difference=math.hypot(*d[0:2]))
+    assert math.hypot(*d[0:2]) < 0.001, (idle, loaded)
