@@ -62,8 +62,10 @@ def _clock_args(p, speed: float) -> None:
                         "the machine allows (lockstep only)")
     p.add_argument("--realtime", action="store_true",
                    help="wall-clock mode, no lockstep: for a real motion-capture feed")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seeds every random source of the world (noise, loss, jitter, paths)")
+    p.add_argument("--seed", type=int, default=None,
+                   help="seeds every random source of the world (noise, loss, jitter, paths) "
+                        "and holds vehicle time at 0 until `gcs mission run` joins the "
+                        "lockstep: the same seed and mission give the same flight")
     p.add_argument("--lockstep-timeout", type=float, default=20.0, metavar="S",
                    help="a paused process is waited for this long (wall s) before it is "
                         "declared lost (default 20)")

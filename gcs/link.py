@@ -14,6 +14,8 @@ import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
+
+from sitl_vehicle.sync import MARKER_NAME, TICK_NAME  # noqa: E402
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult  # noqa: E402
@@ -95,6 +97,8 @@ class GcsLink:
         self.text_log: list[tuple[float, int, str]] = []
         self._chunks: dict[tuple, dict[int, str]] = {}
         self.vehicle_ms: dict[int, tuple[int, float]] = {}   # sysid: (time_boot_ms, wall)
+        self.lockstep = False     # answer the vehicle's lockstep ticks (gcs mission run)
+        self.ticks = 0
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
 
@@ -119,6 +123,15 @@ class GcsLink:
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None and msg.get_type() in VEHICLE_TIME_TYPES:
             self.vehicle_ms[msg.get_srcSystem()] = (tb, time.monotonic())
+        if self.lockstep and msg.get_type() == "NAMED_VALUE_INT":
+            name = msg.name if isinstance(msg.name, str) else msg.name.decode("ascii", "replace")
+            if name.rstrip("\x00") == TICK_NAME:
+                # a lockstep tick (sitl_vehicle/sync.py): everything read before it has
+                # been seen, whatever we send in answer went out before this
+                self.m.mav.named_value_int_send(msg.time_boot_ms, MARKER_NAME.encode(),
+                                                msg.value)
+                self.vehicle_ms[msg.get_srcSystem()] = (msg.time_boot_ms, time.monotonic())
+                self.ticks += 1
         if msg.get_type() == "STATUSTEXT":
             text = self._reassemble(msg)
             if text is not None:

@@ -17,7 +17,7 @@ from .common import EXIT_FAILED, EXIT_OK, CliError, say
 from .link import AUTOPILOT, M, VehicleTimer, armed, mode_name
 from .rover import set_path
 from .session import with_link
-from .supervisor import TruthWatch, supervisor_state
+from .supervisor import LockstepGcs, TruthWatch, supervisor_state
 
 STEPS = ("arm", "disarm", "takeoff", "wait", "goto", "track", "land", "land_on_rover", "hold",
          "rtl", "param", "rover_path")
@@ -73,9 +73,21 @@ def cmd_mission(args) -> int:
     m = load_mission(args.file)
     if args.action == "upload":
         return with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
-    if not getattr(args, "json", False):
-        return with_link(args, lambda s, g, sysid: run_mission(s, g, sysid, m, args.file))
-    return with_link(args, lambda s, g, sysid: run_mission_json(s, g, sysid, m, args.file))
+    run = run_mission_json if getattr(args, "json", False) else run_mission
+    return with_link(args, lambda s, g, sysid: in_lockstep(s, g, lambda: run(s, g, sysid, m,
+                                                                              args.file)))
+
+
+def in_lockstep(session, g, fn):
+    """Run fn with this ground station in the lockstep, unless the session is on the
+    wall clock."""
+    if session.get("clock") == "realtime":
+        return fn()
+    ls = LockstepGcs(session, g)
+    try:
+        return fn()
+    finally:
+        ls.close()
 
 
 def run_mission_json(session, g, sysid, m: dict, path: str) -> int:

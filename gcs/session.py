@@ -58,9 +58,17 @@ def cmd_up(args) -> int:
         f"on namespace {session['namespace']}; ground station port udp {session['ports']['gcs']}"
         f"; speed {session['speed']} ({session.get('clock', 'lockstep')}); logs in "
         f"{session['run_dir']}")
+    if held(session):
+        say(f"seeded (--seed {session['seed']}): vehicle time is held at 0 until "
+            "'gcs mission run' starts it, so the same seed and mission fly the same")
     for p in session["procs"]:
         say(f"  {p['name']:7s} pid {p['pid']:7d}  log {p['log']}")
     return EXIT_OK
+
+
+def held(session: dict) -> bool:
+    """A seeded lockstep session: vehicle time waits at 0 for `gcs mission run`."""
+    return session.get("seed") is not None and session.get("clock") != "realtime"
 
 
 def speed_text(speed) -> str:
@@ -98,7 +106,7 @@ def start_system(args) -> dict:
             _wait_ready(procs[-1], timeout=120)
         session = {"ports": ports, "speed": speed_text(args.speed), "run_dir": str(run_dir),
                    "clock": "realtime" if getattr(args, "realtime", False) else "lockstep",
-                   "seed": getattr(args, "seed", 0),
+                   "seed": getattr(args, "seed", None),
                    "namespace": "sitl", "drone_id": 1, "rover_id": 2,
                    "signing_key": args.signing_key or "",
                    "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
@@ -127,7 +135,9 @@ def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
              "--set", f"mavlink.api_local_port={ports['api_local']}",
              "--set", f"mavlink.bridge_port={ports['bridge']}",
              "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_drone"]}"]',
-             "--seed", str(getattr(args, "seed", 0))]
+             "--seed", str(getattr(args, "seed", None) or 0)]
+    if getattr(args, "seed", None) is not None and not getattr(args, "realtime", False):
+        drone.append("--wait-gcs")          # a seeded session starts with its mission
     if args.drone_config:
         drone += ["--config", args.drone_config]
     rover = [py, "-m", "sitl_vehicle.cli", "rover", *common,
@@ -136,7 +146,8 @@ def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
              "--set", f"mavlink.api_port={ports['api']}",
              "--set", f"mavlink.api_local_port={ports['rover_api_local']}",
              "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_rover"]}"]',
-             "--set", f"rover.start_mode={args.rover_mode}", "--seed", str(getattr(args, "seed", 0))]
+             "--set", f"rover.start_mode={args.rover_mode}",
+             "--seed", str(getattr(args, "seed", None) or 0)]
     if args.rover_config:
         rover += ["--config", args.rover_config]
     bridge = [py, "-m", "bridge.main", "--vehicle-port", str(ports["bridge"]),
@@ -203,6 +214,8 @@ def _wait_link(session: dict, timeout: float) -> None:
             raise CliError(f"no vehicle heard on udp {port} within {timeout:.0f} s")
         if g.recv(["HEARTBEAT"], timeout, session["rover_id"]) is None:
             raise CliError(f"no rover heard on udp {port} within {timeout:.0f} s")
+        if held(session):
+            return                  # vehicle time starts with the mission: nothing yet
         ok = g.wait(lambda m: m.onboard_control_sensors_health &
                     M.MAV_SYS_STATUS_SENSOR_VISION_POSITION, timeout, ("SYS_STATUS",),
                     session["drone_id"])

@@ -2,6 +2,8 @@
 supervisor's requests (land, abort, status)."""
 from __future__ import annotations
 
+import time
+
 from sitl_vehicle.zenoh_io import open_session, query_json
 
 from .common import CliError
@@ -14,8 +16,30 @@ def zenoh_session(session: dict):
     make every peer handle a new connection each time)."""
     key = session["ports"]["z_bridge"]
     if key not in _ZS:
-        _ZS[key] = open_session((), [f"tcp/127.0.0.1:{key}"])
+        p = session["ports"]
+        _ZS[key] = open_session((), [f"tcp/127.0.0.1:{p[k]}" for k in ("z_bridge", "z_drone",
+                                                                       "z_rover") if k in p])
     return _ZS[key]
+
+
+class LockstepGcs:
+    """A scripted mission's ground station in the lockstep (sitl_vehicle/sync.py): its
+    liveliness token makes the vehicle wait for its answer to every tick, so the
+    mission's commands land on the same ticks whatever the machine's load."""
+
+    def __init__(self, session: dict, g):
+        from sitl_vehicle.sync import Participants
+        self.g = g
+        self.peers = Participants(zenoh_session(session), session["namespace"], "gcs")
+        g.lockstep = True
+        t_end = time.monotonic() + 10.0           # in from the vehicle's next tick on
+        n = g.ticks
+        while g.ticks == n and time.monotonic() < t_end:
+            g.pump(0.05)
+
+    def close(self) -> None:
+        self.g.lockstep = False
+        self.peers.close()
 
 
 def close_zenoh() -> None:

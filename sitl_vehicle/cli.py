@@ -172,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
     _process_args(d, "drone.toml")
     d.add_argument("--params", help="parameter file to load at start; PREFLIGHT_STORAGE "
                                     "saves to it (default: params.txt in the run folder)")
+    d.add_argument("--wait-gcs", action="store_true",
+                   help="lockstep: hold vehicle time at 0 until a lockstep ground station "
+                        "(gcs mission run) joins; gcs up --seed gives it")
     d.add_argument("--record-core", metavar="FILE",
                    help="record every input and output of the flight core (for replay)")
     d.set_defaults(func=cmd_drone)

@@ -11,6 +11,11 @@ runs its landing supervisor at t and sends the vehicle the marker NAMED_VALUE_IN
 core and its plant only then. zenoh delivers a session's samples in order, and one
 UDP link on loopback keeps its order, so every pose of tick k is in before the step.
 
+A ground station may take part too (``gcs mission run``: token ``gcs``): the drone then
+sends it NAMED_VALUE_INT ``TICK`` = k on the ground-station link before each tick and
+waits for its ``LOCKSTEP`` marker, so a scripted mission's commands land on the same
+tick every run.
+
 Who takes part is known from zenoh liveliness tokens (``<ns>/lockstep/alive/<name>``):
 a process that dies drops its token at once (its TCP link closes), and the others go
 on without it (the failsafes then act in vehicle time); one that is only paused keeps
@@ -25,7 +30,8 @@ import math
 import threading
 import time
 
-MARKER_NAME = "LOCKSTEP"         # NAMED_VALUE_INT from the bridge: value = tick done
+MARKER_NAME = "LOCKSTEP"         # NAMED_VALUE_INT from the bridge (or a gcs): tick done
+TICK_NAME = "TICK"               # NAMED_VALUE_INT to a ground station that takes part
 DEFAULT_TIMEOUT_S = 20.0         # a paused participant is waited for this long (wall)
 
 

@@ -57,8 +57,8 @@ class DroneServer:
                 self.edge.gcs_heard_wall = time.monotonic()
         elif typ == "NAMED_VALUE_INT":
             name = msg.name if isinstance(msg.name, str) else msg.name.decode("ascii", "replace")
-            if name.rstrip("\x00") == MARKER_NAME:
-                self.edge.on_marker(int(msg.value))     # the bridge's lockstep marker
+            if name.rstrip("\x00") == MARKER_NAME:     # a lockstep marker (sync.py)
+                self.edge.on_marker(int(msg.value), "bridge" if link.name == "bridge" else "gcs")
         elif typ in MOCAP_TIME_FIELD:
             self._mocap_in(msg)
         elif typ == "LANDING_TARGET":

@@ -40,8 +40,8 @@ from sitl_vehicle.mavlink.server import DroneServer
 from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.mavlink.telemetry import DroneTelemetry
 from sitl_vehicle.params import ParamStore
-from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, Participants, encode, publisher,
-                               tick_key)
+from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, TICK_NAME, Participants, encode,
+                               publisher, tick_key)
 from sitl_vehicle.world.rover import EXTERNAL
 from sitl_vehicle.world.setup import core_setup, world_from_sitl
 from sitl_vehicle.world.world import DroneWorld
@@ -55,17 +55,19 @@ class DroneVehicle:
                  seed: int = 0, params_file: str | None = None, run_for_s: float | None = None,
                  record_core: str | None = None, param_overrides: tuple = (),
                  lockstep: bool = True, lockstep_timeout_s: float = DEFAULT_TIMEOUT_S,
-                 lockstep_wait_s: float = 0.0):
+                 lockstep_wait_s: float = 0.0, wait_gcs: bool = False):
         self.cfg = cfg
         self.lockstep = lockstep            # sync.py: one clock with the rover and bridge
         self.lockstep_timeout_s = lockstep_timeout_s
         self.lockstep_wait_s = lockstep_wait_s    # at start, for the bridge
+        self.wait_gcs = wait_gcs and lockstep      # at start, for a lockstep gcs
         self.marker = -1                    # the last tick the bridge has done
         self.peers: Participants | None = None
         self.bridge_lost = False            # silent past the bound: not waited for
         self.last_pose_seq = -1
         self.gcs_heard_wall: float | None = None
         self.barrier_wait_s = 0.0
+        self.gcs_marker, self.gcs_wait_s = -1, 0.0
         self.profile: dict[str, float] = {}      # wall s per part of the tick
         self.wall_start = time.monotonic()
         self.speed = speed
@@ -230,6 +232,18 @@ class DroneVehicle:
         t_end = time.monotonic() + self.lockstep_wait_s
         while not self.stop and not self.peers.has("bridge") and time.monotonic() < t_end:
             self._poll(0.05)
+        if not self.wait_gcs:
+            return
+        # a seeded session (gcs up --seed): vehicle time starts with the scripted
+        # mission's ground station, so the same seed and mission give the same flight
+        self.say("vehicle time held at 0 until a lockstep ground station joins "
+                 "(gcs mission run)", "notice")
+        beat = 0.0
+        while not self.stop and not self.peers.has("gcs"):
+            if time.monotonic() - beat > 1.0:
+                self.send_all(self.telemetry.msg_heartbeat())
+                beat = time.monotonic()
+            self._poll(0.05)
 
     def _publish_tick(self, k: int, t: float) -> None:
         c = self.core.cmdr
@@ -269,8 +283,31 @@ class DroneVehicle:
                 return
             self._poll(min(rem, 0.02))
 
-    def on_marker(self, k: int) -> None:
-        """The bridge's LOCKSTEP marker (mavlink/server.py): it has done tick k."""
+    def _gcs_barrier(self, k: int) -> None:
+        """A ground station that takes part (a scripted mission, `gcs mission run`:
+        its liveliness token 'gcs') is told each tick (NAMED_VALUE_INT TICK over the
+        ground-station link, after the telemetry of the tick before) and waited for
+        (its LOCKSTEP marker, after whatever it sends in answer): its commands then
+        land on the same tick every run, however loaded the machine."""
+        if not self.peers.has("gcs"):
+            return
+        msg = M.MAVLink_named_value_int_message(int(self.t * 1000) & 0xFFFFFFFF,
+                                                TICK_NAME.encode(), k)
+        for ln in self.links:
+            if ln.name == "gcs":
+                ln.send(msg)
+        t_wait, t_end = time.monotonic(), time.monotonic() + self.lockstep_timeout_s
+        while self.gcs_marker < k and not self.stop and self.peers.has("gcs") and \
+                time.monotonic() < t_end:
+            self._poll(0.02)
+        self.gcs_wait_s += time.monotonic() - t_wait
+
+    def on_marker(self, k: int, source: str = "bridge") -> None:
+        """A LOCKSTEP marker (mavlink/server.py): the bridge, or a ground station that
+        takes part, has done tick k."""
+        if source == "gcs":
+            self.gcs_marker = max(self.gcs_marker, k)
+            return
         self.marker = max(self.marker, k)
         if self.bridge_lost:
             self.bridge_lost = False
@@ -368,6 +405,8 @@ class DroneVehicle:
             # 1 Hz ground station must not look lost when vehicle time runs 20x
             core.gcs_heartbeat()
         self.t = t = k * self.dt
+        if self.lockstep:
+            self._gcs_barrier(k)
         c1 = clock()
         self._world_outputs(k, t)
         c2 = clock()
@@ -491,7 +530,8 @@ def main_drone(args) -> int:
                          param_overrides=overrides,
                          lockstep=not getattr(args, "realtime", False),
                          lockstep_timeout_s=getattr(args, "lockstep_timeout", DEFAULT_TIMEOUT_S),
-                         lockstep_wait_s=getattr(args, "lockstep_wait", 0.0))
+                         lockstep_wait_s=getattr(args, "lockstep_wait", 0.0),
+                         wait_gcs=getattr(args, "wait_gcs", False))
     except Exception as e:
         print(f"error: {type(e).__name__}: {e}", file=sys.stderr)
         return 2

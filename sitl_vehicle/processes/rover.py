@@ -64,6 +64,7 @@ class RoverVehicle:
         self.peers = None
         self.tick_s, self.ticks_driven = 0.0, 0
         self.last_done = -1
+        self._beat = 0.0
         self.speed = speed
         self.run_for_s = run_for_s
         self.rng = np.random.default_rng(seed + 1000)
@@ -161,6 +162,9 @@ class RoverVehicle:
                         self.handle(msg, ln, addr)
                 if self._driven():
                     nxt = time.monotonic()
+                    if nxt - self.last_tick_wall > 1.0 and nxt - self._beat > 1.0:
+                        self._send(self.msg_heartbeat())     # held: still heard
+                        self._beat = nxt
                     continue
                 now = time.monotonic()
                 if now >= nxt:
