@@ -27,7 +27,7 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        st = Stack(Path(tmp))
+        st = Stack(Path(tmp), realtime=True)   # the wall-clock transport
         try:
             st.start_drone()
             st.start_rover(("--set", "rover.start_mode=AUTO"))

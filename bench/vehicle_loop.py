@@ -27,7 +27,7 @@ def main() -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        st = Stack(Path(tmp), speed=args.speed)
+        st = Stack(Path(tmp), speed=args.speed, realtime=True)   # the wall-clock loop
         try:
             st.start_drone()
             st.start_rover(("--set", "rover.start_mode=AUTO"))

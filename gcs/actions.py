@@ -54,12 +54,13 @@ def do_arm(session, g, sysid, arm=True):
 
 
 def do_takeoff(session, g, sysid, alt=1.5, wait=True):
-    ok = g.wait(lambda m: m.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK,
-                5, ("SYS_STATUS",), sysid)
-    if ok is None:
+    try:
+        wait_for(g, session, sysid, lambda m: m.onboard_control_sensors_health &
+                 M.MAV_SYS_STATUS_PREARM_CHECK, 5, "the pre-arm checks", ("SYS_STATUS",))
+    except CliError:
         say("  the vehicle reports pre-arm checks failing; trying anyway")
-    hb = g.latest("HEARTBEAT", sysid, 2)
-    if hb is not None and not armed(hb):
+    hb = g.latest("HEARTBEAT", sysid, 3)
+    if hb is None or not armed(hb):
         do_arm(session, g, sysid)
     home = g.latest("HOME_POSITION", sysid, 0.5)
     lp = g.latest("LOCAL_POSITION_NED", sysid, 2)

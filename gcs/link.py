@@ -98,6 +98,7 @@ class GcsLink:
         self._chunks: dict[tuple, dict[int, str]] = {}
         self.vehicle_ms: dict[int, tuple[int, float]] = {}   # sysid: (time_boot_ms, wall)
         self.lockstep = False     # answer the vehicle's lockstep ticks (gcs mission run)
+        self.clock_sysid = 1      # whose ticks (the drone's)
         self.ticks = 0
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
@@ -169,13 +170,25 @@ class GcsLink:
         """Read everything queued (waiting up to timeout for the first message), so
         what is kept in ``last`` is current, not a backlog from seconds ago."""
         self.pump(timeout)
+        if self.lockstep:
+            return                  # one message at a time: each tick's state is seen
         for _ in range(10000):
             if self.pump(0.0) is None:
                 return
 
+    def _timer(self, timeout: float):
+        """A wait's end: in the lockstep, ``timeout`` seconds of the vehicle's time
+        (a wait that ended on the wall clock would let a loaded machine change the
+        tick the next command lands on); else of wall time."""
+        if self.lockstep:
+            timer = VehicleTimer(self, self.clock_sysid, timeout)
+            return timer.expired
+        t_end = time.monotonic() + timeout
+        return lambda: time.monotonic() >= t_end
+
     def recv(self, types, timeout: float, sysid: int = 1, cond=None):
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < timeout:
+        expired = self._timer(timeout)
+        while not expired():
             msg = self.pump(0.1)
             if msg is None or msg.get_srcSystem() != sysid or msg.get_type() not in types:
                 continue
@@ -184,6 +197,8 @@ class GcsLink:
         return None
 
     def latest(self, typ: str, sysid: int = 1, timeout: float = 3.0):
+        if self.lockstep:           # what was read so far, in order: no drain by the clock
+            return self.last.get((sysid, typ)) or self.recv([typ], timeout, sysid)
         last = None
         for _ in range(100000):
             msg = self.m.recv_match(blocking=False)
@@ -201,9 +216,9 @@ class GcsLink:
         """Call ``send()`` every 0.5 s (as MAVSDK retries) until a COMMAND_ACK for
         ``cmd`` arrives; returns its MAV_RESULT, or None. ``self.reason`` holds the
         STATUSTEXTs that came with the answer."""
-        t0 = time.monotonic()
+        expired = self._timer(timeout)
         n = len(self.texts)
-        while time.monotonic() - t0 < timeout:
+        while not expired():
             send()
             ack = self.recv(["COMMAND_ACK"], min(0.5, timeout), sysid,
                             cond=lambda a: a.command == cmd)

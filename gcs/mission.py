@@ -92,7 +92,8 @@ def in_lockstep(session, g, fn):
 
 def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
     """run_mission, then one JSON line: passed, checks, the touchdown error from the
-    truth (drone minus platform top at the end, if it landed on the rover), the
+    truth (drone minus platform top at the contact, as the vehicle's world recorded
+    it: <ns>/truth/drone/touchdown), the
     vehicle and wall time the mission took."""
     watch = TruthWatch(session)
     t_wall, t_v0 = time.monotonic(), g.vehicle_s(sysid)
@@ -107,7 +108,7 @@ def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
     finally:
         landed = any(c["name"] == "landed_on_rover_within_m" and c["ok"]
                      for c in result["checks"])
-        rel = watch.relative()
+        rel = watch.touchdown()
         if landed and rel is not None:
             result["touchdown_error_m"] = rel
         t_v1 = g.vehicle_s(sysid)

@@ -2,6 +2,7 @@
 supervisor's requests (land, abort, status)."""
 from __future__ import annotations
 
+import json
 import time
 
 from sitl_vehicle.zenoh_io import open_session, query_json
@@ -80,8 +81,22 @@ class TruthWatch:
                 except DecodeError:
                     pass
             return on
+        self.touchdowns: list[dict] = []
+
+        def on_touchdown(sample):
+            try:
+                self.touchdowns.append(json.loads(bytes(sample.payload.to_bytes())))
+            except ValueError:
+                pass
         self.subs = [zs.declare_subscriber(f"{ns}/truth/{drone}/state", cb("drone")),
-                     zs.declare_subscriber(f"{ns}/truth/{rover}/state", cb("rover"))]
+                     zs.declare_subscriber(f"{ns}/truth/{rover}/state", cb("rover")),
+                     zs.declare_subscriber(f"{ns}/truth/{drone}/touchdown", on_touchdown)]
+
+    def touchdown(self) -> list[float] | None:
+        """Drone minus the platform's top centre (NED, m) at the last touchdown on the
+        rover, as the vehicle's world recorded it at the contact, or None."""
+        on_rover = [e for e in self.touchdowns if e.get("kind") == "landed_on_rover"]
+        return on_rover[-1]["rel_ned_m"] if on_rover else None
 
     def relative(self) -> list[float] | None:
         """Drone minus rover platform top (NED, m) now, or None."""

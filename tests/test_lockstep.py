@@ -85,5 +85,6 @@ def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
            f"{idle['wall_time_s']:.1f} s vs {loaded['wall_time_s']:.1f} s wall",
            touchdown_idle=math.hypot(*idle["touchdown_error_m"][0:2]),
            touchdown_loaded=math.hypot(*loaded["touchdown_error_m"][0:2]),
-           difference=math.hypot(*d[0:2]))
+           difference=math.hypot(*d[0:2]), idle_ned=idle["touchdown_error_m"],
+           loaded_ned=loaded["touchdown_error_m"])
     assert math.hypot(*d[0:2]) < 0.001, (idle, loaded)

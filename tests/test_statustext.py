@@ -11,6 +11,7 @@ from sitl_vehicle.mavlink.statustext import statustext_messages  # noqa: E402
 class _Link(GcsLink):
     def __init__(self):                      # no socket: reassembly only
         self._chunks, self.texts, self.text_log, self.last = {}, [], [], {}
+        self.vehicle_ms, self.lockstep, self.ticks = {}, False, 0
 
 
 def _through(msgs):

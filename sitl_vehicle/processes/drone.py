@@ -42,6 +42,8 @@ from sitl_vehicle.mavlink.telemetry import DroneTelemetry
 from sitl_vehicle.params import ParamStore
 from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, TICK_NAME, Participants, encode,
                                publisher, tick_key)
+from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ,
+                                      TouchdownEvent)
 from sitl_vehicle.world.rover import EXTERNAL
 from sitl_vehicle.world.setup import core_setup, world_from_sitl
 from sitl_vehicle.world.world import DroneWorld
@@ -68,6 +70,7 @@ class DroneVehicle:
         self.gcs_heard_wall: float | None = None
         self.barrier_wait_s = 0.0
         self.gcs_marker, self.gcs_wait_s = -1, 0.0
+        self._hb_wall = 0.0
         self.profile: dict[str, float] = {}      # wall s per part of the tick
         self.wall_start = time.monotonic()
         self.speed = speed
@@ -122,6 +125,7 @@ class DroneVehicle:
         ns = c.namespace
         self.pub_mocap = publisher(self.zs, f"{ns}/mocap/drone/pose")
         self.pub_truth = self.zs.declare_publisher(f"{ns}/truth/drone/state")
+        self.pub_touchdown = publisher(self.zs, f"{ns}/truth/drone/touchdown")
         self.inbox = Inbox()
         self.sub_rover = self.zs.declare_subscriber(f"{ns}/truth/{c.rover_body}/state",
                                                     self.inbox.callback("rover_truth"))
@@ -368,6 +372,7 @@ class DroneVehicle:
 
     def _poll(self, timeout_s: float) -> None:
         """Handle what arrives within timeout_s, returning after the first batch."""
+        self.keepalive()
         try:
             r, _, _ = select.select(self.links, [], [], timeout_s)
         except (InterruptedError, ValueError):
@@ -405,6 +410,7 @@ class DroneVehicle:
             # 1 Hz ground station must not look lost when vehicle time runs 20x
             core.gcs_heartbeat()
         self.t = t = k * self.dt
+        cg = clock()
         if self.lockstep:
             self._gcs_barrier(k)
         c1 = clock()
@@ -420,10 +426,12 @@ class DroneVehicle:
         c4 = clock()
         if not self.world.advance(w_des, t):
             self.say("plant diverged: resetting on the ground", "critical")
+        self._touchdown_truth()
         c5 = clock()
         self._outputs(t, was_armed, was_mode)
         c6 = clock()
-        for key, dt in (("mavlink_in", c1 - c0), ("world", c2 - c1 + c5 - c4),
+        for key, dt in (("mavlink_in", cg - c0), ("gcs_wait", c1 - cg),
+                        ("world", c2 - c1 + c5 - c4),
                         ("lockstep_wait", c3 - c2), ("flight_core", c4 - c3),
                         ("mavlink_out_logs", c6 - c5)):
             prof[key] = prof.get(key, 0.0) + dt
@@ -437,12 +445,30 @@ class DroneVehicle:
             self.send_all(self.telemetry.msg_heartbeat())
         for msg in self.telemetry.due(t):
             self.send_all(msg)
+        self.keepalive()
         reached = core.take_mission_reached()
         for seq in reached:
             self.send_all(M.MAVLink_mission_item_reached_message(seq))
         if reached:
             self.send_all(self.telemetry.msg_mission_current())
         self._log_truth(t)
+
+    def _touchdown_truth(self) -> None:
+        """A touchdown in the world (the plant's contact event: where the drone was
+        relative to the platform's top centre, how fast) on zenoh, the truth a mission
+        judges the landing by; then the event is cleared for the next one."""
+        cs = self.world.cs
+        if cs[CS_EVENT] == 0:
+            return
+        ev = {"t_s": round(float(cs[CS_EVENT_T]), 4),
+              "kind": TouchdownEvent(int(cs[CS_EVENT])).name.lower(),
+              "rel_ned_m": [round(float(v), 5) for v in cs[CS_EVENT_REL:CS_EVENT_REL + 3]],
+              "vz_mps": round(float(cs[CS_EVENT_VZ]), 4)}
+        cs[CS_EVENT] = 0
+        try:
+            self.pub_touchdown.put(json.dumps(ev).encode())
+        except Exception:
+            pass
 
     def inject_failure(self, p) -> tuple[MavResult, str]:
         """MAV_CMD_INJECT_FAILURE on the world side (failures.py): this drone's motion
@@ -504,7 +530,16 @@ class DroneVehicle:
         warnings rate-limited)."""
         self.announcer.say(text, severity)
 
+    def keepalive(self) -> None:
+        """A HEARTBEAT at least once a second of wall time: ground stations and
+        MAVSDK judge the link in wall time (MAVSDK drops it after 3 s), and in lockstep
+        vehicle time may run slower than wall time, or wait for a paused process."""
+        if time.monotonic() - self._hb_wall > 1.0 and self.links:
+            self.send_all(self.telemetry.msg_heartbeat())
+
     def send_all(self, msg) -> None:
+        if isinstance(msg, M.MAVLink_heartbeat_message):
+            self._hb_wall = time.monotonic()
         for ln in self.links:
             if ln.name != "bridge" or ln.remotes:
                 ln.send(msg)

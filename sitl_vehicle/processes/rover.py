@@ -155,17 +155,21 @@ class RoverVehicle:
         period = self.dt / self.speed if math.isfinite(self.speed) else self.dt
         nxt = time.monotonic()
         while not self.stop:
+            if self._driven():
+                # MAVLink is read at the start of each tick (a command then lands on the
+                # same tick every run); here only a heartbeat while vehicle time waits
+                time.sleep(0.005)
+                with self.lock:
+                    nxt = time.monotonic()
+                    if nxt - self.last_tick_wall > 1.0 and nxt - self._beat > 1.0:
+                        self._send(self.msg_heartbeat())
+                        self._beat = nxt
+                continue
             r, _, _ = select.select(self.links, [], [], 0.005)
             with self.lock:
                 for ln in r:
                     for msg, addr in ln.recv():
                         self.handle(msg, ln, addr)
-                if self._driven():
-                    nxt = time.monotonic()
-                    if nxt - self.last_tick_wall > 1.0 and nxt - self._beat > 1.0:
-                        self._send(self.msg_heartbeat())     # held: still heard
-                        self._beat = nxt
-                    continue
                 now = time.monotonic()
                 if now >= nxt:
                     nxt = nxt + period if now - nxt < period else now + period
