@@ -396,9 +396,9 @@ class FlightCore:
             fz.reseat_pending = True        # a gap ended with late samples
             self.mocap_gap_ticks = 0
             self._dr = None
-        k_to = min(self.k - 1, int(math.floor(self.mocap.last.t_s / dt + 1e-9)))
-        if self.source is RefSource.ROVER and self.rover_meas.last is not None:
-            k_to = min(k_to, int(math.floor(self.rover_meas.last.t_s / dt + 1e-9)))
+        k_to = min(self.k - 1, int(math.floor(self.mocap.last_t / dt + 1e-9)))
+        if self.source is RefSource.ROVER and self.rover_meas.last_t is not None:
+            k_to = min(k_to, int(math.floor(self.rover_meas.last_t / dt + 1e-9)))
         moved = fz.catch_up(self._sample_at, k_to, self.ap.model.mats, dt)
         if moved is not None:
             self._note_reseat(moved)
@@ -510,8 +510,7 @@ class FlightCore:
         repeat is: one 10 ms standstill in the samples reads as a 50 m/s^2
         deceleration to the high-gain observer (it kicked the drone by 0.5-0.9 m, and
         a frozen rover by metres). Returns True to drop."""
-        last = track.last
-        if not (moving and last is not None and np.array_equal(p, last.p)):
+        if not (moving and track.repeats(p)):
             self.frozen_runs[what] = 0
             return False
         self.frozen_runs[what] += 1

@@ -4,6 +4,7 @@ ticks (SampledTrack), and the innovation gate of a stream (JumpGate). Pure: the 
 hands in the capture and receive times; nothing here reads a clock."""
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -36,9 +37,12 @@ class SampledTrack:
         self.offset: float | None = None
         self.lag = 0.0
         self.n = 0
-        self.t = np.full(keep, -np.inf)
-        self.p = np.zeros((keep, 3))
-        self.count = 0
+        self.keep = keep
+        # The samples in order, oldest first, as plain floats: the track is the newest
+        # ``keep`` of them (older ones are trimmed in batches, so that a tick's lookup
+        # is a bisection and a few float operations, no array indexing).
+        self._t: list[float] = []
+        self._p: list[list[float]] = []
 
     def shift_offset(self, delta_s: float) -> None:
         """Our clock paused (a stall) while the sender's ran on: move the mapping by
@@ -48,10 +52,18 @@ class SampledTrack:
 
     @property
     def last(self) -> MocapSample | None:
-        if self.count == 0:
+        if not self._t:
             return None
-        i = (self.count - 1) % len(self.t)
-        return MocapSample(float(self.t[i]), self.p[i].copy())
+        return MocapSample(self._t[-1], np.array(self._p[-1]))
+
+    @property
+    def last_t(self) -> float | None:
+        """The vehicle time of the newest sample (None: no samples)."""
+        return self._t[-1] if self._t else None
+
+    def repeats(self, p: np.ndarray) -> bool:
+        """p is the newest sample to the last bit (what a frozen tracker sends)."""
+        return bool(self._p) and self._p[-1] == np.asarray(p, float).tolist()
 
     def add(self, t_capture_s: float | None, t_rx_s: float, p: np.ndarray) -> None:
         if t_capture_s is None:
@@ -72,12 +84,13 @@ class SampledTrack:
             # (slowly, and clipped: the burst of late samples after a stall is not latency)
             lag = min(max(t_rx_s - t_v, 0.0), 0.1)
             self.lag += 0.02 * (lag - self.lag)
-        last = self.last
-        if last is not None and t_v <= last.t_s:
+        if self._t and t_v <= self._t[-1]:
             return                       # out of order or repeated
-        i = self.count % len(self.t)
-        self.t[i], self.p[i] = t_v, p
-        self.count += 1
+        if len(self._t) >= 2 * self.keep:
+            old = len(self._t) - self.keep + 1      # keep the newest keep - 1, then add
+            del self._t[:old], self._p[:old]
+        self._t.append(float(t_v))
+        self._p.append(np.asarray(p, float).tolist())
 
     def expected(self, t_capture_s: float | None, t_rx_s: float) -> np.ndarray | None:
         """Where the stream's own last samples put a sample captured at t_capture_s
@@ -88,31 +101,31 @@ class SampledTrack:
 
     def clear(self) -> None:
         """Forget the samples (not the clock mapping): the stream jumped for good."""
-        self.t[:] = -np.inf
-        self.count = 0
+        self._t, self._p = [], []
 
     def age(self, t: float) -> float:
-        last = self.last
-        return math.inf if last is None else max(0.0, t - last.t_s)
+        return max(0.0, t - self._t[-1]) if self._t else math.inf
 
     def at(self, t: float) -> np.ndarray | None:
-        n = min(self.count, len(self.t))
-        if n == 0:
+        ts, ps = self._t, self._p
+        n = len(ts)
+        if n == 0 or t - ts[-1] > self.horizon_s + self.lag:
             return None
-        idx = [(self.count - n + j) % len(self.t) for j in range(n)]
-        ts, ps = self.t[idx], self.p[idx]
-        if t - ts[-1] > self.horizon_s + self.lag:
-            return None
-        if n == 1:
-            return ps[-1].copy()
-        if t >= ts[-1]:
-            rate = (ps[-1] - ps[-2]) / (ts[-1] - ts[-2])
-            return ps[-1] + rate * (t - ts[-1])
-        j = int(np.searchsorted(ts, t))
-        if j == 0:
-            return ps[0].copy()
+        lo = n - self.keep if n > self.keep else 0      # the oldest kept
+        if lo == n - 1:
+            return np.array(ps[-1])
+        if t >= ts[-1]:              # ahead of the newest: extrapolated from the last two
+            t1, a, b = ts[-1], ps[-1], ps[-2]
+            d, s = t1 - ts[-2], t - t1
+            return np.array([a[0] + (a[0] - b[0]) / d * s, a[1] + (a[1] - b[1]) / d * s,
+                             a[2] + (a[2] - b[2]) / d * s])
+        j = bisect.bisect_left(ts, t, lo, n)
+        if j == lo:                  # before the oldest kept: held at it
+            return np.array(ps[lo])
+        a, b = ps[j - 1], ps[j]
         w = (t - ts[j - 1]) / (ts[j] - ts[j - 1])
-        return ps[j - 1] + w * (ps[j] - ps[j - 1])
+        return np.array([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]),
+                         a[2] + w * (b[2] - a[2])])
 
 
 class JumpGate:
