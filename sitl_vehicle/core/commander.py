@@ -61,6 +61,14 @@ class MissionItem:
     raw: tuple = ()              # the MISSION_ITEM_INT fields, for download
 
 
+def outside_fence(p, st: VehicleSettings) -> bool:
+    """Whether ``p`` (NED) is beyond the geofence box on an axis, compared as numpy
+    compares (a NaN is inside), on plain floats: this runs every tick."""
+    lo, hi = st.fence_min_ned_m, st.fence_max_ned_m
+    x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
+    return x < lo[0] or y < lo[1] or z < lo[2] or x > hi[0] or y > hi[1] or z > hi[2]
+
+
 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
 MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 21, 22
 MISSION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL,
@@ -116,8 +124,7 @@ class Commander:
                        else "no motion capture received")
         elif not inp.observer_ok:
             out.append("observer not converged")
-        lo, hi = np.array(self.settings.fence_min_ned_m), np.array(self.settings.fence_max_ned_m)
-        if np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi):
+        if outside_fence(inp.p_ned, self.settings):
             out.append("outside the geofence")
         return out
 
@@ -225,8 +232,7 @@ class Commander:
     def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
         if not self.armed or not self.in_air:
             return MavResult.DENIED, "reposition refused: not flying"
-        lo, hi = np.array(self.settings.fence_min_ned_m), np.array(self.settings.fence_max_ned_m)
-        if np.any(p_ned < lo) or np.any(p_ned > hi):
+        if outside_fence(p_ned, self.settings):
             return MavResult.DENIED, "reposition refused: target outside the geofence"
         self._set_mode(FlightMode.AUTO_LOITER, "reposition")
         self.hold_ned = np.asarray(p_ned, float).copy()
@@ -437,8 +443,7 @@ class Commander:
 
     def _fence_failsafe(self, inp: Inputs) -> None:
         st, fs = self.settings, self.failsafes
-        lo, hi = np.array(st.fence_min_ned_m), np.array(st.fence_max_ned_m)
-        out = bool(np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi))
+        out = outside_fence(inp.p_ned, st)
         if out and "fence" not in fs:
             fs.add("fence")
             self._say(f"failsafe: geofence breach at {np.round(inp.p_ned, 2).tolist()}, "
