@@ -142,12 +142,17 @@ def pseudo_inverse(m: np.ndarray) -> np.ndarray:
 
 def euler_to_quaternion(eul) -> np.ndarray:
     """ZYX Euler angles -> quaternion [w, x, y, z] (body FRD to NED)."""
-    phi, theta, psi = (0.5 * float(v) for v in eul)
+    return np.array(euler_to_quaternion_tuple(*map(float, eul)))
+
+
+def euler_to_quaternion_tuple(phi: float, theta: float, psi: float) -> tuple:
+    """euler_to_quaternion on plain floats, as a tuple (w, x, y, z)."""
+    phi, theta, psi = 0.5 * phi, 0.5 * theta, 0.5 * psi
     cr, sr = math.cos(phi), math.sin(phi)
     cp, sp = math.cos(theta), math.sin(theta)
     cy, sy = math.cos(psi), math.sin(psi)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def quaternion_to_euler(q) -> np.ndarray:

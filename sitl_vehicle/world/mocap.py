@@ -17,7 +17,7 @@ import numpy as np
 
 from sitl_vehicle.codecs import MocapPose
 from sitl_vehicle.config import MocapFaults
-from sitl_vehicle.core.geometry import euler_to_quaternion
+from sitl_vehicle.core.geometry import euler_to_quaternion_tuple
 
 
 @dataclass
@@ -36,30 +36,37 @@ class MocapEmulator:
         return any(w.t_s <= t < w.t_s + w.duration_s for w in windows)
 
     def capture(self, t_s: float, p_ned: np.ndarray, eul: np.ndarray) -> None:
-        """A capture of the body at t_s; it is released after the latency."""
+        """A capture of the body at t_s; it is released after the latency. (The
+        random draws, their order and number, are what a seed's results are made of.)"""
         f = self.faults
         self.seq += 1
-        if self._inside(t_s, f.dropouts) or (f.loss_fraction > 0 and
-                                             self.rng.random() < f.loss_fraction):
+        if (f.dropouts and self._inside(t_s, f.dropouts)) or \
+                (f.loss_fraction > 0 and self.rng.random() < f.loss_fraction):
             self.dropped += 1
             return
-        if self._inside(t_s, f.freezes):
+        if f.freezes and self._inside(t_s, f.freezes):
             if self.frozen is None:
                 self.frozen = MocapPose(0, 0, tuple(map(float, p_ned)),
-                                        tuple(euler_to_quaternion(eul)))
+                                        euler_to_quaternion_tuple(*map(float, eul)))
             pose = MocapPose(int(t_s * 1e6), self.seq, self.frozen.p_ned_m, self.frozen.q_wxyz)
         else:
             self.frozen = None
             p = np.asarray(p_ned, float) + self.rng.normal(0.0, f.position_std_m, 3)
-            for i, g in enumerate(f.glitches):
-                if i not in self.done_glitches and t_s >= g.t_s:
-                    self.done_glitches.add(i)
-                    p = p + np.asarray(g.offset_m)
+            if f.glitches:
+                p = self._glitch(t_s, p)
             e = np.asarray(eul, float) + self.rng.normal(0.0, math.radians(f.attitude_std_deg), 3)
-            pose = MocapPose(int(t_s * 1e6), self.seq, tuple(map(float, p)),
-                             tuple(euler_to_quaternion(e)))
+            pose = MocapPose(int(t_s * 1e6), self.seq, tuple(p.tolist()),
+                             euler_to_quaternion_tuple(*e.tolist()))
         delay = f.latency_s + (self.rng.uniform(0.0, f.jitter_s) if f.jitter_s > 0 else 0.0)
         heapq.heappush(self.queue, (t_s + delay, self.seq, pose))
+
+    def _glitch(self, t_s: float, p: np.ndarray) -> np.ndarray:
+        """p with the offsets of the glitches due by t_s (each applied once)."""
+        for i, g in enumerate(self.faults.glitches):
+            if i not in self.done_glitches and t_s >= g.t_s:
+                self.done_glitches.add(i)
+                p = p + np.asarray(g.offset_m)
+        return p
 
     def due(self, t_s: float) -> list[MocapPose]:
         """Poses whose release time has come, oldest first."""
