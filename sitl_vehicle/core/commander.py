@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_vehicle.config import GuidanceParams, VehicleSettings
+from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 
@@ -184,7 +185,7 @@ class Commander:
                     f"{mode.px4_name} refused: no rover position (LANDING_TARGET)"
             if not self.armed or not self.in_air:
                 return MavResult.TEMPORARILY_REJECTED, f"{mode.px4_name} refused: not flying"
-            if inp.rover_v_ned is not None and float(np.linalg.norm(inp.rover_v_ned)) > 5.0:
+            if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
                 return MavResult.TEMPORARILY_REJECTED, \
                     f"{mode.px4_name} refused: the rover estimate is not settled"
         if mode is FlightMode.AUTO_MISSION:
@@ -359,7 +360,7 @@ class Commander:
                             Motors.IDLE)
         rover_fresh = inp.rover_age_s <= self.settings.rover_timeout_s
         d = math.inf if inp.rover_p_ned is None else \
-            float(np.hypot(*(inp.p_ned[0:2] - inp.rover_p_ned[0:2])))
+            hypot_xy(inp.p_ned, inp.rover_p_ned)
         if inp.rover_dist_meas_m is not None:
             d = inp.rover_dist_meas_m
         prev = self.land.phase
@@ -516,7 +517,7 @@ class Commander:
                 self.mission_reached.append(self.mission_seq)
                 self._enter(inp, FlightMode.AUTO_RTL, "mission: return")
                 return self._rtl(inp, vxy, vz)
-        err = float(np.linalg.norm(inp.p_ned - self.hold_ned))
+        err = norm(inp.p_ned - self.hold_ned)
         if it.command == MAV_CMD_NAV_TAKEOFF:
             if inp.p_ned[2] < -0.3:
                 self.landed = LandedState.IN_AIR

@@ -26,6 +26,7 @@ from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autop
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
+from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack
@@ -118,7 +119,7 @@ class FlightCore:
         return c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]
 
     def residual_m(self) -> float:
-        return float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
+        return norm(self.p_meas - self.ap.p_hat())
 
     def mocap_ok(self) -> bool:
         inp = self.inputs
@@ -147,7 +148,7 @@ class FlightCore:
         """A position of the rover's platform (LANDING_TARGET), as ``mocap_in``."""
         self._record("rover_in", p, t_capture_s, t_rx_s)
         est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
-        moving = est is not None and float(np.linalg.norm(self.rover_est.c[1])) > 0.02
+        moving = est is not None and norm(self.rover_est.c[1]) > 0.02
         if self._frozen("rover", self.rover_meas, p, moving):
             return "frozen"
         verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, t_capture_s,
@@ -318,11 +319,12 @@ class FlightCore:
     def _commander_inputs(self, t: float, late: bool, r_meas) -> Inputs:
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
         d_meas = None if r_meas is None or late or self.mocap_gap_ticks else \
-            float(np.hypot(*(self.p_meas[0:2] - r_meas[0:2])))
+            hypot_xy(self.p_meas, r_meas)
         rel = self.ap.chi[RHO1:RHO1 + 3]
-        resid = self.fusion.horizon_residual() if late else self.residual_m()
+        p_hat = self.ap.p_hat()                  # a new array (no copy needed)
+        resid = self.fusion.horizon_residual() if late else norm(self.p_meas - p_hat)
         self.inputs = Inputs(
-            t_s=t, p_ned=self.ap.p_hat().copy(), v_ned=self.v_hat(),
+            t_s=t, p_ned=p_hat, v_ned=self.v_hat(),
             mocap_age_s=self.mocap.age(t), rover_p_ned=None if rc is None else rc[0].copy(),
             rover_v_ned=None if rc is None else rc[1].copy(),
             rover_age_s=self.rover_meas.age(t),
@@ -531,7 +533,7 @@ class FlightCore:
         ref = track.expected(t_capture_s, now)
         if ref is None:
             ref, limit = estimate, max(1.0, 5.0 * limit)
-        jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
+        jump = 0.0 if ref is None else norm(p - ref)
         verdict = gate.check(jump, limit)
         if verdict.startswith("reject"):
             self.counts["rejected"] += 1

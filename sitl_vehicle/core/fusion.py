@@ -28,6 +28,7 @@ from typing import Callable
 import numpy as np
 
 from sitl_vehicle.core.ehgo import PC1, PC2, PC3, RHO1, RHO2, SIG_RHO, EhgoMatrices, update_translational_rover
+from sitl_vehicle.core.geometry import norm
 
 # the states of blocks 1 and 3 in chi: rho1, rho2, sigma_rho | p_c1..p_c3, sigma_pc
 BLOCK13 = np.r_[0:9, 18:30]
@@ -137,4 +138,4 @@ class DelayedFusion:
 
     def horizon_residual(self) -> float:
         """The last fused drone sample against the estimate at its time (m)."""
-        return float(np.linalg.norm(self.p - self.z[RHO1:RHO1 + 3] - self.z[PC1:PC1 + 3]))
+        return norm(self.p - self.z[RHO1:RHO1 + 3] - self.z[PC1:PC1 + 3])

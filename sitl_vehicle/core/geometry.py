@@ -140,6 +140,21 @@ def pseudo_inverse(m: np.ndarray) -> np.ndarray:
     return m.T @ np.linalg.inv(m @ m.T)
 
 
+def norm(v: np.ndarray) -> float:
+    """float(np.linalg.norm(v)) of a float64 vector, to the last bit (the same square
+    root of the same dot product), without numpy's dispatch: the core's per-tick norms."""
+    x = np.asarray(v)
+    if x.dtype != np.float64 or x.ndim != 1:
+        return float(np.linalg.norm(x))
+    x = x.ravel(order="K")
+    return math.sqrt(x.dot(x))
+
+
+def hypot_xy(a: np.ndarray, b: np.ndarray) -> float:
+    """float(np.hypot(*(a[0:2] - b[0:2]))) (the same libm hypot), on scalars."""
+    return float(np.hypot(a[0] - b[0], a[1] - b[1]))
+
+
 def euler_to_quaternion(eul) -> np.ndarray:
     """ZYX Euler angles -> quaternion [w, x, y, z] (body FRD to NED)."""
     return np.array(euler_to_quaternion_tuple(*map(float, eul)))
