@@ -93,8 +93,8 @@ class DroneWorld:
         plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
                       self.plant.alloc, self.plant.dist, self.plant.gusts, self.rover_code,
                       self.rover_params)
-        self.battery_j += float(np.sum(self.x[12:18] ** 3)) * 1.2e-7 * self.dt
-        if np.all(np.isfinite(self.x)):
+        self.battery_j += float((self.x[12:18] ** 3).sum()) * 1.2e-7 * self.dt
+        if np.isfinite(self.x).all():
             return True
         self.x[:] = 0.0
         self.cs[0] = 1.0
