@@ -106,7 +106,6 @@ def landing_step(st: LandingState, p: LandingParams, t_s: float, horiz_dist_m: f
         why = "abort requested" if abort else "rover lost"
         return replace(st, phase=LandingPhase.ABORTED, abort_reason=why), hold_high
     inside = horiz_dist_m < p.handoff_radius_m
-    descend = LandingCommand(p.final_offset_m, p.descent_speed_mps)
     if st.phase is LandingPhase.APPROACH:
         if p.rule == "paper_step":
             if inside:
@@ -115,27 +114,34 @@ def landing_step(st: LandingState, p: LandingParams, t_s: float, horiz_dist_m: f
             return st, hold_high
         if p.rule == "ramp":
             if inside:
-                return replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s), descend
+                return replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s), _descend(p)
             return st, hold_high
-        # shaped: dwell inside the radius
+        # shaped: dwell inside the radius (the state is kept as it is when unchanged)
         if not inside:
-            return replace(st, t_inside_since_s=None), hold_high
+            return (st if st.t_inside_since_s is None else
+                    replace(st, t_inside_since_s=None)), hold_high
         since = st.t_inside_since_s if st.t_inside_since_s is not None else t_s
         if t_s - since >= p.dwell_s - 1e-9:
             return (replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s,
-                            t_inside_since_s=since), descend)
-        return replace(st, t_inside_since_s=since), hold_high
+                            t_inside_since_s=since), _descend(p))
+        return (st if st.t_inside_since_s is not None else
+                replace(st, t_inside_since_s=since)), hold_high
     if st.phase is LandingPhase.DESCEND:
         if p.rule == "paper_step":
             return st, LandingCommand(0.0, approach_z_speed_mps)
         if p.rule == "shaped" and horiz_dist_m > p.pause_radius_m:
             return (replace(st, phase=LandingPhase.PAUSED),
                     LandingCommand(current_z_offset_m, p.descent_speed_mps))
-        return st, descend
+        return st, _descend(p)
     # PAUSED: hold the height until back inside the handoff radius
     if inside:
-        return replace(st, phase=LandingPhase.DESCEND), descend
+        return replace(st, phase=LandingPhase.DESCEND), _descend(p)
     return st, LandingCommand(current_z_offset_m, p.descent_speed_mps)
+
+
+def _descend(p: LandingParams) -> LandingCommand:
+    """The descent: the offset ramped out at the descent speed."""
+    return LandingCommand(p.final_offset_m, p.descent_speed_mps)
 
 
 def horizontal_distance(p_drone: np.ndarray, p_rover: np.ndarray) -> float:
