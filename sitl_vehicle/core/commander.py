@@ -20,7 +20,7 @@ from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 
 
-@dataclass
+@dataclass(slots=True)
 class Inputs:
     """What the commander knows this tick (all from measurements and estimates)."""
     t_s: float
@@ -41,7 +41,7 @@ class Inputs:
     rover_dist_meas_m: float | None = None
 
 
-@dataclass
+@dataclass(slots=True)
 class Guidance:
     source: RefSource
     target: np.ndarray           # offset target, relative to the source

@@ -100,6 +100,8 @@ class FlightCore:
 
     def take_events(self) -> list[tuple[str, str]]:
         """(severity, text) of what happened since the last call, the Commander's too."""
+        if not self.events and not self.cmdr.events:
+            return []
         for text in self.cmdr.take_events():
             sev = "warning" if "failsafe" in text or "refused" in text else "info"
             self.events.append((sev, text))
@@ -286,8 +288,8 @@ class FlightCore:
         reacquired = False
         fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
             and rover_age <= LATE_MAX_S and est.n_samples >= 2
-        self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
         if fused:
+            self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
             # fused with the drone's samples at their own time (fusion.DelayedFusion):
             # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
             # on the same samples (fed the late samples as current, or counting them as
