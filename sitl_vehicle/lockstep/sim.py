@@ -24,6 +24,7 @@ from numba import njit
 from sitl_vehicle.config import Scenario
 from sitl_vehicle.core.flight_core import FlightCore
 from sitl_vehicle.recording import Recorder
+from sitl_vehicle.core.guidance import LandingPhase
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.lockstep.metrics import compute_metrics
 from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
@@ -53,6 +54,7 @@ class Lockstep:
         params = make_params(sc)
         self.core = FlightCore(core_setup(sc.vehicle, params, sc.control_hz, ws), params)
         self.rv = np.empty(9)
+        self._level = np.zeros(3)          # the rover's attitude, as its motion capture sees it
         self.dt = 1.0 / sc.control_hz
 
     def deliver(self, k: int, t: float) -> None:
@@ -61,7 +63,7 @@ class Lockstep:
         w.capture(k, t)
         rover_pva(self.path.code, self.path.params, self.path.platform_z_m, t, self.rv)
         if k % self.rover_every == 0:
-            self.rover_mocap.capture(t, self.rv[0:3], np.zeros(3))
+            self.rover_mocap.capture(t, self.rv[0:3], self._level)
         for pose in w.emulator.due(t):
             core.mocap_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
         for pose in self.rover_mocap.due(t):
@@ -101,7 +103,7 @@ def run(sc: Scenario, seed: int, progress=None, record: str | None = None) -> Si
         w_des = ls.step(k, t)
         for _, text in core.take_events():
             events.append((t, text))
-        if core.cmdr.land.phase.value != "idle":
+        if core.cmdr.land.phase is not LandingPhase.IDLE:
             land = core.cmdr.land                # kept past the disarm that resets it
         disturbance_eval(world.plant.dist, world.plant.gusts, t, dist)
         gd = core.guidance
