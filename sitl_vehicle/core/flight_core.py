@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -138,10 +139,11 @@ class FlightCore:
         the sender's clock (None: unknown), received at vehicle time t_rx_s. Returns
         'ok', 'frozen' or 'reject' (the jump gate)."""
         self._record("mocap_in", p, t_capture_s, t_rx_s)
-        if self._frozen("motion capture", self.mocap, p, self.cmdr.in_air):
+        if self._frozen("motion capture", self.cmdr.in_air and self.mocap.repeats(p)):
             return "frozen"
-        if self.cmdr.armed and self.inputs is not None and self._gated("motion capture", self.mocap, self.mocap_gate, p,
-                                           t_capture_s, t_rx_s, self.ap.p_hat()) == "reject":
+        if self.cmdr.armed and self.inputs is not None and \
+                self._gated("motion capture", self.mocap, self.mocap_gate, p, t_capture_s,
+                            t_rx_s, self.ap.p_hat) == "reject":
             return "reject"
         self.mocap.add(t_capture_s, t_rx_s, p)
         return "ok"
@@ -150,11 +152,12 @@ class FlightCore:
         """A position of the rover's platform (LANDING_TARGET), as ``mocap_in``."""
         self._record("rover_in", p, t_capture_s, t_rx_s)
         est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
-        moving = est is not None and norm(self.rover_est.c[1]) > 0.02
-        if self._frozen("rover", self.rover_meas, p, moving):
+        # a repeat counts only while the rover moves (its estimate faster than 2 cm/s)
+        if self._frozen("rover", est is not None and self.rover_meas.repeats(p) and
+                        norm(self.rover_est.c[1]) > 0.02):
             return "frozen"
         verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, t_capture_s,
-                              t_rx_s, est)
+                              t_rx_s, lambda: est)
         if verdict == "reject":
             return "reject"
         if verdict == "reopen":      # restart the rover estimate from them
@@ -506,15 +509,16 @@ class FlightCore:
                         f" rover estimate restarted ({n} times)")
 
     # ------------------------------------------------------------------ sample verdicts
-    def _frozen(self, what: str, track: SampledTrack, p: np.ndarray, moving: bool) -> bool:
+    def _frozen(self, what: str, repeated: bool) -> bool:
         """A frozen tracker repeats the same pose with fresh timestamps; a real one
         never repeats to the last bit a body that moves (the drone in flight, the
-        rover at speed). Such a sample is dropped: stale data is a gap (flown on the
+        rover at speed). Such a sample (``repeated``: the stream's last one again,
+        while the body moves) is dropped: stale data is a gap (flown on the
         prediction, then reseated), not a body that stopped dead. Even the first
         repeat is: one 10 ms standstill in the samples reads as a 50 m/s^2
         deceleration to the high-gain observer (it kicked the drone by 0.5-0.9 m, and
         a frozen rover by metres). Returns True to drop."""
-        if not (moving and track.repeats(p)):
+        if not repeated:
             self.frozen_runs[what] = 0
             return False
         self.frozen_runs[what] += 1
@@ -525,16 +529,17 @@ class FlightCore:
         return True
 
     def _gated(self, what: str, track: SampledTrack, gate: JumpGate, p: np.ndarray,
-               t_capture_s: float | None, now: float, estimate: np.ndarray | None) -> str:
+               t_capture_s: float | None, now: float,
+               estimate: Callable[[], np.ndarray | None]) -> str:
         """The jump gate of one sample stream: 'ok', 'reject' (counted, the first of a
         run reported) or 'reopen' (the track forgotten, so it restarts from the new
         samples). Where the stream has no recent samples around the sample's time (a
-        gap, or a timestamp from elsewhere) the reference is the estimate, with a
-        coarser limit."""
+        gap, or a timestamp from elsewhere) the reference is the estimate (asked of
+        ``estimate()`` only then), with a coarser limit."""
         limit = self.cmdr.settings.max_position_jump_m
         ref = track.expected(t_capture_s, now)
         if ref is None:
-            ref, limit = estimate, max(1.0, 5.0 * limit)
+            ref, limit = estimate(), max(1.0, 5.0 * limit)
         jump = 0.0 if ref is None else norm(p - ref)
         verdict = gate.check(jump, limit)
         if verdict.startswith("reject"):
