@@ -359,10 +359,10 @@ class Commander:
             return Guidance(RefSource.ROVER, np.array([0.0, 0.0, 0.3]), np.array([vxy, vxy, vz]),
                             Motors.IDLE)
         rover_fresh = inp.rover_age_s <= self.settings.rover_timeout_s
-        d = math.inf if inp.rover_p_ned is None else \
-            hypot_xy(inp.p_ned, inp.rover_p_ned)
-        if inp.rover_dist_meas_m is not None:
-            d = inp.rover_dist_meas_m
+        # the measured distance, or else the estimates'
+        d = inp.rover_dist_meas_m
+        if d is None:
+            d = math.inf if inp.rover_p_ned is None else hypot_xy(inp.p_ned, inp.rover_p_ned)
         prev = self.land.phase
         self.land, cmd = landing_step(self.land, self.guidance.landing, inp.t_s, d,
                                       inp.offset_z_m, rover_fresh=rover_fresh,
