@@ -64,10 +64,10 @@ class Lockstep:
         rover_pva(self.path.code, self.path.params, self.path.platform_z_m, t, self.rv)
         if k % self.rover_every == 0:
             self.rover_mocap.capture(t, self.rv[0:3], self._level)
-        for pose in w.emulator.due(t):
-            core.mocap_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
-        for pose in self.rover_mocap.due(t):
-            core.rover_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
+        for t_us, p in w.emulator.due_positions(t):
+            core.mocap_in(np.array(p), t_us / 1e6, t)
+        for t_us, p in self.rover_mocap.due_positions(t):
+            core.rover_in(np.array(p), t_us / 1e6, t)
 
     def step(self, k: int, t: float) -> np.ndarray:
         self.deliver(k, t)

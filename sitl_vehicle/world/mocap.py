@@ -25,8 +25,10 @@ class MocapEmulator:
     faults: MocapFaults
     rng: np.random.Generator
     seq: int = 0
-    queue: list = field(default_factory=list)    # (release time, seq, pose)
-    frozen: MocapPose | None = None
+    # (release time, seq, capture time in us, position, Euler angles): the quaternion
+    # is made on release, and only for ``due`` (the flight core takes positions)
+    queue: list = field(default_factory=list)
+    frozen: tuple | None = None                  # (position, Euler angles) held
     done_glitches: set = field(default_factory=set)
     published: int = 0
     dropped: int = 0
@@ -46,19 +48,18 @@ class MocapEmulator:
             return
         if f.freezes and self._inside(t_s, f.freezes):
             if self.frozen is None:
-                self.frozen = MocapPose(0, 0, tuple(map(float, p_ned)),
-                                        euler_to_quaternion_tuple(*map(float, eul)))
-            pose = MocapPose(int(t_s * 1e6), self.seq, self.frozen.p_ned_m, self.frozen.q_wxyz)
+                self.frozen = (tuple(map(float, p_ned)), tuple(map(float, eul)))
+            p, e = self.frozen
         else:
             self.frozen = None
             p = np.asarray(p_ned, float) + self.rng.normal(0.0, f.position_std_m, 3)
             if f.glitches:
                 p = self._glitch(t_s, p)
-            e = np.asarray(eul, float) + self.rng.normal(0.0, math.radians(f.attitude_std_deg), 3)
-            pose = MocapPose(int(t_s * 1e6), self.seq, tuple(p.tolist()),
-                             euler_to_quaternion_tuple(*e.tolist()))
+            p = tuple(p.tolist())
+            e = tuple((np.asarray(eul, float) +
+                       self.rng.normal(0.0, math.radians(f.attitude_std_deg), 3)).tolist())
         delay = f.latency_s + (self.rng.uniform(0.0, f.jitter_s) if f.jitter_s > 0 else 0.0)
-        heapq.heappush(self.queue, (t_s + delay, self.seq, pose))
+        heapq.heappush(self.queue, (t_s + delay, self.seq, int(t_s * 1e6), p, e))
 
     def _glitch(self, t_s: float, p: np.ndarray) -> np.ndarray:
         """p with the offsets of the glitches due by t_s (each applied once)."""
@@ -68,10 +69,19 @@ class MocapEmulator:
                 p = p + np.asarray(g.offset_m)
         return p
 
-    def due(self, t_s: float) -> list[MocapPose]:
-        """Poses whose release time has come, oldest first."""
+    def _release(self, t_s: float) -> list[tuple]:
         out = []
         while self.queue and self.queue[0][0] <= t_s + 1e-9:
-            out.append(heapq.heappop(self.queue)[2])
+            out.append(heapq.heappop(self.queue))
         self.published += len(out)
         return out
+
+    def due(self, t_s: float) -> list[MocapPose]:
+        """Poses whose release time has come, oldest first."""
+        return [MocapPose(t_us, seq, p, euler_to_quaternion_tuple(*e))
+                for _, seq, t_us, p, e in self._release(t_s)]
+
+    def due_positions(self, t_s: float) -> list[tuple[int, tuple]]:
+        """As ``due``, but (capture time in us, position) only: what the flight core
+        takes, without the quaternion of each pose."""
+        return [(t_us, p) for _, _, t_us, p, _ in self._release(t_s)]
