@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from sitl_vehicle.config import DisturbanceParams, VehicleParams
 from sitl_vehicle.config import MocapFaults
@@ -44,6 +45,18 @@ class WorldSetup:
     physics_hz: int
 
 
+@njit(cache=True)
+def _sensed(x, att_bias, att_noise, v_prev, dt, acc_bias, acc_noise):
+    """DroneWorld.sense's arithmetic: the attitude (x's Euler angles + bias + noise)
+    and the acceleration ((v - v_prev) / dt + bias + noise); v_prev moves on to v."""
+    eul, acc = np.empty(3), np.empty(3)
+    for i in range(3):
+        eul[i] = x[6 + i] + att_bias[i] + att_noise[i]
+        acc[i] = (x[3 + i] - v_prev[i]) / dt + acc_bias[i] + acc_noise[i]
+        v_prev[i] = x[3 + i]
+    return eul, acc
+
+
 class DroneWorld:
     def __init__(self, setup: WorldSetup, rng: np.random.Generator,
                  mocap_rng: np.random.Generator, rover_code: int, rover_params: np.ndarray):
@@ -75,12 +88,10 @@ class DroneWorld:
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """The attitude estimate now and the IMU's acceleration over the last period."""
-        s = self.setup.sensors
-        eul = self.x[6:9] + self._att_bias + self.rng.normal(0.0, self._att_std, 3)
-        acc = (self.x[3:6] - self._v_prev) / self.dt + self._acc_bias + \
-            self.rng.normal(0.0, s.accel_std_mps2, 3)
-        self._v_prev = self.x[3:6].copy()
-        return eul, acc
+        att_noise = self.rng.normal(0.0, self._att_std, 3)
+        acc_noise = self.rng.normal(0.0, self.setup.sensors.accel_std_mps2, 3)
+        return _sensed(self.x, self._att_bias, att_noise, self._v_prev, self.dt,
+                       self._acc_bias, acc_noise)
 
     def capture(self, k: int, t: float) -> None:
         """Motion capture of the drone at tick k, at the emulator's rate."""
