@@ -150,9 +150,11 @@ def norm(v: np.ndarray) -> float:
     return math.sqrt(x.dot(x))
 
 
+@njit(cache=True)
 def hypot_xy(a: np.ndarray, b: np.ndarray) -> float:
-    """float(np.hypot(*(a[0:2] - b[0:2]))) (the same libm hypot), on scalars."""
-    return float(np.hypot(a[0] - b[0], a[1] - b[1]))
+    """float(np.hypot(*(a[0:2] - b[0:2]))): the horizontal distance (numba's np.hypot
+    calls the same libm hypot as numpy's)."""
+    return np.hypot(a[0] - b[0], a[1] - b[1])
 
 
 def euler_to_quaternion(eul) -> np.ndarray:
