@@ -46,15 +46,14 @@ class WorldSetup:
 
 
 @njit(cache=True)
-def _sensed(x, att_bias, att_noise, v_prev, dt, acc_bias, acc_noise):
-    """DroneWorld.sense's arithmetic: the attitude (x's Euler angles + bias + noise)
-    and the acceleration ((v - v_prev) / dt + bias + noise); v_prev moves on to v."""
-    eul, acc = np.empty(3), np.empty(3)
+def _sensed(x, att_bias, att_noise, v_prev, dt, acc_bias, acc_noise, eul, acc) -> None:
+    """DroneWorld.sense's arithmetic into eul and acc: the attitude (x's Euler angles
+    + bias + noise) and the acceleration ((v - v_prev) / dt + bias + noise); v_prev
+    moves on to v. (Arrays made here would cost more to hand back than the sums.)"""
     for i in range(3):
         eul[i] = x[6 + i] + att_bias[i] + att_noise[i]
         acc[i] = (x[3 + i] - v_prev[i]) / dt + acc_bias[i] + acc_noise[i]
         v_prev[i] = x[3 + i]
-    return eul, acc
 
 
 class DroneWorld:
@@ -90,8 +89,10 @@ class DroneWorld:
         """The attitude estimate now and the IMU's acceleration over the last period."""
         att_noise = self.rng.normal(0.0, self._att_std, 3)
         acc_noise = self.rng.normal(0.0, self.setup.sensors.accel_std_mps2, 3)
-        return _sensed(self.x, self._att_bias, att_noise, self._v_prev, self.dt,
-                       self._acc_bias, acc_noise)
+        eul, acc = np.empty(3), np.empty(3)
+        _sensed(self.x, self._att_bias, att_noise, self._v_prev, self.dt, self._acc_bias,
+                acc_noise, eul, acc)
+        return eul, acc
 
     def capture(self, k: int, t: float) -> None:
         """Motion capture of the drone at tick k, at the emulator's rate."""
