@@ -56,6 +56,15 @@ def _sensed(x, att_bias, att_noise, v_prev, dt, acc_bias, acc_noise, eul, acc) -
         v_prev[i] = x[3 + i]
 
 
+@njit(cache=True)
+def _all_finite(x) -> bool:
+    """np.isfinite(x).all(), without the temporary."""
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
 class DroneWorld:
     def __init__(self, setup: WorldSetup, rng: np.random.Generator,
                  mocap_rng: np.random.Generator, rover_code: int, rover_params: np.ndarray):
@@ -106,7 +115,7 @@ class DroneWorld:
                       self.plant.alloc, self.plant.dist, self.plant.gusts, self.rover_code,
                       self.rover_params)
         self.battery_j += float((self.x[12:18] ** 3).sum()) * 1.2e-7 * self.dt
-        if np.isfinite(self.x).all():
+        if _all_finite(self.x):
             return True
         self.x[:] = 0.0
         self.cs[0] = 1.0
