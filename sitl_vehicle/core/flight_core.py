@@ -222,9 +222,11 @@ class FlightCore:
         self.eul_meas, self.acc_meas = np.asarray(eul_meas, float), np.asarray(acc_meas, float)
         if self._airborne_pending:
             self._start_airborne()
-        late = self._drone_measurement(t)
-        r_meas, reacquired, rover_fused = self._rover_measurement(t, late)
-        inp = self._commander_inputs(t, late, r_meas)
+        # nothing in a tick adds to the tracks: their ages are taken once
+        mocap_age, rover_age = self.mocap.age(t), self.rover_meas.age(t)
+        late = self._drone_measurement(t, mocap_age, rover_age)
+        r_meas, reacquired, rover_fused = self._rover_measurement(t, late, rover_age)
+        inp = self._commander_inputs(t, late, r_meas, mocap_age, rover_age)
         gd = self.guidance = self.cmdr.tick(inp)
         if reacquired and self.source is RefSource.ROVER:
             # the rover estimate was restarted: a change of coordinates for the EHGO
@@ -252,12 +254,10 @@ class FlightCore:
         self.ap.reset(p, self.eul_meas, np.zeros(3), rotors_spinning=True)
         self.ap_started = True
 
-    def _drone_measurement(self, t: float) -> bool:
+    def _drone_measurement(self, t: float, mocap_age: float, rover_age: float) -> bool:
         """The drone's position measurement of this tick into p_meas: interpolated from
         the samples, fused late, or dead-reckoned through a gap. True when late."""
         st, fz = self.cmdr.settings, self.fusion
-        mocap_age = self.mocap.age(t)
-        rover_age = self.rover_meas.age(t)
         late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
         rover_late = self.source is RefSource.ROVER and \
             late_s < rover_age <= min(LATE_MAX_S, st.rover_timeout_s)
@@ -282,11 +282,10 @@ class FlightCore:
             self.p_meas = self._dead_reckon()
         return False
 
-    def _rover_measurement(self, t: float, late: bool):
+    def _rover_measurement(self, t: float, late: bool, rover_age: float):
         """The rover's measurement of this tick and the standalone rover estimate's
         update: (r_meas or None, reacquired, fused)."""
         st, est = self.cmdr.settings, self.rover_est
-        rover_age = self.rover_meas.age(t)
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
         reacquired = False
         fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
@@ -321,7 +320,8 @@ class FlightCore:
             est.update(r_meas)
         return r_meas, reacquired, False
 
-    def _commander_inputs(self, t: float, late: bool, r_meas) -> Inputs:
+    def _commander_inputs(self, t: float, late: bool, r_meas, mocap_age: float,
+                          rover_age: float) -> Inputs:
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
         d_meas = None if r_meas is None or late or self.mocap_gap_ticks else \
             hypot_xy(self.p_meas, r_meas)
@@ -330,9 +330,9 @@ class FlightCore:
         resid = self.fusion.horizon_residual() if late else norm(self.p_meas - p_hat)
         self.inputs = Inputs(
             t_s=t, p_ned=p_hat, v_ned=self.v_hat(),
-            mocap_age_s=self.mocap.age(t), rover_p_ned=None if rc is None else rc[0].copy(),
+            mocap_age_s=mocap_age, rover_p_ned=None if rc is None else rc[0].copy(),
             rover_v_ned=None if rc is None else rc[1].copy(),
-            rover_age_s=self.rover_meas.age(t),
+            rover_age_s=rover_age,
             observer_ok=resid < 0.05 and math.isfinite(resid),
             gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
             rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
