@@ -114,7 +114,8 @@ class DroneWorld:
         plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
                       self.plant.alloc, self.plant.dist, self.plant.gusts, self.rover_code,
                       self.rover_params)
-        self.battery_j += float((self.x[12:18] ** 3).sum()) * 1.2e-7 * self.dt
+        # (x ** 3).sum(), as the ufuncs themselves: the same reduction, no Python wrapper
+        self.battery_j += float(np.add.reduce(np.power(self.x[12:18], 3))) * 1.2e-7 * self.dt
         if _all_finite(self.x):
             return True
         self.x[:] = 0.0
