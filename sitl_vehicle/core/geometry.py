@@ -144,10 +144,13 @@ def norm(v: np.ndarray) -> float:
     """float(np.linalg.norm(v)) of a float64 vector, to the last bit (the same square
     root of the same dot product), without numpy's dispatch: the core's per-tick norms."""
     x = np.asarray(v)
-    if x.dtype != np.float64 or x.ndim != 1:
+    if x.dtype is not _FLOAT64:
         return float(np.linalg.norm(x))
-    x = x.ravel(order="K")
+    x = x.ravel(order="K")                   # as np.linalg.norm does, for any ndim
     return math.sqrt(x.dot(x))
+
+
+_FLOAT64 = np.dtype(np.float64)
 
 
 @njit(cache=True)
