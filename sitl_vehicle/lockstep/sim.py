@@ -15,8 +15,10 @@ compact time series at the control rate. The same seed gives the same numbers.
 """
 from __future__ import annotations
 
+import gc
 import math
 import time
+from contextlib import contextmanager
 
 import numpy as np
 from numba import njit
@@ -79,6 +81,26 @@ def run(sc: Scenario, seed: int, progress=None, record: str | None = None) -> Si
     """Fly the scenario in lockstep. ``progress(t_s)`` is called about once a
     simulated second, if given; ``record`` names a file for every input and output
     of the flight core (flight_core.Recorder)."""
+    with _collector_paused():
+        return _run(sc, seed, progress, record)
+
+
+@contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector off for the run, back as it was after. A
+    run makes no reference cycles (a collection after one finds nothing: its objects
+    go by reference counting), but its allocations set off the collector's passes
+    over all the interpreter's objects, a fifth of a run's time (measured)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     wall0 = time.perf_counter()
     ls = Lockstep(sc, seed)
     world, core = ls.world, ls.core
