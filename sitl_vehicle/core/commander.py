@@ -15,11 +15,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_vehicle.config import GuidanceParams, VehicleSettings
+from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 
 
-@dataclass
+@dataclass(slots=True)
 class Inputs:
     """What the commander knows this tick (all from measurements and estimates)."""
     t_s: float
@@ -40,7 +41,7 @@ class Inputs:
     rover_dist_meas_m: float | None = None
 
 
-@dataclass
+@dataclass(slots=True)
 class Guidance:
     source: RefSource
     target: np.ndarray           # offset target, relative to the source
@@ -59,6 +60,14 @@ class MissionItem:
     param2: float = 0.0
     frame: int = 1
     raw: tuple = ()              # the MISSION_ITEM_INT fields, for download
+
+
+def outside_fence(p, st: VehicleSettings) -> bool:
+    """Whether ``p`` (NED) is beyond the geofence box on an axis, compared as numpy
+    compares (a NaN is inside), on plain floats: this runs every tick."""
+    lo, hi = st.fence_min_ned_m, st.fence_max_ned_m
+    x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
+    return x < lo[0] or y < lo[1] or z < lo[2] or x > hi[0] or y > hi[1] or z > hi[2]
 
 
 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
@@ -116,8 +125,7 @@ class Commander:
                        else "no motion capture received")
         elif not inp.observer_ok:
             out.append("observer not converged")
-        lo, hi = np.array(self.settings.fence_min_ned_m), np.array(self.settings.fence_max_ned_m)
-        if np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi):
+        if outside_fence(inp.p_ned, self.settings):
             out.append("outside the geofence")
         return out
 
@@ -177,7 +185,7 @@ class Commander:
                     f"{mode.px4_name} refused: no rover position (LANDING_TARGET)"
             if not self.armed or not self.in_air:
                 return MavResult.TEMPORARILY_REJECTED, f"{mode.px4_name} refused: not flying"
-            if inp.rover_v_ned is not None and float(np.linalg.norm(inp.rover_v_ned)) > 5.0:
+            if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
                 return MavResult.TEMPORARILY_REJECTED, \
                     f"{mode.px4_name} refused: the rover estimate is not settled"
         if mode is FlightMode.AUTO_MISSION:
@@ -225,8 +233,7 @@ class Commander:
     def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
         if not self.armed or not self.in_air:
             return MavResult.DENIED, "reposition refused: not flying"
-        lo, hi = np.array(self.settings.fence_min_ned_m), np.array(self.settings.fence_max_ned_m)
-        if np.any(p_ned < lo) or np.any(p_ned > hi):
+        if outside_fence(p_ned, self.settings):
             return MavResult.DENIED, "reposition refused: target outside the geofence"
         self._set_mode(FlightMode.AUTO_LOITER, "reposition")
         self.hold_ned = np.asarray(p_ned, float).copy()
@@ -352,10 +359,10 @@ class Commander:
             return Guidance(RefSource.ROVER, np.array([0.0, 0.0, 0.3]), np.array([vxy, vxy, vz]),
                             Motors.IDLE)
         rover_fresh = inp.rover_age_s <= self.settings.rover_timeout_s
-        d = math.inf if inp.rover_p_ned is None else \
-            float(np.hypot(*(inp.p_ned[0:2] - inp.rover_p_ned[0:2])))
-        if inp.rover_dist_meas_m is not None:
-            d = inp.rover_dist_meas_m
+        # the measured distance, or else the estimates'
+        d = inp.rover_dist_meas_m
+        if d is None:
+            d = math.inf if inp.rover_p_ned is None else hypot_xy(inp.p_ned, inp.rover_p_ned)
         prev = self.land.phase
         self.land, cmd = landing_step(self.land, self.guidance.landing, inp.t_s, d,
                                       inp.offset_z_m, rover_fresh=rover_fresh,
@@ -437,8 +444,7 @@ class Commander:
 
     def _fence_failsafe(self, inp: Inputs) -> None:
         st, fs = self.settings, self.failsafes
-        lo, hi = np.array(st.fence_min_ned_m), np.array(st.fence_max_ned_m)
-        out = bool(np.any(inp.p_ned < lo) or np.any(inp.p_ned > hi))
+        out = outside_fence(inp.p_ned, st)
         if out and "fence" not in fs:
             fs.add("fence")
             self._say(f"failsafe: geofence breach at {np.round(inp.p_ned, 2).tolist()}, "
@@ -511,7 +517,7 @@ class Commander:
                 self.mission_reached.append(self.mission_seq)
                 self._enter(inp, FlightMode.AUTO_RTL, "mission: return")
                 return self._rtl(inp, vxy, vz)
-        err = float(np.linalg.norm(inp.p_ned - self.hold_ned))
+        err = norm(inp.p_ned - self.hold_ned)
         if it.command == MAV_CMD_NAV_TAKEOFF:
             if inp.p_ned[2] < -0.3:
                 self.landed = LandedState.IN_AIR

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -26,6 +27,7 @@ from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autop
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
+from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack
@@ -99,6 +101,8 @@ class FlightCore:
 
     def take_events(self) -> list[tuple[str, str]]:
         """(severity, text) of what happened since the last call, the Commander's too."""
+        if not self.events and not self.cmdr.events:
+            return []
         for text in self.cmdr.take_events():
             sev = "warning" if "failsafe" in text or "refused" in text else "info"
             self.events.append((sev, text))
@@ -118,7 +122,7 @@ class FlightCore:
         return c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]
 
     def residual_m(self) -> float:
-        return float(np.linalg.norm(self.p_meas - self.ap.p_hat()))
+        return norm(self.p_meas - self.ap.p_hat())
 
     def mocap_ok(self) -> bool:
         inp = self.inputs
@@ -135,10 +139,11 @@ class FlightCore:
         the sender's clock (None: unknown), received at vehicle time t_rx_s. Returns
         'ok', 'frozen' or 'reject' (the jump gate)."""
         self._record("mocap_in", p, t_capture_s, t_rx_s)
-        if self._frozen("motion capture", self.mocap, p, self.cmdr.in_air):
+        if self._frozen("motion capture", self.cmdr.in_air and self.mocap.repeats(p)):
             return "frozen"
-        if self.cmdr.armed and self.inputs is not None and self._gated("motion capture", self.mocap, self.mocap_gate, p,
-                                           t_capture_s, t_rx_s, self.ap.p_hat()) == "reject":
+        if self.cmdr.armed and self.inputs is not None and \
+                self._gated("motion capture", self.mocap, self.mocap_gate, p, t_capture_s,
+                            t_rx_s, self.ap.p_hat) == "reject":
             return "reject"
         self.mocap.add(t_capture_s, t_rx_s, p)
         return "ok"
@@ -147,11 +152,12 @@ class FlightCore:
         """A position of the rover's platform (LANDING_TARGET), as ``mocap_in``."""
         self._record("rover_in", p, t_capture_s, t_rx_s)
         est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
-        moving = est is not None and float(np.linalg.norm(self.rover_est.c[1])) > 0.02
-        if self._frozen("rover", self.rover_meas, p, moving):
+        # a repeat counts only while the rover moves (its estimate faster than 2 cm/s)
+        if self._frozen("rover", est is not None and self.rover_meas.repeats(p) and
+                        norm(self.rover_est.c[1]) > 0.02):
             return "frozen"
         verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, t_capture_s,
-                              t_rx_s, est)
+                              t_rx_s, lambda: est)
         if verdict == "reject":
             return "reject"
         if verdict == "reopen":      # restart the rover estimate from them
@@ -216,9 +222,11 @@ class FlightCore:
         self.eul_meas, self.acc_meas = np.asarray(eul_meas, float), np.asarray(acc_meas, float)
         if self._airborne_pending:
             self._start_airborne()
-        late = self._drone_measurement(t)
-        r_meas, reacquired, rover_fused = self._rover_measurement(t, late)
-        inp = self._commander_inputs(t, late, r_meas)
+        # nothing in a tick adds to the tracks: their ages are taken once
+        mocap_age, rover_age = self.mocap.age(t), self.rover_meas.age(t)
+        late = self._drone_measurement(t, mocap_age, rover_age)
+        r_meas, reacquired, rover_fused = self._rover_measurement(t, late, rover_age)
+        inp = self._commander_inputs(t, late, r_meas, mocap_age, rover_age)
         gd = self.guidance = self.cmdr.tick(inp)
         if reacquired and self.source is RefSource.ROVER:
             # the rover estimate was restarted: a change of coordinates for the EHGO
@@ -246,12 +254,10 @@ class FlightCore:
         self.ap.reset(p, self.eul_meas, np.zeros(3), rotors_spinning=True)
         self.ap_started = True
 
-    def _drone_measurement(self, t: float) -> bool:
+    def _drone_measurement(self, t: float, mocap_age: float, rover_age: float) -> bool:
         """The drone's position measurement of this tick into p_meas: interpolated from
         the samples, fused late, or dead-reckoned through a gap. True when late."""
         st, fz = self.cmdr.settings, self.fusion
-        mocap_age = self.mocap.age(t)
-        rover_age = self.rover_meas.age(t)
         late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
         rover_late = self.source is RefSource.ROVER and \
             late_s < rover_age <= min(LATE_MAX_S, st.rover_timeout_s)
@@ -276,17 +282,16 @@ class FlightCore:
             self.p_meas = self._dead_reckon()
         return False
 
-    def _rover_measurement(self, t: float, late: bool):
+    def _rover_measurement(self, t: float, late: bool, rover_age: float):
         """The rover's measurement of this tick and the standalone rover estimate's
         update: (r_meas or None, reacquired, fused)."""
         st, est = self.cmdr.settings, self.rover_est
-        rover_age = self.rover_meas.age(t)
         r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
         reacquired = False
         fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
             and rover_age <= LATE_MAX_S and est.n_samples >= 2
-        self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
         if fused:
+            self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
             # fused with the drone's samples at their own time (fusion.DelayedFusion):
             # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
             # on the same samples (fed the late samples as current, or counting them as
@@ -315,17 +320,19 @@ class FlightCore:
             est.update(r_meas)
         return r_meas, reacquired, False
 
-    def _commander_inputs(self, t: float, late: bool, r_meas) -> Inputs:
+    def _commander_inputs(self, t: float, late: bool, r_meas, mocap_age: float,
+                          rover_age: float) -> Inputs:
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
         d_meas = None if r_meas is None or late or self.mocap_gap_ticks else \
-            float(np.hypot(*(self.p_meas[0:2] - r_meas[0:2])))
+            hypot_xy(self.p_meas, r_meas)
         rel = self.ap.chi[RHO1:RHO1 + 3]
-        resid = self.fusion.horizon_residual() if late else self.residual_m()
+        p_hat = self.ap.p_hat()                  # a new array (no copy needed)
+        resid = self.fusion.horizon_residual() if late else norm(self.p_meas - p_hat)
         self.inputs = Inputs(
-            t_s=t, p_ned=self.ap.p_hat().copy(), v_ned=self.v_hat(),
-            mocap_age_s=self.mocap.age(t), rover_p_ned=None if rc is None else rc[0].copy(),
+            t_s=t, p_ned=p_hat, v_ned=self.v_hat(),
+            mocap_age_s=mocap_age, rover_p_ned=None if rc is None else rc[0].copy(),
             rover_v_ned=None if rc is None else rc[1].copy(),
-            rover_age_s=self.rover_meas.age(t),
+            rover_age_s=rover_age,
             observer_ok=resid < 0.05 and math.isfinite(resid),
             gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
             rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
@@ -396,9 +403,9 @@ class FlightCore:
             fz.reseat_pending = True        # a gap ended with late samples
             self.mocap_gap_ticks = 0
             self._dr = None
-        k_to = min(self.k - 1, int(math.floor(self.mocap.last.t_s / dt + 1e-9)))
-        if self.source is RefSource.ROVER and self.rover_meas.last is not None:
-            k_to = min(k_to, int(math.floor(self.rover_meas.last.t_s / dt + 1e-9)))
+        k_to = min(self.k - 1, int(math.floor(self.mocap.last_t / dt + 1e-9)))
+        if self.source is RefSource.ROVER and self.rover_meas.last_t is not None:
+            k_to = min(k_to, int(math.floor(self.rover_meas.last_t / dt + 1e-9)))
         moved = fz.catch_up(self._sample_at, k_to, self.ap.model.mats, dt)
         if moved is not None:
             self._note_reseat(moved)
@@ -502,16 +509,16 @@ class FlightCore:
                         f" rover estimate restarted ({n} times)")
 
     # ------------------------------------------------------------------ sample verdicts
-    def _frozen(self, what: str, track: SampledTrack, p: np.ndarray, moving: bool) -> bool:
+    def _frozen(self, what: str, repeated: bool) -> bool:
         """A frozen tracker repeats the same pose with fresh timestamps; a real one
         never repeats to the last bit a body that moves (the drone in flight, the
-        rover at speed). Such a sample is dropped: stale data is a gap (flown on the
+        rover at speed). Such a sample (``repeated``: the stream's last one again,
+        while the body moves) is dropped: stale data is a gap (flown on the
         prediction, then reseated), not a body that stopped dead. Even the first
         repeat is: one 10 ms standstill in the samples reads as a 50 m/s^2
         deceleration to the high-gain observer (it kicked the drone by 0.5-0.9 m, and
         a frozen rover by metres). Returns True to drop."""
-        last = track.last
-        if not (moving and last is not None and np.array_equal(p, last.p)):
+        if not repeated:
             self.frozen_runs[what] = 0
             return False
         self.frozen_runs[what] += 1
@@ -522,17 +529,18 @@ class FlightCore:
         return True
 
     def _gated(self, what: str, track: SampledTrack, gate: JumpGate, p: np.ndarray,
-               t_capture_s: float | None, now: float, estimate: np.ndarray | None) -> str:
+               t_capture_s: float | None, now: float,
+               estimate: Callable[[], np.ndarray | None]) -> str:
         """The jump gate of one sample stream: 'ok', 'reject' (counted, the first of a
         run reported) or 'reopen' (the track forgotten, so it restarts from the new
         samples). Where the stream has no recent samples around the sample's time (a
-        gap, or a timestamp from elsewhere) the reference is the estimate, with a
-        coarser limit."""
+        gap, or a timestamp from elsewhere) the reference is the estimate (asked of
+        ``estimate()`` only then), with a coarser limit."""
         limit = self.cmdr.settings.max_position_jump_m
         ref = track.expected(t_capture_s, now)
         if ref is None:
-            ref, limit = estimate, max(1.0, 5.0 * limit)
-        jump = 0.0 if ref is None else float(np.linalg.norm(p - ref))
+            ref, limit = estimate(), max(1.0, 5.0 * limit)
+        jump = 0.0 if ref is None else norm(p - ref)
         verdict = gate.check(jump, limit)
         if verdict.startswith("reject"):
             self.counts["rejected"] += 1

@@ -140,14 +140,39 @@ def pseudo_inverse(m: np.ndarray) -> np.ndarray:
     return m.T @ np.linalg.inv(m @ m.T)
 
 
+def norm(v: np.ndarray) -> float:
+    """float(np.linalg.norm(v)) of a float64 vector, to the last bit (the same square
+    root of the same dot product), without numpy's dispatch: the core's per-tick norms."""
+    x = np.asarray(v)
+    if x.dtype is not _FLOAT64:
+        return float(np.linalg.norm(x))
+    x = x.ravel(order="K")                   # as np.linalg.norm does, for any ndim
+    return math.sqrt(x.dot(x))
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+@njit(cache=True)
+def hypot_xy(a: np.ndarray, b: np.ndarray) -> float:
+    """float(np.hypot(*(a[0:2] - b[0:2]))): the horizontal distance (numba's np.hypot
+    calls the same libm hypot as numpy's)."""
+    return np.hypot(a[0] - b[0], a[1] - b[1])
+
+
 def euler_to_quaternion(eul) -> np.ndarray:
     """ZYX Euler angles -> quaternion [w, x, y, z] (body FRD to NED)."""
-    phi, theta, psi = (0.5 * float(v) for v in eul)
+    return np.array(euler_to_quaternion_tuple(*map(float, eul)))
+
+
+def euler_to_quaternion_tuple(phi: float, theta: float, psi: float) -> tuple:
+    """euler_to_quaternion on plain floats, as a tuple (w, x, y, z)."""
+    phi, theta, psi = 0.5 * phi, 0.5 * theta, 0.5 * psi
     cr, sr = math.cos(phi), math.sin(phi)
     cp, sp = math.cos(theta), math.sin(theta)
     cy, sy = math.cos(psi), math.sin(psi)
-    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 def quaternion_to_euler(q) -> np.ndarray:

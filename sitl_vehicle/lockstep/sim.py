@@ -15,8 +15,10 @@ compact time series at the control rate. The same seed gives the same numbers.
 """
 from __future__ import annotations
 
+import gc
 import math
 import time
+from contextlib import contextmanager
 
 import numpy as np
 from numba import njit
@@ -24,6 +26,7 @@ from numba import njit
 from sitl_vehicle.config import Scenario
 from sitl_vehicle.core.flight_core import FlightCore
 from sitl_vehicle.recording import Recorder
+from sitl_vehicle.core.guidance import LandingPhase
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.lockstep.metrics import compute_metrics
 from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
@@ -53,6 +56,7 @@ class Lockstep:
         params = make_params(sc)
         self.core = FlightCore(core_setup(sc.vehicle, params, sc.control_hz, ws), params)
         self.rv = np.empty(9)
+        self._level = np.zeros(3)          # the rover's attitude, as its motion capture sees it
         self.dt = 1.0 / sc.control_hz
 
     def deliver(self, k: int, t: float) -> None:
@@ -61,11 +65,11 @@ class Lockstep:
         w.capture(k, t)
         rover_pva(self.path.code, self.path.params, self.path.platform_z_m, t, self.rv)
         if k % self.rover_every == 0:
-            self.rover_mocap.capture(t, self.rv[0:3], np.zeros(3))
-        for pose in w.emulator.due(t):
-            core.mocap_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
-        for pose in self.rover_mocap.due(t):
-            core.rover_in(np.array(pose.p_ned_m), pose.t_us / 1e6, t)
+            self.rover_mocap.capture(t, self.rv[0:3], self._level)
+        for t_us, p in w.emulator.due_positions(t):
+            core.mocap_in(np.array(p), t_us / 1e6, t)
+        for t_us, p in self.rover_mocap.due_positions(t):
+            core.rover_in(np.array(p), t_us / 1e6, t)
 
     def step(self, k: int, t: float) -> np.ndarray:
         self.deliver(k, t)
@@ -77,6 +81,26 @@ def run(sc: Scenario, seed: int, progress=None, record: str | None = None) -> Si
     """Fly the scenario in lockstep. ``progress(t_s)`` is called about once a
     simulated second, if given; ``record`` names a file for every input and output
     of the flight core (flight_core.Recorder)."""
+    with _collector_paused():
+        return _run(sc, seed, progress, record)
+
+
+@contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector off for the run, back as it was after. A
+    run makes no reference cycles (a collection after one finds nothing: its objects
+    go by reference counting), but its allocations set off the collector's passes
+    over all the interpreter's objects, a fifth of a run's time (measured)."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+
+
+def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     wall0 = time.perf_counter()
     ls = Lockstep(sc, seed)
     world, core = ls.world, ls.core
@@ -101,7 +125,7 @@ def run(sc: Scenario, seed: int, progress=None, record: str | None = None) -> Si
         w_des = ls.step(k, t)
         for _, text in core.take_events():
             events.append((t, text))
-        if core.cmdr.land.phase.value != "idle":
+        if core.cmdr.land.phase is not LandingPhase.IDLE:
             land = core.cmdr.land                # kept past the disarm that resets it
         disturbance_eval(world.plant.dist, world.plant.gusts, t, dist)
         gd = core.guidance

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from sitl_vehicle.config import DisturbanceParams, VehicleParams
 from sitl_vehicle.config import MocapFaults
@@ -44,6 +45,26 @@ class WorldSetup:
     physics_hz: int
 
 
+@njit(cache=True)
+def _sensed(x, att_bias, att_noise, v_prev, dt, acc_bias, acc_noise, eul, acc) -> None:
+    """DroneWorld.sense's arithmetic into eul and acc: the attitude (x's Euler angles
+    + bias + noise) and the acceleration ((v - v_prev) / dt + bias + noise); v_prev
+    moves on to v. (Arrays made here would cost more to hand back than the sums.)"""
+    for i in range(3):
+        eul[i] = x[6 + i] + att_bias[i] + att_noise[i]
+        acc[i] = (x[3 + i] - v_prev[i]) / dt + acc_bias[i] + acc_noise[i]
+        v_prev[i] = x[3 + i]
+
+
+@njit(cache=True)
+def _all_finite(x) -> bool:
+    """np.isfinite(x).all(), without the temporary."""
+    for v in x:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
 class DroneWorld:
     def __init__(self, setup: WorldSetup, rng: np.random.Generator,
                  mocap_rng: np.random.Generator, rover_code: int, rover_params: np.ndarray):
@@ -75,11 +96,11 @@ class DroneWorld:
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """The attitude estimate now and the IMU's acceleration over the last period."""
-        s = self.setup.sensors
-        eul = self.x[6:9] + self._att_bias + self.rng.normal(0.0, self._att_std, 3)
-        acc = (self.x[3:6] - self._v_prev) / self.dt + self._acc_bias + \
-            self.rng.normal(0.0, s.accel_std_mps2, 3)
-        self._v_prev = self.x[3:6].copy()
+        att_noise = self.rng.normal(0.0, self._att_std, 3)
+        acc_noise = self.rng.normal(0.0, self.setup.sensors.accel_std_mps2, 3)
+        eul, acc = np.empty(3), np.empty(3)
+        _sensed(self.x, self._att_bias, att_noise, self._v_prev, self.dt, self._acc_bias,
+                acc_noise, eul, acc)
         return eul, acc
 
     def capture(self, k: int, t: float) -> None:
@@ -93,8 +114,9 @@ class DroneWorld:
         plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
                       self.plant.alloc, self.plant.dist, self.plant.gusts, self.rover_code,
                       self.rover_params)
-        self.battery_j += float(np.sum(self.x[12:18] ** 3)) * 1.2e-7 * self.dt
-        if np.all(np.isfinite(self.x)):
+        # (x ** 3).sum(), as the ufuncs themselves: the same reduction, no Python wrapper
+        self.battery_j += float(np.add.reduce(np.power(self.x[12:18], 3))) * 1.2e-7 * self.dt
+        if _all_finite(self.x):
             return True
         self.x[:] = 0.0
         self.cs[0] = 1.0
