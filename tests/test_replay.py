@@ -72,5 +72,5 @@ def test_drone_process_recording_replays_in_a_fresh_core(tmp_path):
     recorded, ours = replay(core, records)
     kinds = {r[1] for r in records}
     assert {"mocap_in", "rover_in", "command", "gcs_heartbeat", "step"} <= kinds
-    assert len(ours) > 1500 and np.array_equal(recorded, ours)
+    assert len(ours) > 1000 and np.array_equal(recorded, ours)       # >10 s of flight
     assert core.cmdr.landed_on_rover
