@@ -239,7 +239,9 @@ class Bridge:
         port = self.cfg["gcs_port"]
         if port:
             try:
-                self.gcs_sock.sendto(m.pack(self.gcs_mav), ("127.0.0.1", port))
+                buf = m.pack(self.gcs_mav)
+                self.gcs_mav.seq = (self.gcs_mav.seq + 1) % 256
+                self.gcs_sock.sendto(buf, ("127.0.0.1", port))
             except OSError:
                 pass
 

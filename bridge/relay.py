@@ -111,6 +111,7 @@ class MocapRelay:
                 x, y, z, list(pose.q_wxyz), M.LANDING_TARGET_TYPE_VISION_OTHER, 1)
         with self.lock:
             buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256      # pack() does not advance it
             try:
                 self.sock.sendto(buf, self.addr)
             except OSError:
@@ -119,7 +120,9 @@ class MocapRelay:
     def send_mavlink(self, msg) -> None:
         with self.lock:
             try:
-                self.sock.sendto(msg.pack(self.mav), self.addr)
+                buf = msg.pack(self.mav)
+                self.mav.seq = (self.mav.seq + 1) % 256
+                self.sock.sendto(buf, self.addr)
             except OSError:
                 pass
 

@@ -142,3 +142,22 @@ def test_mavlink_ftp_is_answered_at_once_so_clients_fall_back(make_stack):
     # and the fallback works
     g.m.mav.param_request_list_send(1, 1)
     assert g.recv(["PARAM_VALUE"], 3.0) is not None
+
+
+def test_frames_carry_advancing_sequence_numbers(make_stack):
+    """Each link's frames count up (mod 256), so pymavlink, MAVProxy and QGroundControl
+    see no loss on a perfect loopback link (they all carried seq 0 once: '99 % lost')."""
+    st = make_stack(rover=True, bridge=True)
+    g = Gcs(st)
+    seqs = {1: [], 2: []}
+    t_end = time.monotonic() + 10.0
+    while time.monotonic() < t_end and min(len(v) for v in seqs.values()) < 200:
+        m = g.pump(0.1)
+        if m is not None and m.get_srcSystem() in seqs and m.get_srcComponent() == 1:
+            seqs[m.get_srcSystem()].append(m.get_seq())
+    for sysid, s in seqs.items():
+        assert len(s) >= 200, (sysid, len(s))
+        steps = [(b - a) % 256 for a, b in zip(s, s[1:])]
+        # consecutive, but for frames sent to another client of the same link
+        assert sum(1 for d in steps if d == 1) > 0.9 * len(steps), (sysid, steps[:40])
+        assert len(set(s)) > 100, sysid

@@ -136,6 +136,9 @@ class UdpLink:
             # never take the vehicle down over telemetry
             self.tx_errors += 1
             return
+        # pack() does not advance the sequence (MAVLink.send would): without this every
+        # frame carried seq 0 and clients counted 99 % of them as lost
+        self.mav.seq = (self.mav.seq + 1) % 256
         if self.tlog:
             self.tlog.write(buf)
         for a in ([addr] if addr else self.targets()):
