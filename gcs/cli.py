@@ -26,7 +26,7 @@ from .logs import cmd_log
 from .mission import cmd_mission
 from .params import cmd_param
 from .rover import PATHS, ROVER_MODES, cmd_rover
-from .session import DEFAULT_SESSION, cmd_down, cmd_up
+from .session import cmd_down, cmd_link, cmd_up
 from .status import cmd_status
 from .supervisor import close_zenoh
 
@@ -34,8 +34,14 @@ from .supervisor import close_zenoh
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="gcs", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--session", default=str(DEFAULT_SESSION),
-                    help="session file of 'gcs up' (default runs/.gcs/session.json)")
+    ap.add_argument("--session", default=None,
+                    help="session file of 'gcs up' (default runs/.gcs/session.json, or "
+                         "session-K.json for --instance K)")
+    ap.add_argument("--instance", type=_instance, default=0, metavar="K",
+                    help="the K-th system, 0-9: every port is its base + K (README, Ports)")
+    ap.add_argument("--connect", metavar="URL", type=_url,
+                    help="drive any MAVLink vehicle (udpin:HOST:PORT, udpout:HOST:PORT, "
+                         "tcp:HOST:PORT, serial:DEV[:BAUD]) instead of the session's")
     sub = ap.add_subparsers(dest="command", required=True)
     _add_session(sub)
     _add_flight(sub)
@@ -46,6 +52,25 @@ def build_parser() -> argparse.ArgumentParser:
     _add_log(sub)
     _add_demo(sub)
     return ap
+
+
+def _instance(text: str) -> int:
+    from .ports import check_instance
+    try:
+        return check_instance(int(text))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e) if text.lstrip("-").isdigit()
+                                         else f"{text!r}: an integer 0-9") from None
+
+
+def _url(text: str) -> str:
+    from .link import URL_SCHEMES
+    if not text.startswith(URL_SCHEMES) or text.count(":") < 2 and \
+            not text.startswith("serial:"):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected udpin:HOST:PORT, "
+                                         "udpout:HOST:PORT, tcp:HOST:PORT or "
+                                         "serial:DEVICE[:BAUD]")
+    return text
 
 
 def _speed(text: str) -> float:
@@ -82,7 +107,12 @@ def _add_session(sub) -> None:
     _clock_args(up, 1.0)
     up.add_argument("--run-dir")
     up.add_argument("--port-offset", type=int, default=0,
-                    help="add this to every port (to run a second system beside the first)")
+                    help="move the whole port plan by this much (test harnesses; to run a "
+                         "second system beside the first use --instance K)")
+    up.add_argument("--out", action="append", metavar="udp:HOST:PORT",
+                    help="the link process also forwards the whole MAVLink stream both ways "
+                         "to this address (QGroundControl, MAVProxy, a MAVSDK script), like "
+                         "MAVProxy's --out; repeatable")
     up.add_argument("--rover-mode", default="AUTO", choices=sorted(ROVER_MODES))
     up.add_argument("--drone-config")
     up.add_argument("--rover-config")
@@ -97,6 +127,23 @@ def _add_session(sub) -> None:
                          "as an absolute path to the vehicle and the rover")
     up.set_defaults(func=cmd_up)
     sub.add_parser("down", help="stop what 'gcs up' started").set_defaults(func=cmd_down)
+    lk = sub.add_parser(
+        "link", help="run a ground-station link process in the foreground",
+        description="The ground-station link (gcs up starts one per system): it owns the "
+                    "port the vehicles send to, sends the ground station's heartbeat, and "
+                    "serves any number of clients (udpout to --clients, TCP to --tcp) and "
+                    "--out addresses. Without --listen: the session's link, when it stopped. "
+                    "With --listen 127.0.0.1:14550: a link of its own, e.g. for a PX4 SITL.")
+    lk.add_argument("--listen", metavar="HOST:PORT", help="where the vehicles send")
+    lk.add_argument("--clients", metavar="HOST:PORT", help="UDP client port (default 14570+K)")
+    lk.add_argument("--tcp", metavar="HOST:PORT", help="TCP client port (default 5760+K)")
+    lk.add_argument("--out", action="append", metavar="udp:HOST:PORT")
+    lk.add_argument("--vehicle", action="append", metavar="HOST:PORT",
+                    help="a vehicle's address, sent the heartbeat before it is heard")
+    lk.add_argument("--tlog", help="write every frame once into this .tlog")
+    lk.add_argument("--status", help="status file (JSON), rewritten every second")
+    lk.add_argument("--signing-key", help="sign the link's heartbeat with this key (hex)")
+    lk.set_defaults(func=cmd_link)
     for name in ("status", "watch"):
         p = _with_sysid(sub.add_parser(name, help=f"{name} the system"))
         p.add_argument("--json", action="store_true")
@@ -202,6 +249,8 @@ def _add_demo(sub) -> None:
     _clock_args(p, 2.0)
     p.add_argument("--run-dir")
     p.add_argument("--port-offset", type=int, default=0)
+    p.add_argument("--out", action="append", metavar="udp:HOST:PORT",
+                   help="forward the MAVLink stream to this ground station too")
     p.add_argument("--alt", type=float, default=1.5)
     p.set_defaults(func=cmd_demo)
 

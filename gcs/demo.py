@@ -11,13 +11,15 @@ from .actions import do_takeoff, land_on_rover
 from .common import EXIT_FAILED, EXIT_OK, CliError, say
 from .link import VehicleTimer
 from .logs import plot_run
-from .session import cmd_down, link_for, save_session, speed_text, start_system
+from .session import (cmd_down, link_for, save_session, session_path, speed_text,
+                      start_system)
 from .supervisor import close_zenoh
 
 
 def cmd_demo(args) -> int:
-    sess_path = Path(args.session)
+    sess_path = session_path(args)
     up = argparse.Namespace(speed=args.speed, run_dir=args.run_dir, port_offset=args.port_offset,
+                            instance=args.instance, out=args.out,
                             rover_mode="AUTO", drone_config=None, rover_config=None,
                             set_drone=None, set_rover=None, set_bridge=None, signing_key=None,
                             scenario=None, realtime=args.realtime, seed=args.seed,
@@ -44,7 +46,7 @@ def cmd_demo(args) -> int:
     finally:
         g.close()
         close_zenoh()
-        cmd_down(argparse.Namespace(session=str(sess_path)))
+        cmd_down(argparse.Namespace(session=str(sess_path), instance=args.instance))
     for f in plot_run(Path(session["run_dir"])):
         say(f"demo: wrote {f}")
     say(f"demo: {'done' if rc == EXIT_OK else 'failed'} in {time.monotonic() - t0:.1f} s")

@@ -1,5 +1,6 @@
-"""The ground station's MAVLink link (pymavlink): it listens where PX4 SITL sends
-(UDP 14550), sends its own heartbeat, and waits for answers with bounded timeouts.
+"""The ground station's MAVLink link (pymavlink): a client of the session's link process
+(gcs/router.py), or any pymavlink connection (``--connect URL``: udpin:, udpout:, tcp:,
+serial:); it sends its own heartbeat and waits for answers with bounded timeouts.
 
 pymavlink rather than MAVSDK for commands: every refusal arrives as a STATUSTEXT reason
 beside the COMMAND_ACK, custom commands (DO_FOLLOW, NAV_LAND param2 = 2) and signing need
@@ -88,10 +89,42 @@ class VehicleTimer:
         return time.monotonic() - max(last, self.wall0) > STALLED_S
 
 
+def link_id_for_client() -> int:
+    """A MAVLink 2 signing link id of this process's own (20-249): signed streams are
+    told apart by (link id, sysid, compid), so two ground stations at once never have
+    their timestamps taken for replays of each other's."""
+    return 20 + os.getpid() % 230
+
+
+URL_SCHEMES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "serial:")
+
+
+def open_connection(url: str, sysid: int = GCS_SYSID):
+    """A pymavlink connection for a gcs URL: udpin:HOST:PORT (listen), udpout:HOST:PORT
+    (send first), tcp:HOST:PORT, serial:DEVICE[:BAUD]."""
+    if not url.startswith(URL_SCHEMES):
+        raise ValueError(f"{url!r}: expected udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT "
+                         "or serial:DEVICE[:BAUD]")
+    kw = dict(source_system=sysid, source_component=GCS_COMPID, dialect="common")
+    if url.startswith("serial:"):
+        dev, _, baud = url[len("serial:"):].partition(":")
+        if not dev or (baud and not baud.isdigit()):
+            raise ValueError(f"{url!r}: expected serial:DEVICE[:BAUD], e.g. "
+                             "serial:/dev/ttyACM0:57600")
+        return mavutil.mavlink_connection(dev, baud=int(baud or 57600), **kw)
+    host, _, port = url.split(":", 1)[1].rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"{url!r}: expected SCHEME:HOST:PORT")
+    try:
+        return mavutil.mavlink_connection(url, **kw)
+    except OSError as e:
+        raise ValueError(f"{url!r}: {e.strerror or e}") from None
+
+
 class GcsLink:
-    def __init__(self, port: int = 14550, sysid: int = GCS_SYSID, speed: float = 1.0):
-        self.m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=sysid,
-                                            source_component=GCS_COMPID, dialect="common")
+    def __init__(self, port: int = 14550, sysid: int = GCS_SYSID, speed: float = 1.0,
+                 url: str | None = None):
+        self.m = open_connection(url or f"udpin:127.0.0.1:{port}", sysid)
         self.speed = speed
         self.texts: list[str] = []
         self.text_log: list[tuple[float, int, str]] = []
@@ -102,6 +135,20 @@ class GcsLink:
         self.ticks = 0
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
+
+    def first_autopilots(self, timeout: float) -> dict[int, int]:
+        """The systems heard with an autopilot (sysid: MAV_TYPE) within ``timeout`` s,
+        waiting 1.5 s more after the first for the others."""
+        found: dict[int, int] = {}
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            msg = self.pump(0.1)
+            if msg is not None and msg.get_type() == "HEARTBEAT" and \
+                    msg.autopilot != M.MAV_AUTOPILOT_INVALID and msg.type != M.MAV_TYPE_GCS:
+                if not found:
+                    t_end = min(t_end, time.monotonic() + 1.5)
+                found.setdefault(msg.get_srcSystem(), msg.type)
+        return found
 
     def vehicle_s(self, sysid: int = 1) -> float | None:
         """The vehicle's time (s since its start) from its latest telemetry."""

@@ -1,6 +1,7 @@
-"""``gcs up`` and ``gcs down``: start the vehicle, the rover and the bridge as processes,
-wait until they are ready, keep what was started in a session file and stop it again;
-and the MAVLink link to the vehicles of a running session."""
+"""``gcs up`` and ``gcs down``: start the ground-station link, the vehicle, the rover and
+the bridge as processes, wait until they are ready, keep what was started in a session
+file and stop it again; and the MAVLink link to the vehicles of a running session
+(through its link process, gcs/router.py), or to any vehicle with ``--connect URL``."""
 from __future__ import annotations
 
 import json
@@ -15,28 +16,52 @@ from pathlib import Path
 from sitl_vehicle.config import parse_key
 from sitl_vehicle.mavlink.links import setup_signing
 
-from .common import EXIT_OK, CliError, say
-from .link import GcsLink, M
+from .common import EXIT_BAD_INPUT, EXIT_OK, CliError, say
+from .link import GcsLink, M, link_id_for_client
+from .ports import check_free, parse_hostport, port_plan
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSION = Path("runs") / ".gcs" / "session.json"
-BASE_PORTS = {"gcs": 14550, "gcs_local": 18570, "api": 14540, "api_local": 14580,
-              "bridge": 14560, "z_drone": 7450, "z_rover": 7451, "z_bridge": 7452,
-              "rover_gcs_local": 18571, "rover_api_local": 14581}
+LINK_FRESH_S = 5.0        # a link whose status file is older than this is gone
+
+
+def session_path(args) -> Path:
+    """--session, else instance K's file (runs/.gcs/session.json, session-K.json)."""
+    if getattr(args, "session", None):
+        return Path(args.session)
+    k = getattr(args, "instance", 0) or 0
+    return DEFAULT_SESSION if k == 0 else DEFAULT_SESSION.with_name(f"session-{k}.json")
 
 
 def load_session(path: Path) -> dict:
     if not path.exists():
         raise CliError(f"no running system (no {path}); start one with 'gcs up'")
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise CliError(f"{path}: not a session file ({e}); remove it") from None
 
 
-def _alive(pid: int) -> bool:
+def _start_time(pid: int) -> str | None:
+    """The process's start time (clock ticks since boot, /proc/PID/stat field 22), so a
+    pid the system gave to another process since is not taken for ours."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return stat.rsplit(")", 1)[1].split()[19]
+
+
+def _alive(pid: int, start: str | None = None) -> bool:
     try:
         os.kill(pid, 0)
-        return True
     except OSError:
         return False
+    return start is None or _start_time(pid) in (None, start)
+
+
+def proc_alive(p: dict) -> bool:
+    return _alive(p["pid"], p.get("start"))
 
 
 def save_session(path: Path, session: dict) -> None:
@@ -45,19 +70,22 @@ def save_session(path: Path, session: dict) -> None:
 
 
 def cmd_up(args) -> int:
-    sess_path = Path(args.session)
+    sess_path = session_path(args)
     if sess_path.exists():
-        s = json.loads(sess_path.read_text())
-        if any(_alive(p["pid"]) for p in s["procs"]):
+        s = load_session(sess_path)
+        if any(proc_alive(p) for p in s["procs"]):
             raise CliError(f"a system is already running ({sess_path}); 'gcs down' first")
     if getattr(args, "realtime", False) and not math.isfinite(args.speed):
         raise CliError("--speed max needs the lockstep (drop --realtime)")
     session = start_system(args)
     save_session(sess_path, session)
-    say(f"up: vehicle sysid {session['drone_id']}, rover sysid {session['rover_id']}, bridge "
-        f"on namespace {session['namespace']}; ground station port udp {session['ports']['gcs']}"
-        f"; speed {session['speed']} ({session.get('clock', 'lockstep')}); logs in "
-        f"{session['run_dir']}")
+    pt = session["ports"]
+    say(f"up: instance {session.get('instance', 0)}: vehicle sysid {session['drone_id']}, rover "
+        f"sysid {session['rover_id']}, bridge on namespace {session['namespace']}; speed "
+        f"{session['speed']} ({session.get('clock', 'lockstep')}); logs in {session['run_dir']}")
+    say(f"  ground-station link: vehicles send to udp {pt['gcs']}; other ground stations "
+        f"connect to udp 127.0.0.1:{pt['gcs_clients']} (udpout) or tcp 127.0.0.1:"
+        f"{pt['gcs_tcp']}" + "".join(f"; out {o}" for o in session.get("outs", [])))
     if held(session):
         say(f"seeded (--seed {session['seed']}): vehicle time is held at 0 until "
             "'gcs mission run' starts it, so the same seed and mission fly the same")
@@ -90,21 +118,31 @@ def start_system(args) -> dict:
     """Start the vehicle, the rover and the bridge (each waited for until READY), then
     wait for their link; returns the session. What was started is stopped again when
     anything fails."""
-    ports = {k: v + args.port_offset for k, v in BASE_PORTS.items()}
+    instance = getattr(args, "instance", 0) or 0
+    try:
+        ports = port_plan(instance, getattr(args, "port_offset", 0) or 0)
+        outs = [f"udp:{h}:{p}" for h, p in (parse_hostport(o, "--out")
+                                            for o in getattr(args, "out", None) or [])]
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    check_free(ports, instance)
     run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    argvs = process_argvs(args, ports, run_dir)
+    argvs = process_argvs(args, ports, run_dir, outs)
     procs = []
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     try:
         for name, argv in argvs.items():
             log = run_dir / f"{name}.log"
-            f = open(log, "w")
-            p = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT, env=env,
-                                 start_new_session=True)
-            procs.append({"name": name, "pid": p.pid, "log": str(log), "popen": p})
+            with open(log, "w") as f:          # the child has its own copy
+                p = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT,
+                                     env=env, start_new_session=True)
+            procs.append({"name": name, "pid": p.pid, "start": _start_time(p.pid),
+                          "log": str(log), "popen": p})
             _wait_ready(procs[-1], timeout=120)
         session = {"ports": ports, "speed": speed_text(args.speed), "run_dir": str(run_dir),
+                   "instance": instance, "outs": outs,
+                   "link_status": str(run_dir / "link.json"),
                    "clock": "realtime" if getattr(args, "realtime", False) else "lockstep",
                    "seed": getattr(args, "seed", None),
                    "namespace": "sitl", "drone_id": 1, "rover_id": 2,
@@ -117,8 +155,24 @@ def start_system(args) -> dict:
         raise
 
 
-def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
-    """The command lines of the vehicle, the rover and the bridge, in start order."""
+def link_argv(ports: dict, run_dir: Path, outs, key: str | None) -> list[str]:
+    """The link process's command line (gcs/router.py)."""
+    argv = [sys.executable, "-m", "gcs.cli", "link", "--listen", f"127.0.0.1:{ports['gcs']}",
+            "--clients", f"127.0.0.1:{ports['gcs_clients']}",
+            "--tcp", f"127.0.0.1:{ports['gcs_tcp']}",
+            "--vehicle", f"127.0.0.1:{ports['gcs_local']}",
+            "--vehicle", f"127.0.0.1:{ports['rover_gcs_local']}",
+            "--tlog", str(run_dir / "gcs.tlog"), "--status", str(run_dir / "link.json")]
+    for o in outs:
+        argv += ["--out", o]
+    if key:
+        argv += ["--signing-key", key]
+    return argv
+
+
+def process_argvs(args, ports: dict, run_dir: Path, outs=()) -> dict[str, list[str]]:
+    """The command lines of the link, the vehicle, the rover and the bridge, in start
+    order (the link first: it owns the port the vehicles send to)."""
     py = sys.executable
     common = ["--speed", "max" if not math.isfinite(args.speed) else str(args.speed),
               "--log-dir", str(run_dir)]
@@ -128,6 +182,9 @@ def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
     common += clock + wait
     if args.scenario:                           # the processes run in ROOT: an absolute path
         common += ["--scenario", str(Path(args.scenario).resolve())]
+    for name in ("drone_config", "rover_config"):     # the same for the config files
+        if getattr(args, name, None):
+            setattr(args, name, str(Path(getattr(args, name)).resolve()))
     drone = [py, "-m", "sitl_vehicle.cli", "drone", *common,
              "--set", f"mavlink.gcs_port={ports['gcs']}",
              "--set", f"mavlink.gcs_local_port={ports['gcs_local']}",
@@ -165,7 +222,8 @@ def process_argvs(args, ports: dict, run_dir: Path) -> dict[str, list[str]]:
                         (args.set_bridge, bridge)):
         for kv in extra or []:
             argv += ["--set", kv]
-    return {"vehicle": drone, "rover": rover, "bridge": bridge}
+    return {"link": link_argv(ports, run_dir, outs, args.signing_key), "vehicle": drone,
+            "rover": rover, "bridge": bridge}
 
 
 def _stop_started(procs: list[dict]) -> None:
@@ -197,12 +255,35 @@ def _wait_ready(p: dict, timeout: float) -> None:
     raise CliError(f"{p['name']} not ready within {timeout:.0f} s; see {p['log']}")
 
 
-def link_for(session: dict):
-    """The MAVLink link of a session; it signs when the session has a key."""
-    g = GcsLink(session["ports"]["gcs"], speed=speed_factor(session))
+def link_alive(session: dict) -> bool:
+    """The session's link process is there: its status file is fresh and its pid lives."""
+    path = session.get("link_status")
+    if not path:
+        return False
+    try:
+        st = json.loads(Path(path).read_text())
+        age = time.time() - Path(path).stat().st_mtime
+    except (OSError, ValueError):
+        return False
+    return age < LINK_FRESH_S and _alive(st.get("pid", -1))
+
+
+def link_for(session: dict, quiet: bool = False):
+    """A MAVLink link to the vehicles of a session: through its link process (a client
+    of its own, beside any number of others); without one (an old session, a link that
+    was stopped), on the ground-station port itself, as the only ground station. It
+    signs when the session has a key."""
+    if link_alive(session):
+        url = f"udpout:127.0.0.1:{session['ports']['gcs_clients']}"
+    else:
+        if "gcs_clients" in session.get("ports", {}) and not quiet:
+            say("  the session's link process is not running: using udp "
+                f"{session['ports']['gcs']} directly (start it again with 'gcs link')")
+        url = f"udpin:127.0.0.1:{session['ports']['gcs']}"
+    g = GcsLink(url=url, speed=speed_factor(session))
     if session.get("signing_key"):
-        setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]), link_id=9,
-                      sign_outgoing=True)
+        setup_signing(g.m.mav, bytes.fromhex(session["signing_key"]),
+                      link_id=link_id_for_client(), sign_outgoing=True)
     return g
 
 
@@ -227,20 +308,24 @@ def _wait_link(session: dict, timeout: float) -> None:
 
 
 def cmd_down(args) -> int:
-    path = Path(args.session)
+    path = session_path(args)
     s = load_session(path)
+    if link_alive(s):                       # a link run again by hand ('gcs link') too
+        pid = json.loads(Path(s["link_status"]).read_text())["pid"]
+        if pid not in [p["pid"] for p in s["procs"]]:
+            s["procs"].insert(0, {"name": "link", "pid": pid, "start": _start_time(pid)})
     for p in reversed(s["procs"]):
-        if _alive(p["pid"]):
+        if proc_alive(p):
             os.kill(p["pid"], signal.SIGTERM)
     t0 = time.monotonic()
     for p in reversed(s["procs"]):
-        while _alive(p["pid"]) and time.monotonic() - t0 < 10:
+        while proc_alive(p) and time.monotonic() - t0 < 10:
             try:
                 os.waitpid(p["pid"], os.WNOHANG)
             except ChildProcessError:
                 pass
             time.sleep(0.05)
-        if _alive(p["pid"]):
+        if proc_alive(p):
             os.kill(p["pid"], signal.SIGKILL)
             say(f"  {p['name']} did not stop in 10 s: killed")
         else:
@@ -251,16 +336,86 @@ def cmd_down(args) -> int:
 
 
 def with_link(args, fn, role: str = "drone") -> int:
-    """Open the link of the running session, wait for the heartbeat of ``args.sysid``
-    (default: the session's drone, or with ``role="rover"`` its rover) and return
-    ``fn(session, link, sysid)``."""
-    session = load_session(Path(args.session))
-    g = link_for(session)
+    """Open the link of the running session (or with ``--connect URL`` of any MAVLink
+    vehicle), wait for the heartbeat of ``args.sysid`` (default: the session's drone,
+    or with ``role="rover"`` its rover) and return ``fn(session, link, sysid)``."""
+    session, g = open_link(args)
     try:
-        sysid = args.sysid or session[f"{role}_id"]
-        if g.recv(["HEARTBEAT"], 10, sysid) is None:
-            who = "rover" if role == "rover" else "vehicle"
-            raise CliError(f"no {who} heard on udp {session['ports']['gcs']} within 10 s")
-        return fn(session, g, sysid)
+        return fn(session, g, find_vehicle(args, session, g, role))
     finally:
         g.close()
+
+
+def open_link(args) -> tuple[dict, GcsLink]:
+    """The session and its link; with --connect, a session of what is heard there."""
+    url = getattr(args, "connect", None)
+    if not url:
+        session = load_session(session_path(args))
+        return session, link_for(session)
+    try:
+        g = GcsLink(url=url)
+    except ValueError as e:
+        raise CliError(f"--connect: {e}") from None
+    return {"connect": url, "drone_id": None, "rover_id": None, "ports": {}, "speed": 1.0,
+            "namespace": None}, g
+
+
+def find_vehicle(args, session: dict, g: GcsLink, role: str) -> int:
+    """The system id to command: --sysid, the session's, or with --connect the first
+    autopilot heard (a ground rover for ``role="rover"``)."""
+    who = "rover" if role == "rover" else "vehicle"
+    where = session.get("connect") or f"udp {session['ports'].get('gcs')}"
+    sysid = getattr(args, "sysid", None) or session.get(f"{role}_id")
+    if sysid:
+        if g.recv(["HEARTBEAT"], 10, sysid) is None:
+            raise CliError(f"no {who} (sysid {sysid}) heard on {where} within 10 s")
+        return sysid
+    found = g.first_autopilots(10.0)
+    if not found:
+        raise CliError(f"no MAVLink vehicle heard on {where} within 10 s")
+    rovers = [s for s, t in found.items() if t == M.MAV_TYPE_GROUND_ROVER]
+    others = [s for s in found if s not in rovers]
+    pick = (rovers if role == "rover" else others) or ([] if role == "rover" else rovers)
+    if not pick:
+        raise CliError(f"no {who} among the systems heard on {where}: {sorted(found)}")
+    session["drone_id"] = (others or [None])[0]
+    session["rover_id"] = (rovers or [None])[0]
+    return pick[0]
+
+
+def cmd_link(args) -> int:
+    """``gcs link``: run a ground-station link in the foreground: the session's (when
+    its own has stopped), or with --listen one of its own (for a PX4 SITL, say)."""
+    from .router import Router, run_router
+    try:
+        session = None if args.listen else load_session(session_path(args))
+        if session is not None and link_alive(session):
+            raise CliError(f"the session's link is running (pid "
+                           f"{json.loads(Path(session['link_status']).read_text())['pid']})")
+        ports = session["ports"] if session else port_plan(getattr(args, "instance", 0) or 0)
+        listen = _addr(args.listen) if args.listen else ("127.0.0.1", ports["gcs"])
+        clients = _addr(args.clients) if args.clients else ("127.0.0.1", ports["gcs_clients"])
+        tcp = _addr(args.tcp) if args.tcp else ("127.0.0.1", ports["gcs_tcp"])
+        outs = [parse_hostport(o, "--out") for o in (args.out or [])]
+        if session is not None:
+            outs += [parse_hostport(o, "--out") for o in session.get("outs", [])]
+        vehicles = [_addr(v) for v in (args.vehicle or [])]
+        if session is not None and not vehicles:
+            vehicles = [("127.0.0.1", ports[k]) for k in ("gcs_local", "rover_gcs_local")]
+        key = args.signing_key or (session or {}).get("signing_key") or None
+        status = Path(args.status) if args.status else \
+            (Path(session["link_status"]) if session else None)
+        tlog = Path(args.tlog) if args.tlog else \
+            (Path(session["run_dir"]) / "gcs.tlog" if session else None)
+        r = Router(listen, clients, tcp, outs, vehicles, tlog, status,
+                   bytes.fromhex(key) if key else None)
+    except ValueError as e:
+        say(f"gcs link: {e}")
+        return EXIT_BAD_INPUT
+    except OSError as e:
+        raise CliError(str(e)) from None
+    return run_router(r, say)
+
+
+def _addr(text: str) -> tuple[str, int]:
+    return parse_hostport(text, "address")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .common import EXIT_OK, CliError, say
 from .link import armed, landed_name, mode_name
-from .session import link_for, load_session
+from .session import find_vehicle, open_link
 from .supervisor import zenoh_session
 
 
@@ -95,6 +95,8 @@ class Watcher:
         g.ehgo = self.ehgo
         self.zs = None
         self.stats: dict = {}
+        if session.get("connect"):
+            return                      # a vehicle of its own: no bridge, no zenoh
         try:
             self.zs = zenoh_session(session)
 
@@ -138,12 +140,11 @@ def _fmt_status(s: dict) -> str:
 
 
 def cmd_status(args, watch: bool = False) -> int:
-    session = load_session(Path(args.session))
-    g = link_for(session)
-    w = Watcher(session, g)
+    session, g = open_link(args)
+    w = None
     try:
-        if g.recv(["HEARTBEAT"], 10, session["drone_id"]) is None:
-            raise CliError(f"no vehicle heard on udp {session['ports']['gcs']} within 10 s")
+        find_vehicle(args, session, g, "drone")
+        w = Watcher(session, g)
         t0 = time.monotonic()
         while True:
             s = snapshot(session, g, 1.5 if not watch else 0.1, w.zs, w.stats)
@@ -159,5 +160,6 @@ def cmd_status(args, watch: bool = False) -> int:
     except KeyboardInterrupt:
         return EXIT_OK
     finally:
-        w.close()
+        if w is not None:
+            w.close()
         g.close()

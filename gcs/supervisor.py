@@ -15,6 +15,10 @@ _ZS: dict = {}
 def zenoh_session(session: dict):
     """One zenoh session per process, to the bridge (opening one per request would
     make every peer handle a new connection each time)."""
+    if "z_bridge" not in session.get("ports", {}):
+        raise CliError("this needs a 'gcs up' session: the landing supervisor and the "
+                       "lockstep are reached over zenoh (with --connect: 'land --on-rover "
+                       "--direct' is the vehicle's own precision landing)")
     key = session["ports"]["z_bridge"]
     if key not in _ZS:
         p = session["ports"]

@@ -1,8 +1,6 @@
 """The gcs command line in subprocesses against real processes: up, status, takeoff,
 landing on the moving rover, parameters, scripted missions, logs, down, demo."""
 import json
-import random
-import socket
 import subprocess
 import sys
 import time
@@ -12,34 +10,9 @@ import pytest
 
 from conftest import ROOT
 
+from harness import free_offset, run_gcs as gcs
+
 pytestmark = pytest.mark.processes
-
-BASE = [14550, 18570, 14540, 14580, 14560, 7450, 7451, 7452, 18571, 14581]
-
-
-def free_offset() -> int:
-    for _ in range(200):
-        off = random.randrange(1000, 30000)
-        ok = True
-        for p in BASE:
-            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
-                s = socket.socket(socket.AF_INET, kind)
-                try:
-                    s.bind(("127.0.0.1", p + off))
-                except OSError:
-                    ok = False
-                finally:
-                    s.close()
-        if ok:
-            return off
-    raise RuntimeError("no free port block")
-
-
-def gcs(session: Path, *args, timeout=240):
-    r = subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(session), *args],
-                       cwd=ROOT, capture_output=True, text=True, timeout=timeout)
-    return r
-
 
 @pytest.fixture()
 def system(tmp_path):

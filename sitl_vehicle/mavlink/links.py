@@ -57,7 +57,7 @@ def setup_signing(mav, key: bytes, link_id: int, sign_outgoing: bool, allow=None
 class UdpLink:
     def __init__(self, name: str, local_port: int, remote_port: int | None,
                  system_id: int, component_id: int = 1, tlog: Tlog | None = None,
-                 host: str = "127.0.0.1"):
+                 host: str = "127.0.0.1", tlog_sent: bool = True):
         self.name = name
         self.host = host
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -72,6 +72,9 @@ class UdpLink:
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
         self.tlog = tlog
+        # what a vehicle sends on every link is one message: only one link's copy of it
+        # goes into the tlog (the ground station's), else each was logged 2-3 times
+        self.tlog_sent = tlog_sent
         self.rx_count = self.tx_count = self.rx_errors = self.tx_errors = 0
         self.signed = False
 
@@ -139,7 +142,7 @@ class UdpLink:
         # pack() does not advance the sequence (MAVLink.send would): without this every
         # frame carried seq 0 and clients counted 99 % of them as lost
         self.mav.seq = (self.mav.seq + 1) % 256
-        if self.tlog:
+        if self.tlog and self.tlog_sent:
             self.tlog.write(buf)
         for a in ([addr] if addr else self.targets()):
             try:

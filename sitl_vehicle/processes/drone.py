@@ -113,8 +113,10 @@ class DroneVehicle:
         self.tlog = Tlog(self.log_dir / f"drone{sysid}.tlog")
         self.links = [
             UdpLink("gcs", c.ports["gcs_local_port"], c.ports["gcs_port"], sysid, tlog=self.tlog),
-            UdpLink("api", c.ports["api_local_port"], c.ports["api_port"], sysid, tlog=self.tlog),
-            UdpLink("bridge", c.ports["bridge_port"], None, sysid, tlog=self.tlog),
+            UdpLink("api", c.ports["api_local_port"], c.ports["api_port"], sysid, tlog=self.tlog,
+                    tlog_sent=False),
+            UdpLink("bridge", c.ports["bridge_port"], None, sysid, tlog=self.tlog,
+                    tlog_sent=False),
         ]
         sign_links(self.links, c.signing_key)
         self.truth_f = open(self.log_dir / f"drone{sysid}_truth.csv", "w", buffering=1 << 16)

@@ -103,7 +103,7 @@ class RoverVehicle:
         self.links = [UdpLink("gcs", c.ports["gcs_local_port"], c.ports["gcs_port"],
                               c.system_id, tlog=self.tlog),
                       UdpLink("api", c.ports["api_local_port"], c.ports["api_port"],
-                              c.system_id, tlog=self.tlog)]
+                              c.system_id, tlog=self.tlog, tlog_sent=False)]
         sign_links(self.links, c.signing_key)
         from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
