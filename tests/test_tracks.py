@@ -6,6 +6,7 @@ import pytest
 
 from sitl_vehicle.config import load_drone_sitl
 from sitl_vehicle.core.flight_core import CoreSetup, FlightCore
+from sitl_vehicle.core.geometry import norm
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack
 from sitl_vehicle.params import ParamStore
 
@@ -94,3 +95,60 @@ def test_airborne_core_holds_and_reports_modes(core):
     hover = core.vehicle.hover_speed_radps
     assert np.all(np.abs(w - hover) < 0.05 * hover)      # about hover speed
     assert core.mocap_ok() and core.residual_m() < 1e-3
+
+
+def test_a_burst_of_old_samples_is_stale_and_a_restarted_sender_is_learned_anew():
+    tr = SampledTrack()
+    tr.max_age_s = 0.15
+    for i in range(50):                                  # current: 2 ms on the way
+        assert tr.admit(0.01 * i, 0.01 * i + 0.002)
+        tr.add(0.01 * i, 0.01 * i + 0.002, np.zeros(3))
+    now = 2.5
+    # the backlog of a stall, all arriving at once, up to 0.21 s old: all stale
+    assert not any(tr.admit(0.3 + 0.01 * i, now) for i in range(200))
+    assert tr.arrival_age_s == pytest.approx(now - 2.29 - 0.002)
+    assert tr.admit(now - 0.001, now)                    # a current one is taken
+    # a sender whose clock went back 10 s (restarted) and runs on at our pace:
+    # dropped while its offset has held for less than RELEARN_S, then learned anew
+    verdicts = [tr.admit(0.01 * i, now + 0.01 * i) for i in range(80)]
+    first = verdicts.index(True)
+    assert not any(verdicts[:first]) and all(verdicts[first:])
+    assert first * 0.01 == pytest.approx(tr.RELEARN_S, abs=0.015)
+    assert tr.offset == pytest.approx(now)
+
+
+def _gap_then_burst(core, offset_m):
+    """Hover, lose the motion capture for 2 s (flown blind, dead-reckoned), then get
+    200 samples queued meanwhile (0.21-2.2 s old) at once, ``offset_m`` off, then
+    current ones."""
+    fly(core, 100)
+    for _ in range(200):
+        core.step(np.zeros(3), np.zeros(3))
+    t = core.k * core.dt
+    p_old = np.array([offset_m, 0.0, -1.0])
+    verdicts = {core.mocap_in(p_old + 1e-6 * i, t - 2.2 + 0.01 * i, t) for i in range(200)}
+    core.take_events()
+    fly(core, 50)
+    return verdicts
+
+
+def test_the_backlog_after_an_outage_is_dropped_and_the_estimate_reseated_once(core):
+    verdicts = _gap_then_burst(core, 0.6)
+    assert verdicts == {"stale"} and core.counts["stale"] == 200
+    assert core.counts["reseats"] == 1 and core.counts["rejected"] == 0
+    assert core.residual_m() < 1e-3 and norm(core.p_hat() - [0.0, 0.0, -1.0]) < 0.01
+    texts = [text for _, text in core.take_events()]
+    assert any("200 stale samples dropped" in x for x in texts), texts
+    assert not any("accepted again" in x or "rejected" in x for x in texts), texts
+
+
+def test_stale_samples_are_reported_when_the_run_begins_and_ends(core):
+    fly(core, 20)
+    t = core.k * core.dt
+    for i in range(5):
+        assert core.mocap_in(np.array([0.0, 0.0, -1.0]), t - 1.0 + 0.01 * i, t) == "stale"
+    assert core.rover_in(np.array([1.0, 0.0, -0.3]), t - 1.0, t) == "ok"     # its first
+    texts = [text for _, text in core.take_events()]
+    assert sum("older than the fusion horizon" in x for x in texts) == 1, texts
+    assert core.mocap_in(np.array([0.0, 0.0, -1.0 + 1e-6]), t, t) == "ok"
+    assert any("5 stale samples dropped" in x for _, x in core.take_events())

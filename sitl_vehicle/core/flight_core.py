@@ -30,7 +30,7 @@ from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
-from sitl_vehicle.core.tracks import JumpGate, SampledTrack
+from sitl_vehicle.core.tracks import JumpGate, SampledTrack, StaleRun
 from sitl_vehicle.params import ParamStore
 
 REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
@@ -69,8 +69,11 @@ class FlightCore:
         self.mocap, self.rover_meas = SampledTrack(), SampledTrack()
         self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
         self.mocap_gate, self.rover_gate = JumpGate(), JumpGate()
+        # older on arrival than the fusion can use: dropped, counted (tracks.admit)
+        self.mocap.max_age_s = self.rover_meas.max_age_s = LATE_MAX_S
+        self.stale_runs = {w: StaleRun(w) for w in ("motion capture", "rover")}
         self.fusion = DelayedFusion()
-        self.counts = dict(rejected=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
+        self.counts = dict(rejected=0, stale=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
         self.frozen_runs = {"motion capture": 0, "rover": 0}
         self.mocap_gap_ticks = self.rover_gap_ticks = 0
         self._rover_c_at_gap = np.zeros((4, 3))
@@ -137,8 +140,11 @@ class FlightCore:
     def mocap_in(self, p: np.ndarray, t_capture_s: float | None, t_rx_s: float) -> str:
         """A motion-capture position of the drone (NED, m), captured at t_capture_s on
         the sender's clock (None: unknown), received at vehicle time t_rx_s. Returns
-        'ok', 'frozen' or 'reject' (the jump gate)."""
+        'ok', 'stale' (older than the fusion horizon), 'frozen' or 'reject' (the jump
+        gate)."""
         self._record("mocap_in", p, t_capture_s, t_rx_s)
+        if self._stale("motion capture", self.mocap, t_capture_s, t_rx_s):
+            return "stale"
         if self._frozen("motion capture", self.cmdr.in_air and self.mocap.repeats(p)):
             return "frozen"
         if self.cmdr.armed and self.inputs is not None and \
@@ -151,6 +157,8 @@ class FlightCore:
     def rover_in(self, p: np.ndarray, t_capture_s: float | None, t_rx_s: float) -> str:
         """A position of the rover's platform (LANDING_TARGET), as ``mocap_in``."""
         self._record("rover_in", p, t_capture_s, t_rx_s)
+        if self._stale("rover", self.rover_meas, t_capture_s, t_rx_s):
+            return "stale"
         est = self.rover_est.c[0] if self.rover_est.n_samples >= 2 else None
         # a repeat counts only while the rover moves (its estimate faster than 2 cm/s)
         if self._frozen("rover", est is not None and self.rover_meas.repeats(p) and
@@ -509,6 +517,20 @@ class FlightCore:
                         f" rover estimate restarted ({n} times)")
 
     # ------------------------------------------------------------------ sample verdicts
+    def _stale(self, what: str, track: SampledTrack, t_capture_s: float | None,
+               t_rx_s: float) -> bool:
+        """A sample captured longer ago than the fusion can use (LATE_MAX_S by the
+        clock mapping: the backlog after an outage) is dropped and counted, never taken
+        as the present; the estimate is reseated on the first current one after the
+        gap, and the jump gate, without recent samples, measures against the estimate.
+        Returns True to drop."""
+        run, ok = self.stale_runs[what], track.admit(t_capture_s, t_rx_s)
+        text = run.end() if ok else run.drop(track.arrival_age_s)
+        if text:
+            self._event("notice" if ok else "warning", text)
+        self.counts["stale"] += not ok
+        return not ok
+
     def _frozen(self, what: str, repeated: bool) -> bool:
         """A frozen tracker repeats the same pose with fresh timestamps; a real one
         never repeats to the last bit a body that moves (the drone in flight, the

@@ -30,6 +30,9 @@ class SampledTrack:
 
     WARMUP = 100          # samples during which the offset is the plain minimum
     SLEW_S = 1e-5         # afterwards it moves at most this much per sample
+    RESTART_S = 0.5       # a step of the receive-minus-capture offset this large: the
+    RELEARN_S = 0.5       # sender restarted (or its clock paused), once its samples have
+    STEADY_S = 0.05       # kept the step (within STEADY_S) for RELEARN_S of receive time
 
     def __init__(self, horizon_s: float = 0.025, keep: int = 64):
         self.horizon_s = horizon_s
@@ -38,6 +41,9 @@ class SampledTrack:
         self.lag = 0.0
         self.n = 0
         self.keep = keep
+        self.max_age_s = math.inf     # older on arrival (by the mapping): stale, dropped
+        self.arrival_age_s = 0.0      # the age of the last sample judged (admit)
+        self._old: tuple[float, float] | None = None   # a run of old samples: (d, t_rx)
         # The samples in order, oldest first, as plain floats: the track is the newest
         # ``keep`` of them (older ones are trimmed in batches, so that a tick's lookup
         # is a bisection and a few float operations, no array indexing).
@@ -65,13 +71,46 @@ class SampledTrack:
         """p is the newest sample to the last bit (what a frozen tracker sends)."""
         return bool(self._p) and self._p[-1] == np.asarray(p, float).tolist()
 
+    def admit(self, t_capture_s: float | None, t_rx_s: float) -> bool:
+        """Whether a sample is recent enough to use, judged on its capture time against
+        the receiving clock: False (stale) when it arrives more than ``max_age_s`` after
+        its mapped time. After a stall of the path (a bridge paused, a zenoh backlog)
+        the samples queued meanwhile come in a burst; taken as the present they are a
+        jump into the past, and a step of the offset read as a restarted sender
+        (measured: the drone 1-14 m off after a 2-5 s bridge stall). A burst is told
+        from a sender whose clock really moved (restarted, or paused while ours ran) by
+        its receive-minus-capture offset, which falls 10 ms a sample through a burst
+        and holds for a restarted sender: one held RESTART_S or more above the learned
+        offset for RELEARN_S of receive time is learned anew."""
+        if t_capture_s is None:
+            self.arrival_age_s = 0.0
+            return True
+        d = t_rx_s - t_capture_s
+        if self.offset is None or d - self.offset < -self.RESTART_S:
+            self._old = None                 # the first sample, or a clock that jumped
+            return True                      # ahead: add() learns anew
+        self.arrival_age_s = age = d - self.offset + self.delay_s
+        if age <= self.max_age_s:
+            self._old = None
+            return True
+        run = self._old
+        if run is None or abs(d - run[0]) >= self.STEADY_S:
+            self._old = (d, t_rx_s)
+        elif d - self.offset > self.RESTART_S and t_rx_s - run[1] >= self.RELEARN_S:
+            self.offset, self.n, self._old = d, 0, None
+            self.arrival_age_s = self.delay_s
+            return True
+        return False
+
     def add(self, t_capture_s: float | None, t_rx_s: float, p: np.ndarray) -> None:
         if t_capture_s is None:
             t_v = t_rx_s
         else:
             d = t_rx_s - t_capture_s
-            if self.offset is None or abs(d - self.offset) > 0.5:
-                # the first sample, or a restarted sender: learn anew
+            if self.offset is None or d - self.offset < -self.RESTART_S or \
+                    (d - self.offset > self.RESTART_S and self.max_age_s == math.inf):
+                # the first sample, or a restarted sender (ahead of us; or behind, for a
+                # track that does not judge ages, admit): learn anew
                 self.offset, self.n = d, 0
             elif d < self.offset:
                 # A step in the offset is a step in the resampled position, which the
@@ -149,3 +188,27 @@ class JumpGate:
         if self.run <= self.run_max:
             return "reject_first" if self.run == 1 else "reject"
         return "reopen" if self.run == self.run_max + 1 else "ok"
+
+
+class StaleRun:
+    """The samples of one stream dropped as stale (SampledTrack.admit): said once when
+    a run of them begins and once, with their count, when current samples are back."""
+
+    def __init__(self, what: str):
+        self.what, self.n, self.oldest = what, 0, 0.0
+
+    def drop(self, age_s: float) -> str | None:
+        self.n += 1
+        self.oldest = max(self.oldest, age_s)
+        if self.n == 1:
+            return (f"{self.what} sample {age_s:.2f} s old on arrival, older than the "
+                    "fusion horizon: dropped")
+        return None
+
+    def end(self) -> str | None:
+        if not self.n:
+            return None
+        text = (f"{self.what}: {self.n} stale samples dropped (up to {self.oldest:.2f} s "
+                "old); current samples again")
+        self.n, self.oldest = 0, 0.0
+        return text
