@@ -35,6 +35,10 @@ from .relay import COMPANION_COMPONENT, MocapRelay
 from .supervisor import Inputs, Supervisor, SupervisorParams, VehicleView
 
 
+STALL_S = 0.25        # a gap this long between two loop iterations: the bridge stalled
+REPORT_AFTER_S = 0.3  # the backlog's drops are counted this long after the stall
+
+
 def load_bridge_config(path, overrides=None) -> dict:
     path = Path(path)
     f = str(path)
@@ -88,6 +92,8 @@ class Bridge:
         self.undecodable_requests = 0
         self.bad_mavlink = 0
         self.follower: LockstepFollower | None = None
+        self._stall: tuple[float, float, int] | None = None   # (wall s, seen at, stale before)
+        self.stalls = 0
 
     def now(self) -> float:
         """Vehicle time in lockstep (the last tick done), else wall time since start."""
@@ -245,10 +251,32 @@ class Bridge:
             except OSError:
                 pass
 
+    def _check_stall(self) -> None:
+        """A stall of the bridge itself (SIGSTOP, a starved machine), seen as a gap
+        between two iterations of its loop: the samples queued meanwhile are dropped by
+        the relay as older than the fusion horizon; REPORT_AFTER_S later, once the
+        backlog has drained, it says how many. In --realtime the landing supervisor
+        restarts its dwell (what it measured before the stall says nothing of now)."""
+        now = time.monotonic()
+        last, stale_before = self._last_iter
+        self._last_iter = (now, self.relay.stale_total())
+        if now - last > STALL_S:
+            self.stalls += 1
+            self._stall = (now - last, now, stale_before)
+            if self.follower is None or not self.follower.active:
+                with self.lock:
+                    self.sup.resumed(self.now())
+        elif self._stall is not None and now - self._stall[1] >= REPORT_AFTER_S:
+            gap, _, before = self._stall
+            self._stall = None
+            self.statustext(f"stalled {gap:.2f} s: dropped {self.relay.stale_total() - before} "
+                            f"motion-capture samples older than {self.relay.max_age_s:.2f} s "
+                            "(the fusion horizon)", "warning")
+
     def stats(self) -> dict:
         now = self.clock()           # the relay's clock: vehicle time in lockstep
         out = {"t_s": self.now(), "undecodable_requests": self.undecodable_requests,
-               "bad_mavlink": self.bad_mavlink}
+               "bad_mavlink": self.bad_mavlink, "stalls": self.stalls}
         for body, s in self.relay.stats.items():
             recent = [t for t in s.rx_times if now - t <= 1.0]
             s.rx_times = recent
@@ -270,9 +298,11 @@ class Bridge:
               f"zenoh listen={','.join(c['zenoh'].listen) or '-'} "
               f"connect={','.join(c['zenoh'].connect) or '-'}", flush=True)
         next_stats = 0.0
+        self._last_iter = (time.monotonic(), 0)
         try:
             while not self.stop:
                 time.sleep(0.01)
+                self._check_stall()
                 self._poll_vehicle()
                 if self.follower is not None and self.follower.active:
                     self.follower.advance()      # the supervisor runs on the ticks

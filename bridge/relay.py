@@ -4,7 +4,12 @@ The drone's pose goes to the vehicle as ODOMETRY (frame LOCAL_NED, child frame
 BODY_FRD, estimator MOCAP), the rover's as LANDING_TARGET (position_valid = 1, frame
 LOCAL_NED, the platform top centre, target_num = the rover's system id). Samples are
 forwarded as they arrive, with their capture timestamps; stale, out-of-order and
-undecodable samples are dropped and counted.
+undecodable samples are dropped and counted. A sample is stale when it arrives more
+than ``max_age_s`` (the vehicle's fusion horizon, 0.15 s) after it was captured, by
+the publisher's clock mapped onto ours through the least delayed sample: after a stall
+of the bridge the samples queued meanwhile arrive in a burst, and forwarded they were
+taken for the present (issue 16). A publisher whose clock went back (restarted) is
+learned anew once its samples have kept the new offset for RELEARN_S.
 """
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ from pymavlink.dialects.v20 import common as M
 from sitl_vehicle.codecs import DecodeError, MocapPose, decode_pose
 
 COMPANION_COMPONENT = 191       # MAV_COMP_ID_ONBOARD_COMPUTER
+RELEARN_S, STEADY_S = 0.5, 0.05  # as the vehicle's tracks (core/tracks.py)
 
 
 @dataclass
@@ -36,7 +42,7 @@ class BodyStats:
 class MocapRelay:
     def __init__(self, session, namespace: str, vehicle_port: int, system_id: int = 1,
                  rover_id: int = 2, drone_body: str = "drone", rover_body: str = "rover",
-                 max_age_s: float = 0.2, host: str = "127.0.0.1", signing_key: bytes | None = None):
+                 max_age_s: float = 0.15, host: str = "127.0.0.1", signing_key: bytes | None = None):
         self.addr = (host, vehicle_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, 0))
@@ -55,7 +61,8 @@ class MocapRelay:
             session.declare_subscriber(f"{namespace}/mocap/{rover_body}/pose",
                                        lambda s: self._on("rover", s)),
         ]
-        self._t_first_us: dict[str, tuple[int, float]] = {}
+        self._offset: dict[str, float] = {}          # least (arrival - capture) seen
+        self._old: dict[str, tuple[float, float]] = {}   # a run of stale samples
         # every pose decoded, forwarded or dropped (the lockstep waits on these)
         self.processed_seq = {"drone": -1, "rover": -1}
         self.clock = time.monotonic        # vehicle time in lockstep (bridge/follower.py)
@@ -82,12 +89,8 @@ class MocapRelay:
             st.out_of_order += 1
             return
         now = self.clock()
-        # age check against the publisher's own clock, anchored at the first sample
-        t0 = self._t_first_us.setdefault(body, (pose.t_us, now))
-        age = (now - t0[1]) - (pose.t_us - t0[0]) / 1e6
-        if age > self.max_age_s and st.forwarded > 0:
+        if not self._fresh(body, pose.t_us, now):
             st.stale += 1
-            self._t_first_us[body] = (pose.t_us, now)     # re-anchor after a stall
             return
         st.last_seq, st.last_t_us, st.last_rx_mono = pose.seq, pose.t_us, now
         st.rx_times.append(now)
@@ -96,6 +99,28 @@ class MocapRelay:
         self.latest[body] = pose
         self._send(body, pose)
         st.forwarded += 1
+
+    def _fresh(self, body: str, t_us: int, now: float) -> bool:
+        """The sample's age, its arrival minus capture against the least seen, within
+        max_age_s (or the start of a publisher's new clock, held for RELEARN_S)."""
+        d = now - t_us / 1e6
+        off = self._offset.get(body)
+        if off is None or d <= off + self.max_age_s:
+            if off is None or d < off:
+                self._offset[body] = d
+            self._old.pop(body, None)
+            return True
+        run = self._old.get(body)
+        if run is None or abs(d - run[0]) >= STEADY_S:
+            self._old[body] = (d, now)
+        elif now - run[1] >= RELEARN_S:
+            self._offset[body] = d
+            del self._old[body]
+            return True
+        return False
+
+    def stale_total(self) -> int:
+        return sum(s.stale for s in self.stats.values())
 
     def _send(self, body: str, pose: MocapPose) -> None:
         x, y, z = pose.p_ned_m

@@ -84,6 +84,7 @@ class Supervisor:
     seen_mode: bool = False          # the vehicle has been in the mode this phase asked for
     result: dict | None = None
     events: list = field(default_factory=list)
+    grace_until: float = -math.inf   # after a stall of the bridge: ages judged from then
 
     def _say(self, text: str) -> None:
         self.events.append(text)
@@ -142,13 +143,26 @@ class Supervisor:
         else:
             self._say(f"landing aborted: {reason}; climbing to a safe height and holding")
 
+    def resumed(self, t_s: float) -> None:
+        """The bridge itself stalled and runs again at t_s: the distance it measured
+        before says nothing of now, so the handoff's dwell starts again, and the
+        motion capture's ages (what it last had is old: the stall, not an outage) are
+        judged again after lost_timeout_s; until fresh samples are in, the landing rule
+        is not stepped."""
+        self.grace_until = t_s + self.params.lost_timeout_s
+        if self.phase is Phase.APPROACH:
+            self.land = landing_start(t_s)
+            self._say("bridge stalled: the handoff's dwell starts again")
+
     # ------------------------------------------------------------------ the step
     def step(self, inp: Inputs) -> list[Action]:
         p = self.params
         v = inp.vehicle
         out: list[Action] = []
         due = inp.t_s - self.t_last_cmd >= p.retry_s
-        if self.phase in (Phase.APPROACH, Phase.LANDING):
+        grace = inp.t_s < self.grace_until
+        stale = max(inp.drone_age_s, inp.rover_age_s) > 0.1
+        if self.phase in (Phase.APPROACH, Phase.LANDING) and not grace:
             if inp.rover_p is None or inp.rover_age_s > p.lost_timeout_s:
                 self._abort("rover lost")
             elif inp.drone_p is None or inp.drone_age_s > p.lost_timeout_s:
@@ -162,7 +176,7 @@ class Supervisor:
                 # a failsafe or the pilot took the vehicle out of the mode: never fight it
                 self._abort(f"the vehicle left {'FOLLOW_TARGET' if want == FOLLOW_MODE else 'PRECLAND'}"
                             f" (mode {mode[0]}/{mode[1]})")
-        if self.phase is Phase.APPROACH:
+        if self.phase is Phase.APPROACH and not (grace and stale):
             if (v.main_mode, v.sub_mode) != FOLLOW_MODE and due:
                 out.append(Action("follow", (self.z_offset_m,)))
                 self.t_last_cmd = inp.t_s

@@ -138,9 +138,10 @@ class Flight:
             lambda s: self.states.append(json.loads(bytes(s.payload.to_bytes()))))
 
     @classmethod
-    def start(cls, tmp, speed=2.0, drone=(), rover=(), bridge=True) -> "Flight":
+    def start(cls, tmp, speed=2.0, drone=(), rover=(), bridge=True,
+              realtime=False) -> "Flight":
         tmp.mkdir(parents=True, exist_ok=True)
-        st = Stack(tmp, speed=speed)
+        st = Stack(tmp, speed=speed, realtime=realtime)
         try:
             st.start_drone(("--set", "failsafe.failure_injection=true", *drone))
             st.start_rover(("--set", "rover.start_mode=AUTO",

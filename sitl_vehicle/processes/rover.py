@@ -29,6 +29,7 @@ from sitl_vehicle.world.rover import CODES, EXTERNAL, make_path
 from sitl_vehicle.mavlink.geodesy import local_to_global
 
 MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}
+CLOCK_SLACK_S = 0.05       # --realtime: the rover's time this far behind the wall jumps
 CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 speed, param3 size
 PATH_CODES = {code: name for name, code in CODES.items() if code != EXTERNAL}
 
@@ -174,9 +175,24 @@ class RoverVehicle:
                 if now >= nxt:
                     nxt = nxt + period if now - nxt < period else now + period
                     self.offset = None
-                    self.tick(self.t + self.dt if self.k else 0.0)
+                    self.tick(self._next_t(now))
             if self.run_for_s is not None and self.t >= self.run_for_s:
                 break
+
+    def _next_t(self, now: float) -> float:
+        """The time of the next tick on our own clock. In --realtime the rover's world
+        keeps the wall clock, as a real rover and its motion capture do through a stall
+        of its computer: behind it by more than CLOCK_SLACK_S (a SIGSTOP, a loaded
+        machine) it jumps to it. Its capture times otherwise fell behind for good and
+        read, at the vehicle, as a latency past the fusion horizon."""
+        if not self.k:
+            self._wall0 = now
+            return 0.0
+        t = self.t + self.dt
+        if self.lockstep or not math.isfinite(self.speed):
+            return t
+        t_wall = (now - self._wall0) * self.speed
+        return t_wall if t_wall - t > CLOCK_SLACK_S else t
 
     def _driven(self) -> bool:
         if not self.lockstep:
