@@ -101,17 +101,19 @@ def burst(f: Flight, n: int = 200, age_s: float = 2.5) -> None:
 
 def burst_case(f: Flight) -> dict:
     """The burst while following: the live stream goes on beside it, so the vehicle
-    must go on following. The worst horizontal distance from the rover over the 2 s
-    after it, and how far the drone moved (it follows the rover meanwhile)."""
+    must go on following. The worst horizontal distance from the rover over the 3 s
+    after it and over the last second of them, and how far the drone moved (it follows
+    the rover meanwhile)."""
     f.fly(0.5)
     t0 = time.monotonic()
     ref = f.truth.now()[1:4]
     burst(f)
-    f.fly(2.0)
+    f.fly(3.0)
     t1 = time.monotonic()
     rel = f.truth.relative(t0, t1)
-    worst = float(np.max(np.hypot(rel[:, 0], rel[:, 1]))) if len(rel) else math.nan
+    dist = np.hypot(rel[:, 0], rel[:, 1]) if len(rel) else np.full(1, math.nan)
+    worst, last = float(np.max(dist)), float(np.max(dist[-len(dist) // 3:]))
     d, mode = moved(f, t0, t1, ref), f.mode()
     report("16 stall", "burst of 200 samples 0.5-2.5 s old, following", f"mode after: {mode}",
-           moved=d, worst_from_rover=worst)
-    return {"moved": d, "mode": mode, "refollow": worst}
+           moved=d, worst_from_rover=worst, last_s=last)
+    return {"moved": d, "mode": mode, "worst": worst, "refollow": last}

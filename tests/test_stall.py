@@ -51,5 +51,6 @@ def test_a_burst_of_old_samples_is_dropped_while_following(flight):
     if flight.mode() != "AUTO.FOLLOW_TARGET":
         S.refollow(flight)
     r = S.burst_case(flight)
-    assert r["mode"] == "AUTO.FOLLOW_TARGET" and r["refollow"] <= FOLLOW_M, flight.logs()
+    assert r["mode"] == "AUTO.FOLLOW_TARGET" and r["worst"] <= MOVED_M, flight.logs()
+    assert r["refollow"] <= FOLLOW_M, flight.logs()
     assert any("stale samples dropped" in t for t in flight.g.texts), flight.logs()

@@ -164,8 +164,11 @@ class FlightCore:
         if self._frozen("rover", est is not None and self.rover_meas.repeats(p) and
                         norm(self.rover_est.c[1]) > 0.02):
             return "frozen"
+        # past FS_ROVER_TO the prediction is no basis for a gate (the rover turned
+        # meanwhile): the samples restart the estimate
+        lost = self.rover_meas.age(t_rx_s) > self.cmdr.settings.rover_timeout_s
         verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, t_capture_s,
-                              t_rx_s, lambda: est)
+                              t_rx_s, lambda: None if lost else est)
         if verdict == "reject":
             return "reject"
         if verdict == "reopen":      # restart the rover estimate from them
