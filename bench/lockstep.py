@@ -16,36 +16,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import random
 import re
-import socket
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-BASE = [14550, 18570, 14540, 14580, 14560, 7450, 7451, 7452, 18571, 14581]
-
-
-def free_offset() -> int:
-    for _ in range(200):
-        off = random.randrange(1000, 30000)
-        ok = True
-        for p in BASE:
-            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
-                s = socket.socket(socket.AF_INET, kind)
-                try:
-                    s.bind(("127.0.0.1", p + off))
-                except OSError:
-                    ok = False
-                finally:
-                    s.close()
-        if ok:
-            return off
-    raise RuntimeError("no free port block")
-
-
+sys.path.insert(0, str(ROOT))
+from gcs.ports import free_offset  # noqa: E402
 def gcs(session: Path, *args, timeout=600) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(session), *args],
                           cwd=ROOT, capture_output=True, text=True, timeout=timeout)

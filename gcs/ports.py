@@ -19,6 +19,7 @@ port already taken is refused before anything starts, with the instance it belon
 """
 from __future__ import annotations
 
+import random
 import socket
 
 from .common import CliError
@@ -92,3 +93,14 @@ def check_free(ports: dict[str, int], instance: int) -> None:
             raise CliError(f"port {p} ({name} of instance {instance}) is in use{hint}; "
                            f"choose another --instance (0-{INSTANCES[-1]}) or stop what "
                            "holds it")
+
+
+def free_offset(tries: int = 200) -> int:
+    """A shift of the whole plan under which every port is free (for test harnesses
+    and benchmarks that run systems beside a user's: ``gcs up --port-offset N``)."""
+    for _ in range(tries):
+        off = random.randrange(1000, 30000)
+        if all(_free(p + off, kind) for p in BASE_PORTS.values()
+               for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM)):
+            return off
+    raise RuntimeError("no free block of ports")

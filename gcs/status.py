@@ -7,9 +7,8 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
-from .common import EXIT_OK, CliError, say
+from .common import EXIT_OK, say
 from .link import armed, landed_name, mode_name
 from .session import find_vehicle, open_link
 from .supervisor import zenoh_session

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-import random
 import socket
 import subprocess
 import sys
@@ -16,6 +15,7 @@ os.environ.setdefault("MAVLINK20", "1")     # before mavutil: MAVLink 2 framing
 from pymavlink import mavutil  # noqa: E402,F401
 
 from gcs.link import GcsLink  # noqa: E402
+from gcs.ports import free_offset  # noqa: E402,F401  (the tests' port plans)
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -43,26 +43,6 @@ def free_ports(n: int) -> list[int]:
         if p not in out:
             out.append(p)
     return out
-
-
-def free_offset() -> int:
-    """A shift of the whole gcs port plan (gcs/ports.py) under which every port is free."""
-    from gcs.ports import BASE_PORTS
-    for _ in range(200):
-        off = random.randrange(1000, 30000)
-        ok = True
-        for p in BASE_PORTS.values():
-            for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM):
-                s = socket.socket(socket.AF_INET, kind)
-                try:
-                    s.bind(("127.0.0.1", p + off))
-                except OSError:
-                    ok = False
-                finally:
-                    s.close()
-        if ok:
-            return off
-    raise RuntimeError("no free port block")
 
 
 def run_gcs(session: Path | None, *args, timeout=240, input=None):
