@@ -9,8 +9,9 @@ import time
 
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
 
-from .common import EXIT_OK, CliError, say
+from .common import EXIT_OK, CliError, Progress, say
 from .link import M, VehicleTimer, armed, result_name
+from .params import get_one, value_of
 from .session import with_link
 from .supervisor import supervisor_request, supervisor_state
 
@@ -35,15 +36,22 @@ def report_result(g, res, what: str) -> int:
 
 
 def wait_for(g, session, sysid, pred, vehicle_timeout_s: float, what: str, types):
+    """Read ``types`` from ``sysid`` until ``pred`` holds, for at most
+    ``vehicle_timeout_s`` of the vehicle's time; after 2 s one progress line says what
+    is awaited (rewritten in place on a terminal)."""
     timer = VehicleTimer(g, sysid, vehicle_timeout_s)
-    last = time.monotonic()
-    while not timer.expired():
-        m = g.recv(list(types), 0.5, sysid)
-        if m is not None and pred(m):
-            return m
-        if time.monotonic() - last > 5:
-            say(f"  ... waiting for {what} ({timer.elapsed():.0f} s)")
-            last = time.monotonic()
+    progress = Progress()
+    t0 = time.monotonic()
+    try:
+        while not timer.expired():
+            m = g.recv(list(types), 0.5, sysid)
+            if m is not None and pred(m):
+                return m
+            if time.monotonic() - t0 > 2:
+                progress.update(f"  ... waiting for {what} ({timer.elapsed():.0f} s vehicle "
+                                "time)")
+    finally:
+        progress.done()
     raise CliError(f"timed out after {vehicle_timeout_s:.0f} s (vehicle time) waiting for {what}")
 
 
@@ -54,26 +62,64 @@ def do_arm(session, g, sysid, arm=True):
 
 
 def do_takeoff(session, g, sysid, alt=1.5, wait=True):
+    """Arm if needed and take off ``alt`` m above where the vehicle stands. What gcs can
+    check first (the height against the geofence's ceiling) is checked before arming;
+    when the vehicle refuses the takeoff after gcs armed it, gcs disarms it again."""
     try:
         wait_for(g, session, sysid, lambda m: m.onboard_control_sensors_health &
                  M.MAV_SYS_STATUS_PREARM_CHECK, 5, "the pre-arm checks", ("SYS_STATUS",))
     except CliError:
         say("  the vehicle reports pre-arm checks failing; trying anyway")
-    hb = g.latest("HEARTBEAT", sysid, 3)
-    if hb is None or not armed(hb):
-        do_arm(session, g, sysid)
-    home = g.latest("HOME_POSITION", sysid, 0.5)
     lp = g.latest("LOCAL_POSITION_NED", sysid, 2)
     z0 = lp.z if lp is not None else 0.0           # the ground, or the rover's platform
+    check_takeoff_height(g, sysid, z0, alt)
+    hb = g.latest("HEARTBEAT", sysid, 3)
+    armed_here = hb is None or not armed(hb)
+    if armed_here:
+        do_arm(session, g, sysid)
+    home = g.latest("HOME_POSITION", sysid, 0.5)
     alt_amsl = (home.altitude / 1000.0 if home else DEFAULT_HOME_AMSL_M) - z0 + alt
     res = g.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_amsl,
                     sysid=sysid)
-    report_result(g, res, f"take off to {alt:.2f} m")
+    try:
+        report_result(g, res, f"take off to {alt:.2f} m")
+    except CliError as e:
+        if armed_here:
+            raise CliError(f"{e}; {disarm_again(g, sysid)}") from None
+        raise
     if wait:
         wait_for(g, session, sysid, lambda m: abs(m.z - (z0 - alt)) < 0.05 and abs(m.vz) < 0.1,
                  30, f"the hover {alt:.2f} m up", ("LOCAL_POSITION_NED",))
         say(f"hovering at {alt:.2f} m")
     return EXIT_OK
+
+
+TAKEOFF_MAX_M = 100.0     # MIS_TAKEOFF_ALT's upper bound: the vehicle refuses higher
+
+
+def check_takeoff_height(g, sysid, z0: float, alt: float) -> None:
+    """Refuse, before anything is armed, a takeoff the vehicle would refuse or that
+    would leave the geofence: above TAKEOFF_MAX_M, or above its ceiling GF_Z_MIN (NED,
+    read with PARAM_REQUEST_READ)."""
+    if alt > TAKEOFF_MAX_M:
+        raise CliError(f"takeoff to {alt:g} m refused before arming: the vehicle takes off "
+                       f"to at most {TAKEOFF_MAX_M:g} m")
+    try:
+        ceiling_z = float(value_of(get_one(g, sysid, "GF_Z_MIN")))
+    except CliError:
+        return                        # a vehicle without our fence: it judges for itself
+    if z0 - alt < ceiling_z:
+        raise CliError(f"takeoff to {alt:g} m refused before arming: above the geofence "
+                       f"(GF_Z_MIN {ceiling_z:g} m NED: at most {z0 - ceiling_z:.2f} m up "
+                       "from here)")
+
+
+def disarm_again(g, sysid) -> str:
+    """After a refused takeoff: disarm what gcs armed, and say how that went."""
+    res = g.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, sysid=sysid)
+    if res == MavResult.ACCEPTED:
+        return "disarmed it again"
+    return f"and disarming it again failed ({g.reason or result_name(res)}): it is ARMED"
 
 
 def go_to(g, sysid, ned_m, what: str) -> int:
@@ -150,9 +196,9 @@ def do_failure(g, session, sysid, args) -> int:
         raise CliError("at most three --value numbers (param5..param7)")
     vals += [math.nan] * (3 - len(vals))
     res = g.command(M.MAV_CMD_INJECT_FAILURE, FAILURE_UNITS[args.unit], FAILURE_TYPES[args.type],
-                    args.instance, args.duration if args.duration is not None else math.nan,
+                    args.motor, args.duration if args.duration is not None else math.nan,
                     *vals, sysid=sysid)
-    what = f"{args.unit} {args.type}" + (f" -i {args.instance}" if args.instance else "")
+    what = f"{args.unit} {args.type}" + (f" -i {args.motor}" if args.motor else "")
     return report_result(g, res, f"inject failure {what}")
 
 

@@ -4,6 +4,9 @@
     gcs status [--json]           one snapshot        gcs watch [--json]  live view
     gcs arm | disarm | takeoff [--alt M] | hold | goto X Y Z | track [--offset M]
     gcs land [--on-rover] | abort | rtl
+    gcs mode NAME                 POSCTL, AUTO.LOITER (HOLD), AUTO.LAND (LAND), ...
+    gcs rate MSG HZ               a message's rate (0 stops it, 'default' resets it)
+    gcs failure UNIT TYPE         inject a failure (SYS_FAILURE_EN = 1)
     gcs param list | get NAME | set NAME VALUE | save FILE | load FILE
     gcs mission run FILE.toml | mission upload FILE.toml
     gcs rover drive | rover path NAME [--speed V] [--size M]
@@ -11,41 +14,62 @@
     gcs demo [--speed N]          the whole story, unattended
     gcs down                      stop what `gcs up` started
 
-Exit codes: 0 done, 1 refused or failed (the vehicle's reason is printed), 2 bad input.
+Global options (before or after the subcommand): --session FILE, --sysid N,
+--instance K, --connect URL. `gcs CMD --help` says more, with an example.
+
+Exit codes: 0 done; 1 refused or failed (the vehicle's reason is printed); 2 bad input
+(the command line, or a value gcs can judge bad itself); 130 Ctrl-C; 141 stdout closed
+(`gcs watch | head`).
 """
 from __future__ import annotations
 
 import argparse
 import functools
+import os
 import sys
+import textwrap
 
 from .actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
-from .common import EXIT_FAILED, EXIT_INTERRUPTED, CliError
+from .common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
+                     CliError)
 from .demo import cmd_demo
 from .logs import cmd_log
 from .mission import cmd_mission
+from .mode_rate import cmd_mode, cmd_rate
 from .params import cmd_param
 from .rover import PATHS, ROVER_MODES, cmd_rover
 from .session import DEFAULT_SESSION, cmd_down, cmd_up
 from .status import cmd_status
 from .supervisor import close_zenoh
 
+FORMATTER = argparse.RawDescriptionHelpFormatter
 
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="gcs", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--session", default=str(DEFAULT_SESSION),
-                    help="session file of 'gcs up' (default runs/.gcs/session.json)")
-    sub = ap.add_subparsers(dest="command", required=True)
-    _add_session(sub)
-    _add_flight(sub)
-    _add_failure(sub)
-    _add_param(sub)
-    _add_mission(sub)
-    _add_rover(sub)
-    _add_log(sub)
-    _add_demo(sub)
-    return ap
+
+# ---------------------------------------------------------------------- value types
+def _number(kind, low=None, positive=False, what="a number"):
+    """An argparse type: ``kind`` (float, int) at least ``low`` (or > 0); else exit 2."""
+    def parse(text: str):
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if v != v or (positive and v <= 0) or (low is not None and v < low):
+            bound = "> 0" if positive else f">= {low}"
+            raise argparse.ArgumentTypeError(f"{text!r} must be {bound}")
+        return v
+    parse.__name__ = what               # argparse names the type in its message
+    return parse
+
+
+def _number_text(text: str) -> str:
+    """A parameter value: any number (kept as typed; the vehicle says which kind)."""
+    _number(float)(text)
+    return text
+
+
+POSITIVE = _number(float, positive=True, what="a positive number")
+NONNEG_INT = _number(int, low=0, what="an integer")
+NUMBER = _number(float)
 
 
 def _speed(text: str) -> float:
@@ -54,6 +78,50 @@ def _speed(text: str) -> float:
         return parse_speed(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: a factor in [0.05, 50] or 'max'") from None
+
+
+# ---------------------------------------------------------------------- global options
+def global_options(suppress: bool) -> argparse.ArgumentParser:
+    """--session, --sysid, --instance, --connect. The top-level parser holds the
+    defaults; each subcommand's copy defaults to SUPPRESS so an option given after the
+    subcommand wins and one not given there leaves the top-level value alone."""
+    def d(v):
+        return argparse.SUPPRESS if suppress else v
+    p = argparse.ArgumentParser(add_help=False)
+    g = p.add_argument_group("global options (before or after the subcommand)")
+    g.add_argument("--session", default=d(str(DEFAULT_SESSION)), metavar="FILE",
+                   help="session file of 'gcs up' (default runs/.gcs/session.json)")
+    g.add_argument("--sysid", type=NONNEG_INT, default=d(None), metavar="N",
+                   help="MAVLink system id of the vehicle to talk to (default: the "
+                        "session's drone, 1; the rover is 2)")
+    g.add_argument("--instance", type=NONNEG_INT, default=d(0), metavar="K",
+                   help="the K-th system (ports base + K, see README Ports); default 0")
+    g.add_argument("--connect", default=d(None), metavar="URL",
+                   help="drive any MAVLink vehicle (udpin:HOST:PORT, udpout:HOST:PORT, "
+                        "tcp:HOST:PORT, serial:DEV[:BAUD]) instead of the session's")
+    return p
+
+
+SUB_GLOBALS = global_options(suppress=True)
+
+
+def command(sub, name: str, help: str, example: str, description: str | None = None):
+    """A subcommand parser with the global options, its help and an example."""
+    text = textwrap.fill(description or help[:1].upper() + help[1:] + ".", 79)
+    return sub.add_parser(name, help=help, description=text,
+                          epilog="example:\n  " + example, formatter_class=FORMATTER,
+                          parents=[SUB_GLOBALS])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gcs", description=__doc__, formatter_class=FORMATTER,
+                                 parents=[global_options(suppress=False)])
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                         help="what to do (gcs COMMAND --help)")
+    for add in (_add_session, _add_status, _add_flight, _add_mode_rate, _add_failure,
+                _add_param, _add_mission, _add_rover, _add_log, _add_demo):
+        add(sub)
+    return ap
 
 
 def _clock_args(p, speed: float) -> None:
@@ -66,153 +134,259 @@ def _clock_args(p, speed: float) -> None:
                    help="seeds every random source of the world (noise, loss, jitter, paths) "
                         "and holds vehicle time at 0 until `gcs mission run` joins the "
                         "lockstep: the same seed and mission give the same flight")
-    p.add_argument("--lockstep-timeout", type=float, default=20.0, metavar="S",
+    p.add_argument("--lockstep-timeout", type=POSITIVE, default=20.0, metavar="S",
                    help="a paused process is waited for this long (wall s) before it is "
                         "declared lost (default 20)")
 
 
-def _with_sysid(p):
-    p.add_argument("--sysid", type=int, help="vehicle system id (default: the drone)")
-    return p
-
-
 def _add_session(sub) -> None:
-    """up, down, status, watch."""
-    up = sub.add_parser("up", help="start vehicle, rover and bridge")
+    """up, down."""
+    up = command(sub, "up", "start vehicle, rover and bridge; wait until they are ready",
+                 "gcs up --speed 2 --rover-mode HOLD")
     _clock_args(up, 1.0)
-    up.add_argument("--run-dir")
-    up.add_argument("--port-offset", type=int, default=0,
-                    help="add this to every port (to run a second system beside the first)")
-    up.add_argument("--rover-mode", default="AUTO", choices=sorted(ROVER_MODES))
-    up.add_argument("--drone-config")
-    up.add_argument("--rover-config")
-    up.add_argument("--set-drone", action="append", metavar="KEY=VALUE")
-    up.add_argument("--set-rover", action="append", metavar="KEY=VALUE")
-    up.add_argument("--set-bridge", action="append", metavar="KEY=VALUE")
-    up.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits: the "
-                                          "vehicle then takes only signed messages; gcs "
-                                          "and the bridge sign with it (kept in the session)")
+    up.add_argument("--run-dir", metavar="DIR",
+                    help="folder for the logs, tlogs and truth (default runs/<date-time>)")
+    up.add_argument("--port-offset", type=int, default=0, metavar="K",
+                    help="add K to every port (to run a second system beside the first)")
+    up.add_argument("--rover-mode", default="AUTO", choices=sorted(ROVER_MODES),
+                    help="the rover's mode at start (default AUTO: its path)")
+    up.add_argument("--drone-config", metavar="FILE",
+                    help="vehicle config TOML (default configs/sitl/drone.toml)")
+    up.add_argument("--rover-config", metavar="FILE",
+                    help="rover config TOML (default configs/sitl/rover.toml)")
+    for who in ("drone", "rover", "bridge"):
+        up.add_argument(f"--set-{who}", action="append", metavar="KEY=VALUE",
+                        help=f"override a key of the {who}'s config (repeatable), e.g. "
+                             "mavlink.tlog=false")
+    up.add_argument("--signing-key", metavar="HEX",
+                    help="MAVLink 2 signing key, 64 hex digits: the vehicle then takes only "
+                         "signed messages; gcs and the bridge sign with it (kept in the "
+                         "session)")
     up.add_argument("--scenario", metavar="FILE",
                     help="scenario TOML (e.g. configs/scenarios/experiment_like.toml), passed "
                          "as an absolute path to the vehicle and the rover")
     up.set_defaults(func=cmd_up)
-    sub.add_parser("down", help="stop what 'gcs up' started").set_defaults(func=cmd_down)
-    for name in ("status", "watch"):
-        p = _with_sysid(sub.add_parser(name, help=f"{name} the system"))
-        p.add_argument("--json", action="store_true")
-        p.add_argument("--duration", type=float, help="watch: stop after this many seconds")
-        p.set_defaults(func=functools.partial(cmd_status, watch=name == "watch"))
+    command(sub, "down", "stop what 'gcs up' started (SIGTERM, SIGKILL after 10 s)",
+            "gcs down").set_defaults(func=cmd_down)
+
+
+def _add_status(sub) -> None:
+    """status, watch."""
+    p = command(sub, "status", "print one snapshot of the vehicle, the rover, the EHGO, "
+                "the motion capture and the supervisor", "gcs status --json | jq .mode")
+    p.add_argument("--json", action="store_true", help="one JSON object instead of text")
+    p.set_defaults(func=functools.partial(cmd_status, watch=False), duration=None)
+    p = command(sub, "watch", "live view, about 10 updates a second; a field whose message "
+                "is older than 2 s is marked stale with its age",
+                "gcs watch --duration 30 > watch.txt",
+                description="Live view of the system, about 10 updates a second: on a "
+                            "terminal redrawn in place; into a pipe or a file one plain line "
+                            "per update; with --json one JSON object a line. A field whose "
+                            "message has not come for more than 2 s is shown stale, with its "
+                            "age (JSON: stale_s). Ctrl-C ends it.")
+    p.add_argument("--json", action="store_true", help="one JSON object a line")
+    p.add_argument("--duration", type=POSITIVE, metavar="S",
+                   help="stop after S seconds (wall time; default: until Ctrl-C)")
+    p.set_defaults(func=functools.partial(cmd_status, watch=True))
+
+
+def _no_wait(p) -> None:
+    p.add_argument("--no-wait", action="store_true",
+                   help="return once the vehicle accepted, without waiting for the result")
 
 
 def _add_flight(sub) -> None:
     """arm, disarm, hold, rtl, abort, takeoff, goto, track, land."""
-    for name in ("arm", "disarm", "hold", "rtl", "abort"):
-        _with_sysid(sub.add_parser(name)).set_defaults(func=cmd_simple)
-    p = _with_sysid(sub.add_parser("takeoff"))
-    p.add_argument("--alt", type=float, default=1.5)
-    p.add_argument("--no-wait", action="store_true")
+    for name, text in (("arm", "arm the motors (the vehicle's pre-arm checks apply)"),
+                       ("disarm", "disarm the motors"),
+                       ("hold", "hold where it is (AUTO.LOITER)"),
+                       ("rtl", "return to launch and land (AUTO.RTL)"),
+                       ("abort", "abort the landing on the rover: climb and hold")):
+        command(sub, name, text, f"gcs {name}").set_defaults(func=cmd_simple)
+    p = command(sub, "takeoff", "arm if needed, take off and wait for the hover",
+                "gcs takeoff --alt 2",
+                description="Arm if needed, take off --alt metres above where the vehicle "
+                            "stands, wait until it hovers there. A height above the "
+                            "geofence is refused before arming; a takeoff the vehicle "
+                            "refuses after gcs armed it is disarmed again.")
+    p.add_argument("--alt", type=POSITIVE, default=1.5, metavar="M",
+                   help="height above the ground (or the platform) in m (default 1.5)")
+    _no_wait(p)
     p.set_defaults(func=cmd_simple)
-    p = _with_sysid(sub.add_parser("goto", help="go to a local NED position (z down)"))
-    for k in ("x", "y", "z"):
-        p.add_argument(k, type=float)
-    p.add_argument("--no-wait", action="store_true")
+    p = command(sub, "goto", "fly to a local NED position in m (z down: -1.5 is 1.5 m up)",
+                "gcs goto 1.0 0.5 -1.5")
+    for k, axis in (("x", "north"), ("y", "east"), ("z", "down (negative is up)")):
+        p.add_argument(k, type=NUMBER, help=f"{axis}, m from the origin")
+    _no_wait(p)
     p.set_defaults(func=cmd_simple)
-    p = _with_sysid(sub.add_parser("track", help="track the rover from above"))
-    p.add_argument("--offset", type=float, default=1.0)
+    p = command(sub, "track", "track the rover from above (DO_FOLLOW, AUTO.FOLLOW_TARGET)",
+                "gcs track --offset 1.0")
+    p.add_argument("--offset", type=POSITIVE, default=1.0, metavar="M",
+                   help="height above the rover's platform in m (default 1.0)")
     p.set_defaults(func=cmd_simple)
-    p = _with_sysid(sub.add_parser("land"))
-    p.add_argument("--on-rover", action="store_true")
+    p = command(sub, "land", "land in place and wait for the touchdown; --on-rover on the "
+                "moving rover", "gcs land --on-rover")
+    p.add_argument("--on-rover", action="store_true",
+                   help="land on the rover through the bridge's landing supervisor")
     p.add_argument("--direct", action="store_true",
                    help="with --on-rover: the vehicle's own PRECLAND, without the supervisor")
-    p.add_argument("--no-wait", action="store_true")
+    _no_wait(p)
     p.set_defaults(func=cmd_simple)
+
+
+def _add_mode_rate(sub) -> None:
+    p = command(sub, "mode", "switch the flight mode by its PX4 name (any case)",
+                "gcs mode hold      (gcs mode AUTO.LAND; gcs --sysid 2 mode MANUAL)",
+                description="Switch the flight mode (MAV_CMD_DO_SET_MODE) by its PX4 name, "
+                            "as MAVProxy and QGroundControl spell it: MANUAL, ALTCTL, "
+                            "POSCTL, OFFBOARD, AUTO.TAKEOFF, AUTO.LOITER (HOLD, LOITER), "
+                            "AUTO.MISSION (MISSION), AUTO.RTL (RTL), AUTO.LAND (LAND), "
+                            "AUTO.FOLLOW_TARGET (FOLLOW), AUTO.PRECLAND (PRECLAND); any "
+                            "case. The rover (--sysid 2): MANUAL, AUTO, HOLD. An unknown "
+                            "name exits 2 with the list.")
+    p.add_argument("name", metavar="NAME", help="the mode, e.g. POSCTL, HOLD, auto.land")
+    p.set_defaults(func=cmd_mode)
+    p = command(sub, "rate", "set how often the vehicle sends a message",
+                "gcs rate ATTITUDE 5      (gcs rate ATTITUDE 0 stops it)",
+                description="Set how often the vehicle sends a message "
+                            "(MAV_CMD_SET_MESSAGE_INTERVAL), then measure the new rate over "
+                            "2 s of vehicle time. MSG is a MAVLink message name (any case) "
+                            "or id; the EHGO stream is DEBUG_VECT.")
+    p.add_argument("message", metavar="MSG", help="message name or id, e.g. ATTITUDE, 32")
+    p.add_argument("hz", metavar="HZ",
+                   help="rate in Hz of vehicle time; 0 stops the message, 'default' resets "
+                        "it to the configured rate")
+    p.set_defaults(func=cmd_rate)
 
 
 def _add_failure(sub) -> None:
-    p = _with_sysid(sub.add_parser(
-        "failure", help="inject a failure (MAV_CMD_INJECT_FAILURE; SYS_FAILURE_EN must be 1)",
-        description="Inject a failure into the simulated world, as PX4's 'failure' command: "
-                    "'gcs failure mocap off --duration 0.2' drops the drone's motion capture "
-                    "for 0.2 s, 'gcs failure motor wrong -i 1 --value 0.8' leaves rotor 1 "
-                    "at 80 %% thrust, 'gcs failure mocap ok' clears. README, Failure injection."))
-    p.add_argument("unit", choices=tuple(FAILURE_UNITS))
-    p.add_argument("type", choices=tuple(FAILURE_TYPES))
-    p.add_argument("-i", "--instance", type=int, default=0, help="motor 1..6 (0: all)")
-    p.add_argument("--duration", type=float, help="seconds of a dropout or freeze "
-                                                  "(default: until 'ok')")
-    p.add_argument("--value", type=float, action="append",
-                   help="param5..7: latency ms, jitter ms; loss fraction; thrust factor; "
-                        "glitch offset x y z (m)")
+    p = command(sub, "failure", "inject a failure (MAV_CMD_INJECT_FAILURE; SYS_FAILURE_EN "
+                "must be 1)", "gcs failure mocap off --duration 0.2",
+                description="Inject a failure into the simulated world, as PX4's 'failure' "
+                            "command: 'gcs failure mocap off --duration 0.2' drops the "
+                            "drone's motion capture for 0.2 s, 'gcs failure motor wrong -i 1 "
+                            "--value 0.8' leaves rotor 1 at 80 % thrust, 'gcs failure mocap "
+                            "ok' clears. README, Failure injection.")
+    p.add_argument("unit", choices=tuple(FAILURE_UNITS), help="what fails")
+    p.add_argument("type", choices=tuple(FAILURE_TYPES), help="how it fails ('ok' clears)")
+    p.add_argument("-i", "--motor", type=NONNEG_INT, default=0, metavar="N",
+                   help="motor 1..6 (default 0: all)")
+    p.add_argument("--duration", type=POSITIVE, metavar="S",
+                   help="seconds of a dropout or freeze (default: until 'ok')")
+    p.add_argument("--value", type=NUMBER, action="append",
+                   help="param5..7 (repeat): latency ms, jitter ms; loss fraction; thrust "
+                        "factor; glitch offset x y z (m)")
     p.add_argument("--rover", action="store_true", help="the rover's motion capture")
     p.set_defaults(func=cmd_simple)
 
 
 def _add_param(sub) -> None:
-    p = _with_sysid(sub.add_parser("param"))
-    ps = p.add_subparsers(dest="action", required=True)
-    ps.add_parser("list")
-    ps.add_parser("get").add_argument("name")
-    s = ps.add_parser("set")
-    s.add_argument("name")
-    s.add_argument("value")
-    ps.add_parser("save").add_argument("file")
-    ps.add_parser("load").add_argument("file")
+    p = command(sub, "param", "list, get, set, save and load the vehicle's parameters",
+                "gcs param set LND_DWELL 0.2")
+    ps = p.add_subparsers(dest="action", required=True, metavar="ACTION",
+                        help="what to do (gcs param ACTION --help)")
+    command(ps, "list", "print every parameter and its value", "gcs param list")
+    command(ps, "get", "print one parameter", "gcs param get MIS_TAKEOFF_ALT").add_argument(
+        "name", help="parameter name, e.g. LND_RADIUS")
+    s = command(ps, "set", "set one parameter; the vehicle checks its range",
+                "gcs param set LND_DWELL 0.2")
+    s.add_argument("name", help="parameter name")
+    s.add_argument("value", type=_number_text, help="new value (a number; integer "
+                                                    "parameters take whole numbers)")
+    command(ps, "save", "write every parameter to a file", "gcs param save params.txt"
+            ).add_argument("file", help="file to write")
+    command(ps, "load", "set every parameter of a file", "gcs param load params.txt"
+            ).add_argument("file", help="file written by 'gcs param save'")
     p.set_defaults(func=cmd_param)
 
 
 def _add_mission(sub) -> None:
-    p = _with_sysid(sub.add_parser("mission"))
-    ms = p.add_subparsers(dest="action", required=True)
-    r = ms.add_parser("run")
-    r.add_argument("file")
+    p = command(sub, "mission", "run a scripted mission, or upload a MAVLink mission",
+                "gcs mission run configs/missions/land_on_rover.toml")
+    ms = p.add_subparsers(dest="action", required=True, metavar="ACTION",
+                        help="what to do (gcs mission ACTION --help)")
+    r = command(ms, "run", "fly a mission file's steps, then check its checks (exit 0 only "
+                "when every check holds)", "gcs mission run configs/missions/land_on_rover.toml")
+    r.add_argument("file", help="mission TOML ([[step]] and [[check]] tables, README)")
     r.add_argument("--json", action="store_true",
                    help="last line: one JSON object (passed, checks, touchdown_error_m from "
                         "the truth, vehicle_time_s, wall_time_s)")
-    ms.add_parser("upload").add_argument("file")
+    command(ms, "upload", "upload a file's [[item]] tables as a MAVLink mission",
+            "gcs mission upload configs/missions/survey.toml").add_argument(
+        "file", help="mission TOML with [[item]] tables")
     p.set_defaults(func=cmd_mission)
 
 
 def _add_rover(sub) -> None:
-    p = _with_sysid(sub.add_parser("rover"))
-    rs = p.add_subparsers(dest="action", required=True)
-    d = rs.add_parser("drive", help="keyboard teleop: w/s north/south, a/d west/east, "
-                                    "space stop, q quit")
-    d.add_argument("--duration", type=float)
-    pp = rs.add_parser("path")
-    pp.add_argument("name", choices=tuple(PATHS))
-    pp.add_argument("--speed", type=float, default=0.3)
-    pp.add_argument("--size", type=float, default=1.2)
+    p = command(sub, "rover", "drive the rover by keyboard, or set its path",
+                "gcs rover path figure8 --speed 0.3")
+    rs = p.add_subparsers(dest="action", required=True, metavar="ACTION",
+                        help="what to do (gcs rover ACTION --help)")
+    d = command(rs, "drive", "keyboard teleop: w/s north/south, a/d west/east, space stop, "
+                "q quit (MANUAL_CONTROL at 20 Hz)", "gcs rover drive")
+    d.add_argument("--duration", type=POSITIVE, metavar="S",
+                   help="stop after S seconds (default: until q)")
+    pp = command(rs, "path", "set the rover's scripted path (AUTO)",
+                 "gcs rover path circle --speed 0.5 --size 1.0")
+    pp.add_argument("name", choices=tuple(PATHS), help="the path")
+    pp.add_argument("--speed", type=POSITIVE, default=0.3, metavar="V",
+                    help="speed along the path in m/s (default 0.3)")
+    pp.add_argument("--size", type=POSITIVE, default=1.2, metavar="M",
+                    help="size of the path in m (default 1.2)")
     p.set_defaults(func=cmd_rover)
 
 
 def _add_log(sub) -> None:
-    p = sub.add_parser("log")
-    ls = p.add_subparsers(dest="action", required=True)
-    ls.add_parser("list")
-    lp = ls.add_parser("plot")
+    p = command(sub, "log", "list runs, plot a run's flight, export its tlogs to CSV",
+                "gcs log plot runs/20261213-212624")
+    ls = p.add_subparsers(dest="action", required=True, metavar="ACTION",
+                        help="what to do (gcs log ACTION --help)")
+    command(ls, "list", "list the run folders under runs/", "gcs log list")
+    lp = command(ls, "plot", "plot tracking error, disturbance estimates and 3-D paths",
+                 "gcs log plot")
     lp.add_argument("run", nargs="?", help="run folder (default: the newest)")
-    le = ls.add_parser("export")
-    le.add_argument("run", nargs="?")
-    le.add_argument("--csv", action="store_true", required=True)
+    le = command(ls, "export", "write one CSV per message type from the run's tlogs",
+                 "gcs log export --csv")
+    le.add_argument("run", nargs="?", help="run folder (default: the newest)")
+    le.add_argument("--csv", action="store_true", required=True, help="as CSV (required)")
     p.set_defaults(func=cmd_log)
 
 
 def _add_demo(sub) -> None:
-    p = sub.add_parser("demo", help="up, take off, hover, land on the moving rover, plots, down")
+    p = command(sub, "demo", "up, take off, hover, land on the moving rover, plots, down",
+                "gcs demo --speed 2")
     _clock_args(p, 2.0)
-    p.add_argument("--run-dir")
-    p.add_argument("--port-offset", type=int, default=0)
-    p.add_argument("--alt", type=float, default=1.5)
+    p.add_argument("--run-dir", metavar="DIR", help="folder for the logs and the plots")
+    p.add_argument("--port-offset", type=int, default=0, metavar="K",
+                   help="add K to every port")
+    p.add_argument("--alt", type=POSITIVE, default=1.5, metavar="M",
+                   help="hover height in m (default 1.5)")
     p.set_defaults(func=cmd_demo)
+
+
+def _stdout_closed() -> int:
+    """The reader of stdout went away (`gcs watch | head`): end quietly. stdout is
+    pointed at /dev/null so Python's final flush does not fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+    return EXIT_PIPE
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except BadInput as e:
+        print(f"gcs: {e}", file=sys.stderr, flush=True)
+        return EXIT_BAD_INPUT
     except CliError as e:
         print(f"gcs: {e}", file=sys.stderr, flush=True)
         return EXIT_FAILED
+    except BrokenPipeError:
+        return _stdout_closed()
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     finally:

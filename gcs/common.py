@@ -1,16 +1,69 @@
 """What every gcs subcommand shares: the error a person can act on, the way gcs
-prints, and its exit codes."""
+prints (a plain line, or one progress line that updates in place on a terminal), and
+its exit codes."""
 from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
 
 EXIT_OK = 0             # done
 EXIT_FAILED = 1         # refused or failed (the vehicle's reason is printed): a CliError
-EXIT_BAD_INPUT = 2      # a bad command line (argparse exits with it)
-EXIT_INTERRUPTED = 130  # Ctrl-C
+EXIT_BAD_INPUT = 2      # a bad command line (argparse exits with it) or a BadInput
+EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+EXIT_PIPE = 128 + signal.SIGPIPE   # the reader of stdout went away (`gcs watch | head`)
 
 
 class CliError(Exception):
     """A failure with a message a person can act on (exit 1)."""
 
 
+class BadInput(CliError):
+    """A value gcs itself can judge bad before asking the vehicle (exit 2)."""
+
+
 def say(text: str) -> None:
     print(text, flush=True)
+
+
+class Progress:
+    """One progress line for a wait ("waiting for the hover (4 s)"): on a terminal it is
+    rewritten in place with a carriage return; elsewhere (a pipe, a log file) it becomes a
+    plain line at most every ``every`` seconds, so a long wait prints a few lines, not one
+    per poll. ``done(text)`` ends it (clears the line on a terminal) and prints ``text``.
+
+        p = Progress()
+        while not ready():
+            p.update(f"waiting for vehicle ({elapsed:.0f} s)")
+        p.done("vehicle ready")
+    """
+
+    def __init__(self, stream=None, every: float = 10.0):
+        self.stream = stream if stream is not None else sys.stdout
+        isatty = getattr(self.stream, "isatty", None)
+        self.tty = bool(isatty and isatty())
+        self.every = every
+        self._width = 0                  # what is on the terminal line now
+        self._last = -math.inf           # when the last plain line went out
+
+    def update(self, text: str) -> None:
+        if self.tty:
+            pad = " " * max(0, self._width - len(text))
+            self.stream.write("\r" + text + pad)
+            self.stream.flush()
+            self._width = len(text)
+            return
+        now = time.monotonic()
+        if now - self._last >= self.every:
+            self.stream.write(text + "\n")
+            self.stream.flush()
+            self._last = now
+
+    def done(self, text: str | None = None) -> None:
+        if self.tty and self._width:
+            self.stream.write("\r" + " " * self._width + "\r")
+            self._width = 0
+        if text is not None:
+            self.stream.write(text + "\n")
+        self.stream.flush()

@@ -1,6 +1,7 @@
 """``gcs status`` and ``gcs watch``: one snapshot, or a live view, of the vehicle, the
 rover, the EHGO stream, the bridge's motion-capture statistics and the landing
-supervisor."""
+supervisor. Every field remembers when its message last came: one older than STALE_S
+is marked stale with its age (``stale_s`` in the JSON). How it is shown is gcs/view.py."""
 from __future__ import annotations
 
 import json
@@ -9,51 +10,96 @@ import sys
 import time
 from pathlib import Path
 
-from .common import EXIT_OK, CliError, say
+from sitl_vehicle.processes.rover import MODES as ROVER_MODES
+
+from .common import EXIT_OK, CliError
 from .link import armed, landed_name, mode_name
 from .session import link_for, load_session
 from .supervisor import zenoh_session
+from .view import LiveView
+
+STALE_S = 2.0             # a field whose message has not come for this long is stale
+ROVER_MODE_NAMES = {main << 16 | sub << 24: name for name, (main, sub) in ROVER_MODES.items()}
 
 
-def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None) -> dict:
-    """Collect the latest of everything for about ``seconds`` of wall time."""
-    d, r = session["drone_id"], session["rover_id"]
+def rover_mode_name(custom_mode: int) -> str:
+    """The rover's own name of its HEARTBEAT custom_mode (MANUAL, AUTO, HOLD)."""
+    return ROVER_MODE_NAMES.get(custom_mode) or mode_name(custom_mode)
+
+
+def _vehicle_fields(L, d: int) -> dict:
+    """(value, source message) of the drone's fields."""
+    out = {}
+    hb = L.get((d, "HEARTBEAT"))
+    if hb is not None:
+        out["mode"] = mode_name(hb.custom_mode), "HEARTBEAT"
+        out["armed"] = armed(hb), "HEARTBEAT"
+    ess = L.get((d, "EXTENDED_SYS_STATE"))
+    if ess is not None:
+        out["landed_state"] = landed_name(ess.landed_state), "EXTENDED_SYS_STATE"
+    lp = L.get((d, "LOCAL_POSITION_NED"))
+    if lp is not None:
+        out["position_ned_m"] = [round(lp.x, 3), round(lp.y, 3), round(lp.z, 3)], \
+            "LOCAL_POSITION_NED"
+        out["velocity_ned_mps"] = [round(lp.vx, 3), round(lp.vy, 3), round(lp.vz, 3)], \
+            "LOCAL_POSITION_NED"
+    att = L.get((d, "ATTITUDE"))
+    if att is not None:
+        out["attitude_deg"] = [round(math.degrees(v), 2) for v in (att.roll, att.pitch,
+                                                                   att.yaw)], "ATTITUDE"
+    bat = L.get((d, "BATTERY_STATUS"))
+    if bat is not None:
+        out["battery_percent"] = bat.battery_remaining, "BATTERY_STATUS"
+    return out
+
+
+def _rover_fields(L, d: int, r: int) -> dict:
+    out = {}
+    rp, rhb, lp = L.get((r, "LOCAL_POSITION_NED")), L.get((r, "HEARTBEAT")), \
+        L.get((d, "LOCAL_POSITION_NED"))
+    if rp is None:
+        return out
+    out["rover_position_ned_m"] = [round(rp.x, 3), round(rp.y, 3), round(rp.z, 3)], \
+        "rover LOCAL_POSITION_NED"
+    if rhb is not None:
+        out["rover_mode"] = rover_mode_name(rhb.custom_mode), "rover HEARTBEAT"
+    if lp is not None:
+        both = ("LOCAL_POSITION_NED", "rover LOCAL_POSITION_NED")
+        out["distance_to_rover_m"] = round(math.hypot(lp.x - rp.x, lp.y - rp.y), 3), both
+        out["height_above_rover_m"] = round(rp.z - lp.z, 3), both
+    return out
+
+
+def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=None,
+             heard=None) -> dict:
+    """Collect the latest of everything for about ``seconds`` of wall time. ``heard``
+    (source name: monotonic time it last came, kept by the Watcher) marks stale fields."""
+    d, r = sysid or session["drone_id"], session["rover_id"]
     t_end = time.monotonic() + seconds
     while time.monotonic() < t_end:
         g.pump(0.05)
-    L = g.last
-    out: dict = {"time": time.time()}
-    hb = L.get((d, "HEARTBEAT"))
-    if hb is not None:
-        out["mode"] = mode_name(hb.custom_mode)
-        out["armed"] = armed(hb)
-    ess = L.get((d, "EXTENDED_SYS_STATE"))
-    if ess is not None:
-        out["landed_state"] = landed_name(ess.landed_state)
-    lp = L.get((d, "LOCAL_POSITION_NED"))
-    if lp is not None:
-        out["position_ned_m"] = [round(lp.x, 3), round(lp.y, 3), round(lp.z, 3)]
-        out["velocity_ned_mps"] = [round(lp.vx, 3), round(lp.vy, 3), round(lp.vz, 3)]
-    att = L.get((d, "ATTITUDE"))
-    if att is not None:
-        out["attitude_deg"] = [round(math.degrees(v), 2) for v in (att.roll, att.pitch, att.yaw)]
-    rp = L.get((r, "LOCAL_POSITION_NED"))
-    rhb = L.get((r, "HEARTBEAT"))
-    if rp is not None:
-        out["rover_position_ned_m"] = [round(rp.x, 3), round(rp.y, 3), round(rp.z, 3)]
-        if rhb is not None:
-            out["rover_mode"] = mode_name(rhb.custom_mode)
-        if lp is not None:
-            out["distance_to_rover_m"] = round(math.hypot(lp.x - rp.x, lp.y - rp.y), 3)
-            out["height_above_rover_m"] = round(rp.z - lp.z, 3)
-    bat = L.get((d, "BATTERY_STATUS"))
-    if bat is not None:
-        out["battery_percent"] = bat.battery_remaining
+    fields = _vehicle_fields(g.last, d)
+    fields.update(_rover_fields(g.last, d, r))
     # the EHGO stream (DEBUG_VECT, NAMED_VALUE_FLOAT by name), kept by the Watcher
-    out.update(getattr(g, "ehgo", {}))
+    fields.update({k: (v, f"ehgo {k}") for k, v in getattr(g, "ehgo", {}).items()})
+    out: dict = {"time": time.time()}
+    out.update({k: v for k, (v, _) in fields.items()})
     out["last_messages"] = [t for _, s, t in g.text_log if s in (d, r)][-5:]
     if zs is not None:
         out.update(zenoh_status(session, zs, stats))
+    if heard is not None:
+        out["stale_s"] = stale_fields(fields, heard, time.monotonic())
+    return out
+
+
+def stale_fields(fields: dict, heard: dict, now: float) -> dict:
+    """{field: age in s} of the fields whose (newest) source is older than STALE_S."""
+    out = {}
+    for name, (_, src) in fields.items():
+        srcs = (src,) if isinstance(src, str) else src
+        age = max(now - heard.get(s, -math.inf) for s in srcs)
+        if age > STALE_S:
+            out[name] = round(age, 1) if math.isfinite(age) else None
     return out
 
 
@@ -74,41 +120,53 @@ def zenoh_status(session: dict, zs, stats=None, timeout: float = 1.0) -> dict:
 
 
 class Watcher:
-    """Keeps the EHGO stream and the bridge statistics while status is collected."""
+    """Keeps the EHGO stream, when each message last came (``heard``) and the bridge's
+    statistics while status is collected."""
 
-    def __init__(self, session: dict, g):
-        self.session = session
-        self.g = g
-        self.ehgo = {}
+    def __init__(self, session: dict, g, sysid: int):
+        self.session, self.g, self.sysid = session, g, sysid
+        self.ehgo: dict = {}
+        self.heard: dict[str, float] = {}
         orig = g._note
 
         def note(msg):
             orig(msg)
-            if msg.get_srcSystem() != session["drone_id"]:
-                return
-            t = msg.get_type()
-            if t == "DEBUG_VECT":
-                self.ehgo[msg.name.lower()] = [round(msg.x, 4), round(msg.y, 4), round(msg.z, 4)]
-            elif t == "NAMED_VALUE_FLOAT":
-                self.ehgo[msg.name.lower()] = round(msg.value, 4)
+            self._heard(msg)
         g._note = note
         g.ehgo = self.ehgo
         self.zs = None
         self.stats: dict = {}
         try:
             self.zs = zenoh_session(session)
-
-            def on_stats(sample):
-                try:
-                    self.stats.clear()
-                    self.stats.update(json.loads(bytes(sample.payload.to_bytes())))
-                except Exception:
-                    pass
             self.sub = self.zs.declare_subscriber(f"{session['namespace']}/bridge/stats",
-                                                  on_stats)
+                                                  self._on_stats)
         except Exception as e:
-            say(f"  (no zenoh link to the bridge: {e})")
+            print(f"gcs: (no zenoh link to the bridge: {e})", file=sys.stderr)
             self.zs = None
+
+    def _heard(self, msg) -> None:
+        src, t = msg.get_srcSystem(), msg.get_type()
+        now = time.monotonic()
+        if src == self.session["rover_id"] and src != self.sysid:
+            self.heard[f"rover {t}"] = now
+        if src != self.sysid:
+            return
+        self.heard[t] = now
+        if t == "DEBUG_VECT":
+            name = msg.name.lower()
+            self.ehgo[name] = [round(msg.x, 4), round(msg.y, 4), round(msg.z, 4)]
+            self.heard[f"ehgo {name}"] = now
+        elif t == "NAMED_VALUE_FLOAT":
+            name = msg.name.lower()
+            self.ehgo[name] = round(msg.value, 4)
+            self.heard[f"ehgo {name}"] = now
+
+    def _on_stats(self, sample) -> None:
+        try:
+            self.stats.clear()
+            self.stats.update(json.loads(bytes(sample.payload.to_bytes())))
+        except Exception:
+            pass
 
     def close(self):
         if self.zs is not None:
@@ -118,46 +176,28 @@ class Watcher:
                 pass
 
 
-def _fmt_status(s: dict) -> str:
-    lines = [f"mode {s.get('mode', '?')}  armed {s.get('armed', '?')}  "
-             f"landed {s.get('landed_state', '?')}  battery {s.get('battery_percent', '?')} %  "
-             f"supervisor {s.get('supervisor', '?')}",
-             f"position {s.get('position_ned_m')} m NED  velocity {s.get('velocity_ned_mps')} "
-             f"m/s  attitude {s.get('attitude_deg')} deg",
-             f"rover {s.get('rover_position_ned_m')} ({s.get('rover_mode', '?')})  distance "
-             f"{s.get('distance_to_rover_m')} m  height above it {s.get('height_above_rover_m')} m"]
-    if "mocap" in s:
-        lines.append("motion capture " + ", ".join(
-            f"{b} {v['rate_hz']} Hz age {1000 * (v['age_s'] or 0):.0f} ms"
-            for b, v in s["mocap"].items()))
-    lines.append(f"EHGO sigma_rho {s.get('sig_rho')} m/s^2  varsigma_xi {s.get('vsig_xi')} "
-                 f"rad/s^2  rover v {s.get('rov_vel')} m/s  residual {s.get('ehgo_res')} m")
-    for t in s.get("last_messages", []):
-        lines.append(f"  > {t}")
-    return "\n".join(lines)
-
-
 def cmd_status(args, watch: bool = False) -> int:
+    """``gcs status`` (one snapshot) and ``gcs watch`` (a live view until Ctrl-C or
+    ``--duration``) of ``--sysid`` (default: the session's drone)."""
     session = load_session(Path(args.session))
+    sysid = args.sysid or session["drone_id"]
     g = link_for(session)
-    w = Watcher(session, g)
+    w = Watcher(session, g, sysid)
+    view = LiveView(json_lines=args.json, live=watch)
     try:
-        if g.recv(["HEARTBEAT"], 10, session["drone_id"]) is None:
-            raise CliError(f"no vehicle heard on udp {session['ports']['gcs']} within 10 s")
+        if g.recv(["HEARTBEAT"], 10, sysid) is None:
+            raise CliError(f"no vehicle {sysid} heard on udp {session['ports']['gcs']} "
+                           "within 10 s")
         t0 = time.monotonic()
         while True:
-            s = snapshot(session, g, 1.5 if not watch else 0.1, w.zs, w.stats)
-            if args.json:
-                say(json.dumps(s))
-            elif watch:
-                sys.stdout.write("\x1b[2J\x1b[H" + _fmt_status(s) + "\n")
-                sys.stdout.flush()
-            else:
-                say(_fmt_status(s))
+            s = snapshot(session, g, 0.1 if watch else 1.5, w.zs, w.stats, sysid, w.heard)
+            view.show(s)
             if not watch or (args.duration and time.monotonic() - t0 >= args.duration):
                 return EXIT_OK
     except KeyboardInterrupt:
         return EXIT_OK
     finally:
+        view.close()
         w.close()
         g.close()
+
