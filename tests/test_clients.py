@@ -1,0 +1,179 @@
+"""Third-party clients against the default stack (vehicle, rover, bridge; one stack for
+the module), unchanged, as their users run them: a plain pymavlink ground station that
+counts lost frames by sequence number, MAVSDK's mission_raw (upload, download,
+compare), and MAVProxy as a process (arm throttle, takeoff 1.5, land), checked from
+the telemetry it forwards with --out."""
+import os
+import shutil
+import subprocess
+import time
+
+import pytest
+
+from harness import Stack, free_port
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+pytestmark = pytest.mark.processes
+
+LISTEN_S = 10.0                # the pymavlink ground station listens this long
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    st = Stack(tmp_path_factory.mktemp("clients"), speed=1.0)
+    try:
+        st.start_drone()
+        st.start_rover()
+        st.start_bridge()
+        yield st
+    except Exception:
+        print(st.logs())
+        raise
+    finally:
+        st.stop()
+
+
+def lost_by_sequence(conn, seconds: float) -> tuple[int, int, dict]:
+    """(frames received, frames lost, per (sysid, compid) counts): a gap in a sender's
+    sequence number (mod 256) is that many lost frames, as MAVProxy and QGC count."""
+    last: dict = {}
+    got = lost = 0
+    per: dict = {}
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end:
+        m = conn.recv_match(blocking=True, timeout=0.2)
+        if m is None or m.get_type() == "BAD_DATA":
+            continue
+        key = (m.get_srcSystem(), m.get_srcComponent())
+        seq = m.get_seq()
+        if key in last:
+            lost += (seq - last[key] - 1) % 256
+        last[key] = seq
+        got += 1
+        per[key] = per.get(key, 0) + 1
+    return got, lost, per
+
+
+def test_a_pymavlink_ground_station_counts_under_1_percent_lost(stack):
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{stack.ports['gcs']}",
+                                      source_system=254, dialect="common")
+    try:
+        got, lost, per = lost_by_sequence(conn, LISTEN_S)
+    finally:
+        conn.close()
+    assert (1, 1) in per and (2, 1) in per, per          # the drone and the rover
+    assert got > 500, (got, per)
+    assert lost / (got + lost) < 0.01, (got, lost, per)
+
+
+def test_mavsdk_mission_raw_uploads_and_downloads_the_same_mission(stack):
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
+    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+    m = Mavsdk(cfg)
+    m.add_any_connection(f"udpin://127.0.0.1:{stack.ports['api']}")
+    try:
+        system = _wait(lambda: next((s for s in m.get_systems()
+                                     if s.has_autopilot() and s.get_system_id() == 1), None),
+                       15, "the drone's autopilot")
+        mission = MissionRaw(system)
+        lat, lon = 473977420, 85455940          # the origin in 1e-7 degrees
+        frame = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        items = [MissionItem(0, frame, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 1, 1, 0, 0, 0,
+                             float("nan"), lat, lon, 1.5, 0),
+                 MissionItem(1, frame, mavutil.mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 2.0, 0, 0,
+                             float("nan"), lat + 50, lon + 50, 2.0, 0)]
+        mission.upload_mission(items)
+        back = mission.download_mission()
+        assert len(back) == 2
+        for a, b in zip(items, back):
+            assert (b.seq, b.command, b.frame, b.mission_type) == (a.seq, a.command, a.frame, 0)
+            assert abs(b.x - a.x) <= 1 and abs(b.y - a.y) <= 1      # 1e-7 deg of rounding
+            assert abs(b.z - a.z) < 1e-3 and abs(b.param1 - a.param1) < 1e-6
+        mission.clear_mission()
+    finally:
+        m.destroy()
+
+
+def _wait(pred, timeout, what):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+class MavProxy:
+    """MAVProxy as its users run it, commands typed on its stdin, the telemetry it
+    forwards (--out) read here."""
+
+    def __init__(self, stack, tmp):
+        exe = shutil.which("mavproxy.py") or os.path.join(os.path.dirname(
+            os.sys.executable), "mavproxy.py")
+        out_port = free_port()
+        self.tel = mavutil.mavlink_connection(f"udpin:127.0.0.1:{out_port}", dialect="common")
+        self.log = tmp / "mavproxy.log"
+        self.p = subprocess.Popen(
+            [os.sys.executable, exe, "--master", f"udpin:127.0.0.1:{stack.ports['gcs']}",
+             "--out", f"udpout:127.0.0.1:{out_port}", "--target-system", "1",
+             "--state-basedir", str(tmp)],
+            stdin=subprocess.PIPE, stdout=open(self.log, "w"), stderr=subprocess.STDOUT,
+            text=True, cwd=tmp)
+
+    def type(self, line: str) -> None:
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
+
+    def text(self) -> str:
+        return self.log.read_text(errors="replace")
+
+    def until(self, pred, typ: str, timeout: float, what: str):
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            m = self.tel.recv_match(type=typ, blocking=True, timeout=0.2)
+            if m is not None and m.get_srcSystem() == 1 and pred(m):
+                return m
+        raise AssertionError(f"MAVProxy: no {what} within {timeout} s\n{self.text()[-3000:]}")
+
+    def close(self) -> None:
+        if self.p.poll() is None:
+            try:
+                self.p.stdin.close()          # end of input: MAVProxy quits
+                self.p.wait(timeout=3)
+            except (BrokenPipeError, subprocess.TimeoutExpired):
+                self.p.kill()
+                self.p.wait(timeout=5)
+        self.tel.close()
+
+
+def test_mavproxy_arms_takes_off_and_lands(stack, tmp_path):
+    """MAVProxy's own commands: `arm throttle`, `takeoff 1.5` (NAV_TAKEOFF with param7 =
+    1.5, which PX4 takes as below the minimum, i.e. MIS_TAKEOFF_ALT), and for the
+    landing `long NAV_LAND` (MAV_CMD_NAV_LAND, QGroundControl's Land: MAVProxy's `land` is
+    ArduPilot's DO_LAND_START, and its `mode LAND` fails on PX4 in MAVProxy 1.8 with
+    pymavlink 2.4.50 before anything is sent)."""
+    mp = MavProxy(stack, tmp_path)
+    try:
+        _wait(lambda: "Detected vehicle 1:1" in mp.text(), 30, "MAVProxy to see the drone")
+        mp.until(lambda m: m.onboard_control_sensors_health &
+                 mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK, "SYS_STATUS", 20, "pre-arm ok")
+        mp.type("arm throttle")
+        mp.until(lambda m: m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                 "HEARTBEAT", 10, "armed heartbeat")
+        mp.type("takeoff 1.5")
+        mp.until(lambda m: m.z < -1.3, "LOCAL_POSITION_NED", 30, "the climb above 1.3 m")
+        mp.until(lambda m: abs(m.z + 1.5) < 0.1 and abs(m.vz) < 0.1, "LOCAL_POSITION_NED",
+                 20, "the hover at 1.5 m")
+        mp.type("long NAV_LAND")
+        mp.until(lambda m: m.landed_state == mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND,
+                 "EXTENDED_SYS_STATE", 40, "the landing")
+        mp.until(lambda m: not m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                 "HEARTBEAT", 20, "the disarm after the landing")
+        lp = mp.until(lambda m: True, "LOCAL_POSITION_NED", 5, "a position")
+        assert abs(lp.z) < 0.1
+    finally:
+        mp.close()
