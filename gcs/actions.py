@@ -10,7 +10,7 @@ import time
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
 
 from .common import EXIT_OK, CliError, Progress, say
-from .link import M, VehicleTimer, armed, result_name
+from .link import M, VehicleTimer, armed, mode_name, result_name
 from .params import get_one, value_of
 from .session import with_link
 from .supervisor import supervisor_request, supervisor_state
@@ -88,10 +88,24 @@ def do_takeoff(session, g, sysid, alt=1.5, wait=True):
             raise CliError(f"{e}; {disarm_again(g, sysid)}") from None
         raise
     if wait:
-        wait_for(g, session, sysid, lambda m: abs(m.z - (z0 - alt)) < 0.05 and abs(m.vz) < 0.1,
-                 30, f"the hover {alt:.2f} m up", ("LOCAL_POSITION_NED",))
-        say(f"hovering at {alt:.2f} m")
+        m = wait_for(g, session, sysid, lambda m: _hovering(g, sysid, m, z0, alt), 30,
+                     f"the hover {alt:.2f} m up", ("LOCAL_POSITION_NED",))
+        h = z0 - m.z
+        say(f"hovering at {alt:.2f} m" if abs(h - alt) < 0.05 else
+            f"hovering at {h:.2f} m (the vehicle's takeoff height: it raises one below "
+            "MIS_TAKEOFF_ALT, as PX4)")
     return EXIT_OK
+
+
+def _hovering(g, sysid, m, z0: float, alt: float) -> bool:
+    """At the asked height and still; or, where the vehicle chose its own height (PX4
+    takes one below MIS_TAKEOFF_ALT as MIS_TAKEOFF_ALT), done with the takeoff (back in
+    AUTO.LOITER), well off the ask and still."""
+    if abs(m.z - (z0 - alt)) < 0.05 and abs(m.vz) < 0.1:
+        return True
+    hb = g.last.get((sysid, "HEARTBEAT"))
+    return hb is not None and mode_name(hb.custom_mode) == "AUTO.LOITER" and \
+        z0 - m.z > 0.1 and abs(z0 - m.z - alt) > 0.2 and abs(m.vz) < 0.05
 
 
 TAKEOFF_MAX_M = 100.0     # MIS_TAKEOFF_ALT's upper bound: the vehicle refuses higher

@@ -102,8 +102,8 @@ def cmd_rate(args) -> int:
 
     def run(session, g, sysid):
         res = g.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, us, sysid=sysid)
-        what = {INTERVAL_DEFAULT_US: "its default rate", INTERVAL_STOP_US: "stopped"}.get(
-            us, f"{1e6 / us:g} Hz")
+        what = {INTERVAL_DEFAULT_US: "its default rate", INTERVAL_STOP_US: "stopped"}.get(us) \
+            or f"{1e6 / us:g} Hz"
         report_result(g, res, f"set {name} to {what}")
         say(f"{name}: {measured_rate(g, sysid, name):.1f} Hz measured over "
             f"{MEASURE_S:g} s of vehicle time")

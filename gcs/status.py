@@ -27,12 +27,12 @@ def rover_mode_name(custom_mode: int) -> str:
     return ROVER_MODE_NAMES.get(custom_mode) or mode_name(custom_mode)
 
 
-def _vehicle_fields(L, d: int) -> dict:
-    """(value, source message) of the drone's fields."""
+def _vehicle_fields(L, d: int, namer=mode_name) -> dict:
+    """(value, source message) of the vehicle's fields; ``namer`` names its modes."""
     out = {}
     hb = L.get((d, "HEARTBEAT"))
     if hb is not None:
-        out["mode"] = mode_name(hb.custom_mode), "HEARTBEAT"
+        out["mode"] = namer(hb.custom_mode), "HEARTBEAT"
         out["armed"] = armed(hb), "HEARTBEAT"
     ess = L.get((d, "EXTENDED_SYS_STATE"))
     if ess is not None:
@@ -78,7 +78,7 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=
     t_end = time.monotonic() + seconds
     while time.monotonic() < t_end:
         g.pump(0.05)
-    fields = _vehicle_fields(g.last, d)
+    fields = _vehicle_fields(g.last, d, rover_mode_name if d == r else mode_name)
     fields.update(_rover_fields(g.last, d, r))
     # the EHGO stream (DEBUG_VECT, NAMED_VALUE_FLOAT by name), kept by the Watcher
     fields.update({k: (v, f"ehgo {k}") for k, v in getattr(g, "ehgo", {}).items()})

@@ -204,6 +204,7 @@ class ScriptedLink:
         self.t = 1.0
         self.m = SimpleNamespace(mav=SimpleNamespace(param_request_read_send=lambda *a: None))
         self.ceiling_z = ceiling_z
+        self.last = {}
 
     def vehicle_s(self, sysid=1):
         self.t += 0.5
