@@ -101,7 +101,13 @@ SPECS: list[ParamSpec] = [
     ParamSpec("GF_Z_MAX", FLOAT, -1e4, 1e4, "geofence box, down max (m)"),
     ParamSpec("FS_POS_JUMP", FLOAT, 0.01, 100.0, "reject mocap samples this far from the estimate (m)"),
     ParamSpec("FS_ROVER_TO", FLOAT, 0.05, 10.0, "rover (LANDING_TARGET) lost after this (s)"),
+    ParamSpec("COM_OF_LOSS_T", FLOAT, 0.0, 60.0, "offboard setpoints lost after this (s)"),
+    ParamSpec("COM_OBL_RC_ACT", INT, 0, 7, "on offboard loss (PX4 values): 0 position hold, "
+              "3 return, 4 land, 5 hold (1, 2, 6, 7 not supported here)"),
 ]
+# COM_OBL_RC_ACT (PX4's numbers) <-> the action's name
+OBL_ACTIONS = {0: "hold", 3: "rtl", 4: "land", 5: "hold"}
+OBL_CODES = {"hold": 0, "rtl": 3, "land": 4}
 BY_NAME = {s.name: s for s in SPECS}
 
 
@@ -150,6 +156,8 @@ class ParamStore:
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
             "GF_Y_MAX": st.fence_max_ned_m[1], "GF_Z_MAX": st.fence_max_ned_m[2],
             "FS_POS_JUMP": st.max_position_jump_m, "FS_ROVER_TO": st.rover_timeout_s,
+            "COM_OF_LOSS_T": st.offboard_loss_s,
+            "COM_OBL_RC_ACT": OBL_CODES[st.offboard_loss_action],
         }
         assert set(self.values) == set(BY_NAME)
         self._gains, self._guidance = gains, guidance
@@ -201,6 +209,9 @@ class ParamStore:
         if not np.all(np.roots([1.0, *a]).real < 0):
             raise ParamError("EHGO_ALPHA*: the rover block's polynomial (31) would not be "
                              "Hurwitz")
+        if v["COM_OBL_RC_ACT"] not in OBL_ACTIONS:
+            raise ParamError(f"COM_OBL_RC_ACT: {v['COM_OBL_RC_ACT']} not supported here "
+                             "(0 position hold, 3 return, 4 land, 5 hold)")
         if v["LND_PAUSE_R"] < v["LND_RADIUS"]:
             raise ParamError("LND_PAUSE_R must be at least LND_RADIUS")
         for ax in "XYZ":
@@ -251,7 +262,9 @@ class ParamStore:
             gcs_except_mission=bool(int(v["COM_DLL_EXCEPT"]) & 1),
             failure_injection=bool(v["SYS_FAILURE_EN"]),
             late_fusion=bool(v["EHGO_LATE_FUSE"]),
-            mocap_delay_s=v["EHGO_EV_DELAY"] / 1000.0)
+            mocap_delay_s=v["EHGO_EV_DELAY"] / 1000.0,
+            offboard_loss_s=v["COM_OF_LOSS_T"],
+            offboard_loss_action=OBL_ACTIONS[int(v["COM_OBL_RC_ACT"])])
 
     # --- files
     def save(self, path: str | Path) -> None:

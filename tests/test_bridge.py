@@ -205,7 +205,7 @@ def test_two_pairs_fly_at_once_each_on_its_own_namespace(tmp_path):
         a.start_bridge()
         b.start_bridge()
         ga, gb = Gcs(a), Gcs(b)
-        _takeoff(ga, 1.0)
+        _takeoff(ga, 1.5)                   # MIS_TAKEOFF_ALT is the least (PX4)
         assert gb.recv(["HEARTBEAT"], 5, sysid=3) is not None
         _takeoff_b = gb
         ok = _takeoff_b.wait(lambda m: m.onboard_control_sensors_health &
@@ -217,7 +217,7 @@ def test_two_pairs_fly_at_once_each_on_its_own_namespace(tmp_path):
         hb = gb.wait(lambda m: abs(m.z + 2.0) < 0.05, 20, sysid=3)
         assert hb is not None and abs(hb.x - 4.0) < 0.05 and abs(hb.y - 2.0) < 0.05
         pa = ga.local_position(sysid=1)
-        assert abs(pa.z + 1.0) < 0.05 and abs(pa.x) < 0.05
+        assert abs(pa.z + 1.5) < 0.05 and abs(pa.x) < 0.05
         # each rover reports as its own system
         assert gb.recv(["HEARTBEAT"], 5, sysid=4).type == MAV.MAV_TYPE_GROUND_ROVER
         assert ga.recv(["HEARTBEAT"], 5, sysid=2).type == MAV.MAV_TYPE_GROUND_ROVER

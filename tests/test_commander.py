@@ -205,18 +205,27 @@ def test_takeoff_refused_when_not_armed():
     assert s.c.mode is M.AUTO_LOITER and s.c.landed is LandedState.ON_GROUND
 
 
-@pytest.mark.parametrize("h,ok", [(0.19, False), (0.2, True), (100.0, True), (100.01, False),
-                                  (-1.0, False)])
-def test_takeoff_height_bounds(h, ok):
+@pytest.mark.parametrize("h,flies_to,warned", [
+    (0.19, 1.5, True), (-486.5, 1.5, True), (math.nan, 1.5, False), (1.46, 1.46, False),
+    (2.0, 2.0, False), (30.0, 30.0, False), (30.01, None, False), (100.01, None, False)])
+def test_takeoff_below_the_minimum_flies_to_mis_takeoff_alt(h, flies_to, warned):
+    """PX4: below MIS_TAKEOFF_ALT (MAVProxy's `takeoff 1.5` is 486.5 m below home AMSL)
+    takes off to MIS_TAKEOFF_ALT with a warning; above the fence's top it is refused."""
     s = Sim()
     s.arm()
+    s.events()
     res, text = s.takeoff(h)
-    if ok:
-        assert (res, text) == (ACC, "taking off")
-        assert s.c.mode is M.AUTO_TAKEOFF and s.c.takeoff_z == pytest.approx(-h)
-    else:
-        assert res is DENIED and text == f"takeoff refused: height {h:.2f} m out of [0.2, 100]"
+    if flies_to is None:
+        assert res is DENIED and text == (f"takeoff refused: {h:.2f} m up is above the limit "
+                                          "(100 m, geofence 30 m up)")
         assert s.c.mode is M.AUTO_LOITER and s.c.landed is LandedState.ON_GROUND
+        return
+    assert (res, text) == (ACC, "taking off")
+    assert s.c.mode is M.AUTO_TAKEOFF and s.c.takeoff_z == pytest.approx(-flies_to)
+    ev = s.events()
+    assert (ev[0] == f"warning: takeoff altitude {h:.2f} m is below the minimum: taking off "
+            "to MIS_TAKEOFF_ALT 1.50 m") is warned
+    assert ev[-1] == f"mode AUTO.TAKEOFF: to {flies_to:.2f} m"
 
 
 def test_takeoff_default_height_is_mis_takeoff_alt():
@@ -232,12 +241,12 @@ def test_takeoff_is_relative_to_where_it_is():
     s = Sim()
     s.p[:] = (1.0, -2.0, -0.4)                      # on a platform 0.4 m up
     s.arm()
-    assert s.takeoff(1.0) == (ACC, "taking off")
-    assert s.c.hold_ned == pytest.approx([1.0, -2.0, -1.4])
+    assert s.takeoff(2.0) == (ACC, "taking off")
+    assert s.c.hold_ned == pytest.approx([1.0, -2.0, -2.4])
     assert s.c.landed is LandedState.TAKEOFF
     g = s.tick()
     assert g.source is RefSource.ANCHOR and g.motors is Motors.FLY
-    assert g.target == pytest.approx([1.0, -2.0, -1.4])
+    assert g.target == pytest.approx([1.0, -2.0, -2.4])
     assert g.vmax.tolist() == [2.5, 2.5, 1.0]        # REF_VXY_MAX, REF_VZ_MAX
 
 
@@ -271,7 +280,7 @@ def test_set_mode_takeoff_takes_off_to_the_default_height():
 
 
 # ====================================================================== modes
-@pytest.mark.parametrize("mode", [M.MANUAL, M.ALTCTL, M.OFFBOARD, M.AUTO_READY])
+@pytest.mark.parametrize("mode", [M.MANUAL, M.ALTCTL, M.AUTO_READY])
 def test_unsupported_modes(mode):
     s = airborne(Sim())
     assert s.set_mode(mode) == (UNSUP, f"mode {mode.px4_name} is not supported here")
@@ -366,6 +375,16 @@ def test_reposition_inside_the_fence_only():
         (DENIED, "reposition refused: target outside the geofence")
     assert s.c.cmd_reposition(s.now(), np.array([2.0, 1.0, -2.0])) == (ACC, "repositioning")
     assert s.tick().target.tolist() == [2.0, 1.0, -2.0]
+
+
+@pytest.mark.parametrize("z,text", [
+    (0.5, "z is down in NED: 0.50 m is below the ground; did you mean -0.50?"),
+    (-0.05, "z is down in NED: -0.05 m is at the ground")])
+def test_reposition_at_or_below_the_ground_refused_with_z_is_down(z, text):
+    s = airborne(Sim())
+    assert s.c.cmd_reposition(s.now(), np.array([1.0, 0.0, z])) == \
+        (DENIED, "reposition refused: " + text)
+    assert s.c.mode is M.AUTO_LOITER and s.tick().target.tolist() == [0.0, 0.0, -1.5]
 
 
 # ====================================================================== land detector
@@ -761,10 +780,10 @@ def test_events_are_values_taken_once_in_order():
     s = Sim()
     assert s.c.take_events() == []
     s.arm()
-    s.takeoff(1.0)
+    s.takeoff(2.0)
     taken = s.c.take_events()
-    assert taken == ["armed", "mode AUTO.TAKEOFF: to 1.00 m"]
+    assert taken == ["armed", "mode AUTO.TAKEOFF: to 2.00 m"]
     assert s.c.take_events() == []
     s.arm(False, force=True)
-    assert taken == ["armed", "mode AUTO.TAKEOFF: to 1.00 m"]    # a value, not a view
+    assert taken == ["armed", "mode AUTO.TAKEOFF: to 2.00 m"]    # a value, not a view
     assert s.c.take_events() == ["disarmed by command"]

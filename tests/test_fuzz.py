@@ -88,7 +88,7 @@ class Fuzzer:
 def test_fuzzed_mavlink_and_zenoh_while_hovering(make_stack):
     st = make_stack(rover=False)
     g = Gcs(st)
-    _takeoff(g, 1.0, tol=0.02)
+    _takeoff(g, 1.5, tol=0.02)             # MIS_TAKEOFF_ALT is the least (PX4)
     p0 = g.local_position()
     bridge_local = int(re.search(r"local=udp:127.0.0.1:(\d+)", st.procs[1].text()).group(1))
     targets = [("127.0.0.1", st.ports[k]) for k in ("gcs_local", "api_local", "bridge")]

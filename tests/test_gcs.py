@@ -154,8 +154,8 @@ def test_signed_session_signs_every_command_and_an_unsigned_one_is_dropped(tmp_p
         assert r.returncode == 1 and "Traceback" not in r.stderr, r.stdout + r.stderr
         r = gcs(session, "param", "get", "LND_DWELL")
         assert r.returncode == 0 and "LND_DWELL = 0.3" in r.stdout, r.stdout + r.stderr
-        r = gcs(session, "takeoff", "--alt", "1.0")
-        assert r.returncode == 0 and "hovering at 1.00 m" in r.stdout, r.stdout + r.stderr
+        r = gcs(session, "takeoff", "--alt", "1.5")     # MIS_TAKEOFF_ALT is the least (PX4)
+        assert r.returncode == 0 and "hovering at 1.50 m" in r.stdout, r.stdout + r.stderr
         r = gcs(session, "land")
         assert r.returncode == 0, r.stdout + r.stderr
     finally:

@@ -53,9 +53,9 @@ def test_drone_process_recording_replays_in_a_fresh_core(tmp_path):
         assert g.wait(lambda m: m.onboard_control_sensors_health &
                       MAV.MAV_SYS_STATUS_PREARM_CHECK, 30, types=("SYS_STATUS",)) is not None
         assert g.command(MAV.MAV_CMD_COMPONENT_ARM_DISARM, 1) == MAV.MAV_RESULT_ACCEPTED
-        assert g.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, 488.0 + 1.2) == \
+        assert g.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, 488.0 + 1.6) == \
             MAV.MAV_RESULT_ACCEPTED
-        assert g.wait(lambda m: abs(m.z + 1.2) < 0.05, 30, types=("LOCAL_POSITION_NED",))
+        assert g.wait(lambda m: abs(m.z + 1.6) < 0.05, 30, types=("LOCAL_POSITION_NED",))
         assert g.command(MAV.MAV_CMD_DO_FOLLOW, 2, 1.0) == MAV.MAV_RESULT_ACCEPTED
         g.wait(lambda m: False, 3.0, types=("HEARTBEAT",))           # follow for 3 s
         assert g.command(MAV.MAV_CMD_NAV_LAND, 0, 2) == MAV.MAV_RESULT_ACCEPTED

@@ -245,7 +245,7 @@ def test_motion_capture_loss_failsafe(make_stack):
     st = make_stack(speed=2.0, rover=False,
                     drone_extra=("--set", "failsafe.mocap_hold_s=1.0"))
     g = Gcs(st)
-    _takeoff(g, 1.0, speed=2.0)
+    _takeoff(g, 1.5, speed=2.0)             # MIS_TAKEOFF_ALT is the least (PX4)
     st.procs[-1].popen.terminate()         # the bridge goes: no more motion capture
     st.procs[-1].popen.wait(timeout=10)
     assert g.wait(lambda m: "motion capture lost" in m.text, 5, types=("STATUSTEXT",))

@@ -76,7 +76,7 @@ def test_geofence_breach_lands(make_stack):
     st = make_stack(speed=2.0, rover=False,
                     drone_extra=("--set", "failsafe.fence_max_ned_m=[1.0, 50.0, 1.0]"))
     g = Gcs(st)
-    _takeoff(g, 1.0, speed=2.0)
+    _takeoff(g, 1.5, speed=2.0)             # MIS_TAKEOFF_ALT is the least (PX4)
     # a reposition outside the box is refused; one inside but past it by drift is not
     assert g.m.mav.command_int_send(1, 1, MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_CMD_DO_REPOSITION,
                                     0, 0, -1, 0, 0, NAN, 30000, 0, -1.0) is None

@@ -41,6 +41,8 @@ class VehicleSettings:
     failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
     late_fusion: bool = True              # late motion capture fused at its own time
     mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
+    offboard_loss_s: float = 1.0          # COM_OF_LOSS_T: offboard setpoints lost after this
+    offboard_loss_action: str = "hold"    # COM_OBL_RC_ACT: then hold, land or rtl
 
 
 def parse_key(text: str) -> bytes | None:

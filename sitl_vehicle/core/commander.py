@@ -18,6 +18,7 @@ from sitl_vehicle.config import GuidanceParams, VehicleSettings
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
+from sitl_vehicle.core.offboard import OffboardState, offboard_reference
 
 
 @dataclass(slots=True)
@@ -49,6 +50,8 @@ class Guidance:
     motors: Motors
     snap_z: bool = False
     hold_on_prediction: bool = False   # motion capture lost: run the observer open loop
+    v_ff: np.ndarray | None = None     # offboard: the target's velocity and acceleration,
+    a_ff: np.ndarray | None = None     # fed forward (offboard.tracking_filter_step)
 
 
 @dataclass
@@ -100,6 +103,7 @@ class Commander:
     t_mocap_lost: float | None = None
     events: list[str] = field(default_factory=list)
     last: Inputs | None = None
+    offboard: OffboardState = field(default_factory=OffboardState)
 
     # ------------------------------------------------------------------ helpers
     def _say(self, text: str) -> None:
@@ -162,9 +166,15 @@ class Commander:
             return MavResult.DENIED, "takeoff refused: not armed"
         if self.in_air and self.mode is not FlightMode.AUTO_TAKEOFF:
             return MavResult.TEMPORARILY_REJECTED, "takeoff refused: already flying"
-        h = self.settings.takeoff_alt_m if height_m is None else height_m
-        if not 0.2 <= h <= 100.0:
-            return MavResult.DENIED, f"takeoff refused: height {h:.2f} m out of [0.2, 100]"
+        h_min = self.settings.takeoff_alt_m
+        h = h_min if height_m is None or not math.isfinite(height_m) else height_m
+        if h > 100.0 or inp.p_ned[2] - h < self.settings.fence_min_ned_m[2]:
+            return MavResult.DENIED, (f"takeoff refused: {h:.2f} m up is above the limit "
+                                      f"(100 m, geofence {-self.settings.fence_min_ned_m[2]:g} m up)")
+        if h < h_min - 0.05:      # PX4: below the minimum takes off to MIS_TAKEOFF_ALT
+            self._say(f"warning: takeoff altitude {h:.2f} m is below the minimum: "
+                      f"taking off to MIS_TAKEOFF_ALT {h_min:.2f} m")
+            h = h_min
         self.hold_ned = inp.p_ned.copy()
         self.takeoff_z = inp.p_ned[2] - h       # above where it is (ground or platform)
         self.hold_ned[2] = self.takeoff_z
@@ -174,9 +184,13 @@ class Commander:
         return MavResult.ACCEPTED, "taking off"
 
     def cmd_set_mode(self, inp: Inputs, mode: FlightMode) -> tuple[MavResult, str]:
-        if mode in (FlightMode.MANUAL, FlightMode.ALTCTL, FlightMode.OFFBOARD,
-                    FlightMode.AUTO_READY):
+        if mode in (FlightMode.MANUAL, FlightMode.ALTCTL, FlightMode.AUTO_READY):
             return MavResult.UNSUPPORTED, f"mode {mode.px4_name} is not supported here"
+        if mode is FlightMode.OFFBOARD and self.mode is not mode:
+            why = self.offboard.stream_problem(inp.t_s)
+            if why is not None:
+                return MavResult.TEMPORARILY_REJECTED, f"OFFBOARD refused: {why}"
+            self.offboard.start()
         if mode is FlightMode.AUTO_TAKEOFF:
             return self.cmd_takeoff(inp, None)
         if mode in (FlightMode.AUTO_FOLLOW_TARGET, FlightMode.AUTO_PRECLAND):
@@ -233,6 +247,11 @@ class Commander:
     def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
         if not self.armed or not self.in_air:
             return MavResult.DENIED, "reposition refused: not flying"
+        z = float(p_ned[2])
+        if z > -0.1:        # at or below the ground (NED: z is down)
+            hint = f"; did you mean {-z:.2f}?" if z > 0 else ""
+            return MavResult.DENIED, (f"reposition refused: z is down in NED: {z:.2f} m is "
+                                      f"{'below' if z > 0 else 'at'} the ground{hint}")
         if outside_fence(p_ned, self.settings):
             return MavResult.DENIED, "reposition refused: target outside the geofence"
         self._set_mode(FlightMode.AUTO_LOITER, "reposition")
@@ -261,6 +280,8 @@ class Commander:
             self._after_landing(inp)
             return Guidance(RefSource.ROVER if self.landed_on_rover else RefSource.ANCHOR,
                             np.array([0.0, 0.0, 0.3]), np.array([vxy, vxy, vz]), Motors.IDLE)
+        if on_ground and self.mode is FlightMode.OFFBOARD:
+            return self._offboard(inp, vxy, vz)
         if on_ground and self.mode is not FlightMode.AUTO_TAKEOFF and \
                 self.mode is not FlightMode.AUTO_MISSION:
             if st.disarm_preflight_s > 0 and inp.t_s - self.t_armed > st.disarm_preflight_s:
@@ -292,7 +313,37 @@ class Commander:
                             Motors.FLY)
         if mode is FlightMode.AUTO_PRECLAND:
             return self._precland(inp, vxy, vz)
+        if mode is FlightMode.OFFBOARD:
+            return self._offboard(inp, vxy, vz)
         return self._hold(self.hold_ned, vxy, vz)
+
+    def _offboard(self, inp: Inputs, vxy: float, vz: float) -> Guidance:
+        """OFFBOARD: the setpoint's reference (offboard.py); on the ground, idle until a
+        setpoint asks to climb; COM_OF_LOSS_T without a setpoint: COM_OBL_RC_ACT."""
+        st, ob, vmax = self.settings, self.offboard, np.array([vxy, vxy, vz])
+        if ob.lost(inp.t_s, st.offboard_loss_s):
+            age = math.inf if ob.t_last is None else inp.t_s - ob.t_last
+            self._say(f"failsafe: offboard setpoints lost for {age:.2f} s (COM_OF_LOSS_T "
+                      f"{st.offboard_loss_s:g} s), action {st.offboard_loss_action}")
+            self.hold_ned = inp.p_ned.copy()
+            mode = {"land": FlightMode.AUTO_LAND, "rtl": FlightMode.AUTO_RTL}.get(
+                st.offboard_loss_action, FlightMode.AUTO_LOITER)
+            self._enter(inp, mode, "offboard setpoints lost")
+            return self._hold(self.hold_ned, vxy, vz)
+        target, v_ff, a_ff, held = offboard_reference(ob, inp.p_ned, inp.v_ned, inp.t_s, vmax,
+                                                      st.fence_min_ned_m, st.fence_max_ned_m)
+        if held and (text := ob.warn("fence", inp.t_s, "warning: offboard setpoint outside "
+                                     "the geofence: held at the fence")):
+            self._say(text)
+        if self.landed is LandedState.ON_GROUND:
+            if target[2] > inp.p_ned[2] - 0.2:         # not asked to climb: idle
+                if st.disarm_preflight_s > 0 and inp.t_s - self.t_armed > st.disarm_preflight_s:
+                    self._disarm(f"auto-disarmed: no takeoff within {st.disarm_preflight_s:g} s")
+                return Guidance(RefSource.ANCHOR, inp.p_ned.copy(), vmax, Motors.IDLE)
+            self.landed = LandedState.TAKEOFF
+        if self.landed is LandedState.TAKEOFF and inp.p_ned[2] < -0.3:
+            self.landed = LandedState.IN_AIR
+        return Guidance(RefSource.ANCHOR, target, vmax, Motors.FLY, v_ff=v_ff, a_ff=a_ff)
 
     def _hold(self, p, vxy, vz) -> Guidance:
         return Guidance(RefSource.ANCHOR, np.asarray(p, float).copy(), np.array([vxy, vxy, vz]),

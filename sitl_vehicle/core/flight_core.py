@@ -30,6 +30,7 @@ from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
+from sitl_vehicle.core.offboard import Setpoint, tracking_filter_step
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack
 from sitl_vehicle.params import ParamStore
 
@@ -104,7 +105,8 @@ class FlightCore:
         if not self.events and not self.cmdr.events:
             return []
         for text in self.cmdr.take_events():
-            sev = "warning" if "failsafe" in text or "refused" in text else "info"
+            sev = "warning" if "failsafe" in text or "refused" in text or \
+                text.startswith("warning") else "info"
             self.events.append((sev, text))
         ev, self.events = self.events, []
         return ev
@@ -172,6 +174,14 @@ class FlightCore:
         if self.inputs is None:
             return MavResult.TEMPORARILY_REJECTED, "vehicle starting"
         return getattr(self.cmdr, f"cmd_{name}")(self.inputs, *args)
+
+    def offboard_setpoint(self, sp: Setpoint) -> None:
+        """An offboard setpoint (SET_POSITION_TARGET_LOCAL_NED, decoded in absolute NED),
+        heard now (between ticks: at the last tick's time)."""
+        self._record("offboard_setpoint", sp)
+        text = self.cmdr.offboard.receive(sp, self.t)
+        if text:
+            self._event("warning", text)
 
     def set_mission(self, items: list[MissionItem]) -> None:
         self._record("set_mission", items)
@@ -347,8 +357,12 @@ class FlightCore:
                 self.off[2] = gd.target[2]
                 self.off[5] = self.off[8] = self.off[11] = 0.0
             g = self.cmdr.guidance
-            offset_filter_step(self.off, gd.target, gd.vmax, g.max_accel_mps2,
-                               g.bandwidth_radps, self.dt)
+            if gd.v_ff is not None:      # offboard: the setpoint's feedforward
+                tracking_filter_step(self.off, gd.target, gd.v_ff, gd.a_ff, gd.vmax,
+                                     g.max_accel_mps2, g.bandwidth_radps, self.dt)
+            else:
+                offset_filter_step(self.off, gd.target, gd.vmax, g.max_accel_mps2,
+                                   g.bandwidth_radps, self.dt)
             u0 = self.ap.mem[MEM_URHO:MEM_URHO + 3].copy()
             w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off, predict=late).copy()
             self.fusion.record(self.k, u0, self.ap.diag[D_URHO1:D_URHO1 + 3])

@@ -12,6 +12,7 @@ from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.core.commander import MISSION_COMMANDS, MissionItem
 from sitl_vehicle.core.modes import FlightMode, MavResult
+from sitl_vehicle.core.offboard import Setpoint
 from sitl_vehicle.mavlink.geodesy import global_to_local
 from sitl_vehicle.mavlink.px4 import command_params
 
@@ -69,6 +70,11 @@ def decode_command(msg, p_ned: np.ndarray, origin) -> CoreCommand | Refused | No
         target = reposition_target(msg, p, is_int, p_ned, origin)
         if target is None:
             return Refused(MavResult.DENIED, "reposition: invalid or missing position")
+        local = is_int and msg.frame in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_OFFSET_NED)
+        if not local and target[2] > -0.1:       # a global altitude at or below home
+            return Refused(MavResult.DENIED, f"reposition refused: altitude "
+                           f"{origin.alt_m - target[2]:.2f} m AMSL is at or below the ground "
+                           f"(home {origin.alt_m:.2f} m AMSL)")
         return CoreCommand("reposition", (target,))
     if c == M.MAV_CMD_DO_FOLLOW:
         return CoreCommand("follow", (p[1] if fin[1] else None,))
@@ -132,3 +138,45 @@ def mission_item_to_local(m, origin, fence_min, fence_max) -> MissionItem:
            m.param4, int(x) if is_int else int(x * 1e7), int(y) if is_int else int(y * 1e7),
            m.z)
     return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, raw)
+
+
+# SET_POSITION_TARGET_LOCAL_NED: the frames we take (PX4's), and the type mask's bits
+SETPOINT_FRAMES = {M.MAV_FRAME_LOCAL_NED: "LOCAL_NED", M.MAV_FRAME_LOCAL_OFFSET_NED:
+                   "LOCAL_OFFSET_NED", M.MAV_FRAME_BODY_NED: "BODY_NED",
+                   M.MAV_FRAME_BODY_OFFSET_NED: "BODY_OFFSET_NED"}
+MASK_FORCE, MASK_YAW, MASK_YAW_RATE = 512, 1024, 2048
+
+
+def decode_setpoint(msg, p_ned: np.ndarray, yaw_rad: float) -> Setpoint | Refused:
+    """A SET_POSITION_TARGET_LOCAL_NED as an absolute NED setpoint (offboard.Setpoint),
+    PX4's way: a field the type mask ignores (bit set), or a NaN, sets nothing on its
+    axis. LOCAL_NED is absolute; LOCAL_OFFSET_NED's position is relative to the drone;
+    BODY_NED and BODY_OFFSET_NED are relative to the drone and turned by its yaw
+    (velocity and acceleration too). Refused: another frame, force setpoints, infinite
+    values, nothing set."""
+    mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
+    if frame not in SETPOINT_FRAMES:
+        return Refused(MavResult.UNSUPPORTED, f"offboard setpoint: frame {frame} not supported "
+                       f"({', '.join(SETPOINT_FRAMES.values())})")
+    if mask & MASK_FORCE:
+        return Refused(MavResult.UNSUPPORTED, "offboard setpoint: force setpoints (type mask "
+                       "bit 9) are not supported")
+
+    def group(names, bit0):
+        return [math.nan if mask & (bit0 << i) else float(getattr(msg, n))
+                for i, n in enumerate(names)]
+    p, v, a = group("xyz", 1), group(("vx", "vy", "vz"), 8), group(("afx", "afy", "afz"), 64)
+    yaw = math.nan if mask & MASK_YAW else float(msg.yaw)
+    yaw_rate = math.nan if mask & MASK_YAW_RATE else float(msg.yaw_rate)
+    if any(math.isinf(x) for x in (*p, *v, *a, yaw, yaw_rate)):
+        return Refused(MavResult.DENIED, "offboard setpoint: infinite value")
+    if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
+        c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+        p, v, a = ([c * g[0] - s * g[1], s * g[0] + c * g[1], g[2]] for g in (p, v, a))
+    if frame != M.MAV_FRAME_LOCAL_NED:
+        p = [p[i] + float(p_ned[i]) for i in range(3)]
+    sp = Setpoint(tuple(p), tuple(v), tuple(a), yaw, yaw_rate)
+    if sp.empty:
+        return Refused(MavResult.DENIED, "offboard setpoint: the type mask ignores every "
+                       "position, velocity and acceleration")
+    return sp

@@ -19,7 +19,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.core.modes import MavResult
-from sitl_vehicle.mavlink.decode import CoreCommand, Refused, decode_command
+from sitl_vehicle.mavlink.decode import CoreCommand, Refused, decode_command, decode_setpoint
 from sitl_vehicle.mavlink.missions import MissionServer
 from sitl_vehicle.mavlink.params_proto import ParamServer
 from sitl_vehicle.mavlink.px4 import command_params, ftp_reply
@@ -27,6 +27,7 @@ from sitl_vehicle.mavlink.telemetry import ID_TO_STREAM
 from sitl_vehicle.params import ParamError
 from sitl_vehicle.sync import MARKER_NAME
 
+SETPOINT_WARN_S = 5.0
 MOCAP_TIME_FIELD = {"ODOMETRY": "time_usec", "ATT_POS_MOCAP": "time_usec",
                     "VISION_POSITION_ESTIMATE": "usec"}
 
@@ -39,6 +40,7 @@ class DroneServer:
         self.missions = MissionServer(edge, cfg)
         self.mocap_latency: list[tuple[float, float]] = []
         self.rejected_decode = 0        # mocap/rover samples refused before the core
+        self._setpoint_warned = -math.inf
 
     def handle(self, msg, link, addr) -> None:
         try:
@@ -66,6 +68,12 @@ class DroneServer:
         elif typ in ("COMMAND_LONG", "COMMAND_INT"):
             if self._ours(msg):
                 self._command(msg, link, addr)
+        elif typ == "SET_POSITION_TARGET_LOCAL_NED":
+            if self._ours(msg):
+                self._setpoint(msg)
+        elif typ == "SET_MODE":
+            if self._ours(msg):
+                self._set_mode(msg, link, addr)
         elif typ in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
             if self._ours(msg):
                 self.params.handle(msg, link, addr)
@@ -109,6 +117,31 @@ class DroneServer:
             return
         tc = msg.time_usec / 1e6 if msg.time_usec else None
         self.core.rover_in(p, tc, self.edge.now_vehicle_s())
+
+    # ------------------------------------------------------------------ offboard
+    def _setpoint(self, msg) -> None:
+        """An offboard setpoint into the core; a bad one is dropped with a warning (at
+        most one each SETPOINT_WARN_S: a stream runs at 20 Hz or more)."""
+        core = self.core
+        if core.inputs is None:
+            return
+        sp = decode_setpoint(msg, core.inputs.p_ned, float(core.eul_meas[2]))
+        if isinstance(sp, Refused):
+            now = time.monotonic()
+            if now - self._setpoint_warned > SETPOINT_WARN_S:
+                self._setpoint_warned = now
+                self.edge.say(sp.text + " (ignored)", "warning")
+            return
+        core.offboard_setpoint(sp)
+
+    def _set_mode(self, msg, link, addr) -> None:
+        """SET_MODE (the message), answered as PX4 does: as DO_SET_MODE, with its ACK."""
+        cmd = M.MAVLink_command_long_message(msg.target_system, 0, M.MAV_CMD_DO_SET_MODE, 0,
+                                             msg.base_mode, (msg.custom_mode >> 16) & 0xFF,
+                                             (msg.custom_mode >> 24) & 0xFF, 0, 0, 0, 0)
+        cmd._header.srcSystem, cmd._header.srcComponent = msg.get_srcSystem(), \
+            msg.get_srcComponent()
+        self._command(cmd, link, addr)
 
     # ------------------------------------------------------------------ commands
     def ack(self, link, addr, msg, result: MavResult, text: str = "") -> None:
