@@ -56,6 +56,14 @@ def test_drone_process_recording_replays_in_a_fresh_core(tmp_path):
         assert g.command(MAV.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, NAN, NAN, NAN, 488.0 + 1.6) == \
             MAV.MAV_RESULT_ACCEPTED
         assert g.wait(lambda m: abs(m.z + 1.6) < 0.05, 30, types=("LOCAL_POSITION_NED",))
+        # a moment in OFFBOARD (its setpoints are inputs of the core too)
+        for i in range(30):
+            g.m.mav.set_position_target_local_ned_send(0, 1, 1, MAV.MAV_FRAME_LOCAL_NED,
+                                                       0b0000_1101_1110_0011, 0, 0, -1.6,
+                                                       0.2, 0, 0, 0, 0, 0, 0, 0)
+            g.pump(0.05)
+            if i == 5:
+                assert g.set_mode(6) == MAV.MAV_RESULT_ACCEPTED, g.texts
         assert g.command(MAV.MAV_CMD_DO_FOLLOW, 2, 1.0) == MAV.MAV_RESULT_ACCEPTED
         g.wait(lambda m: False, 3.0, types=("HEARTBEAT",))           # follow for 3 s
         assert g.command(MAV.MAV_CMD_NAV_LAND, 0, 2) == MAV.MAV_RESULT_ACCEPTED
@@ -71,6 +79,7 @@ def test_drone_process_recording_replays_in_a_fresh_core(tmp_path):
     core = FlightCore(setup, ParamStore(cfg.gains, cfg.guidance, cfg.settings))
     recorded, ours = replay(core, records)
     kinds = {r[1] for r in records}
-    assert {"mocap_in", "rover_in", "command", "gcs_heartbeat", "step"} <= kinds
+    assert {"mocap_in", "rover_in", "command", "gcs_heartbeat", "step",
+            "offboard_setpoint"} <= kinds
     assert len(ours) > 1000 and np.array_equal(recorded, ours)       # >10 s of flight
     assert core.cmdr.landed_on_rover

@@ -111,8 +111,9 @@ class OffboardState:
     def stream_problem(self, t_s: float) -> str | None:
         """Why the stream does not allow the switch to OFFBOARD (None: it does): a
         setpoint within the last 1/STREAM_MIN_HZ s, and no gap longer than that
-        between the setpoints of the last STREAM_WINDOW_S. PX4 asks for a live stream;
-        MAVSDK's Offboard.start() sends one setpoint, switches, and streams on."""
+        between the setpoints of the last STREAM_WINDOW_S (a stream that starts
+        afresh is a stream: MAVSDK's Offboard.start() sends one setpoint, switches,
+        and streams on; PX4 too takes the switch on a setpoint that is recent)."""
         gap_max = 1.0 / STREAM_MIN_HZ
         hint = "stream SET_POSITION_TARGET_LOCAL_NED at 2 Hz or more first"
         if not self.times:
@@ -120,9 +121,7 @@ class OffboardState:
         age = t_s - self.times[-1]
         if age > gap_max + 1e-9:
             return f"no setpoint for {age:.2f} s ({hint})"
-        recent = [x for x in self.times if x >= t_s - STREAM_WINDOW_S]
-        earlier = [x for x in self.times if x < t_s - STREAM_WINDOW_S]
-        seq = earlier[-1:] + recent
+        seq = [x for x in self.times if x >= t_s - STREAM_WINDOW_S]
         gaps = [b - a for a, b in zip(seq, seq[1:])]
         if gaps and max(gaps) > gap_max + 1e-9:
             return f"setpoints {max(gaps):.2f} s apart in the last second ({hint})"
