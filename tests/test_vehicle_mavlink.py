@@ -64,7 +64,7 @@ def test_commands_refusals_and_unknown(make_stack):
     assert g.command(31999) == MAV.MAV_RESULT_UNSUPPORTED
     assert g.command(400, 7) == MAV.MAV_RESULT_DENIED                 # bad param
     assert g.command(176, 1, 4, 9) == MAV.MAV_RESULT_TEMPORARILY_REJECTED  # PRECLAND, no rover
-    assert g.command(176, 1, 6, 0) == MAV.MAV_RESULT_UNSUPPORTED      # OFFBOARD
+    assert g.command(176, 1, 6, 0) == MAV.MAV_RESULT_TEMPORARILY_REJECTED  # OFFBOARD, no stream
     # capabilities and home, as MAVSDK asks for them
     assert g.command(512, MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == MAV.MAV_RESULT_ACCEPTED
     av = g.m.messages["AUTOPILOT_VERSION"]        # sent before the ACK
