@@ -199,6 +199,14 @@ def test_armed_in_offboard_on_the_ground_idles_then_takes_off_to_the_setpoint():
     assert s.c.landed is LandedState.IN_AIR
 
 
+def test_arming_in_offboard_without_setpoints_is_refused():
+    s = Sim()
+    stream(s, Setpoint(p=(0.0, 0.0, 0.0)), 0.5)
+    assert s.set_mode(M.OFFBOARD)[0] is ACC
+    s.tick(150)
+    assert s.arm() == (MavResult.DENIED, "arming refused: no offboard setpoints (COM_OF_LOSS_T)")
+
+
 def test_offboard_setpoint_outside_the_fence_held_with_a_warning_once():
     s = airborne(Sim())
     stream(s, Setpoint(p=(0.0, 0.0, -1.5)), 1.0)

@@ -131,6 +131,9 @@ class Commander:
             out.append("observer not converged")
         if outside_fence(inp.p_ned, self.settings):
             out.append("outside the geofence")
+        if self.mode is FlightMode.OFFBOARD and \
+                self.offboard.lost(inp.t_s, self.settings.offboard_loss_s):
+            out.append("no offboard setpoints (COM_OF_LOSS_T)")
         return out
 
     # ------------------------------------------------------------------ commands
@@ -166,11 +169,11 @@ class Commander:
             return MavResult.DENIED, "takeoff refused: not armed"
         if self.in_air and self.mode is not FlightMode.AUTO_TAKEOFF:
             return MavResult.TEMPORARILY_REJECTED, "takeoff refused: already flying"
-        h_min = self.settings.takeoff_alt_m
+        h_min, top = self.settings.takeoff_alt_m, -self.settings.fence_min_ned_m[2]
         h = h_min if height_m is None or not math.isfinite(height_m) else height_m
-        if h > 100.0 or inp.p_ned[2] - h < self.settings.fence_min_ned_m[2]:
+        if h > 100.0 or inp.p_ned[2] - h < -top:
             return MavResult.DENIED, (f"takeoff refused: {h:.2f} m up is above the limit "
-                                      f"(100 m, geofence {-self.settings.fence_min_ned_m[2]:g} m up)")
+                                      f"(100 m, geofence {top:g} m up)")
         if h < h_min - 0.05:      # PX4: below the minimum takes off to MIS_TAKEOFF_ALT
             self._say(f"warning: takeoff altitude {h:.2f} m is below the minimum: "
                       f"taking off to MIS_TAKEOFF_ALT {h_min:.2f} m")
@@ -321,14 +324,11 @@ class Commander:
         """OFFBOARD: the setpoint's reference (offboard.py); on the ground, idle until a
         setpoint asks to climb; COM_OF_LOSS_T without a setpoint: COM_OBL_RC_ACT."""
         st, ob, vmax = self.settings, self.offboard, np.array([vxy, vxy, vz])
-        if ob.lost(inp.t_s, st.offboard_loss_s):
-            age = math.inf if ob.t_last is None else inp.t_s - ob.t_last
-            self._say(f"failsafe: offboard setpoints lost for {age:.2f} s (COM_OF_LOSS_T "
-                      f"{st.offboard_loss_s:g} s), action {st.offboard_loss_action}")
+        lost = ob.loss_failsafe(inp.t_s, st.offboard_loss_s, st.offboard_loss_action)
+        if lost is not None:
+            self._say(lost[1])
             self.hold_ned = inp.p_ned.copy()
-            mode = {"land": FlightMode.AUTO_LAND, "rtl": FlightMode.AUTO_RTL}.get(
-                st.offboard_loss_action, FlightMode.AUTO_LOITER)
-            self._enter(inp, mode, "offboard setpoints lost")
+            self._enter(inp, lost[0], "offboard setpoints lost")
             return self._hold(self.hold_ned, vxy, vz)
         target, v_ff, a_ff, held = offboard_reference(ob, inp.p_ned, inp.v_ned, inp.t_s, vmax,
                                                       st.fence_min_ned_m, st.fence_max_ned_m)

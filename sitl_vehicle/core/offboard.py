@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numba import njit
 
+from sitl_vehicle.core.modes import FlightMode
+
 STREAM_MIN_HZ = 2.0          # PX4: a stream of setpoints at 2 Hz or more before the switch
 STREAM_WINDOW_S = 1.0        # ... over this last second
 WARN_EVERY_S = 5.0           # a repeated warning about the stream, at most this often
@@ -130,6 +132,18 @@ class OffboardState:
     def lost(self, t_s: float, loss_s: float) -> bool:
         """No setpoint for longer than COM_OF_LOSS_T."""
         return self.t_last is None or t_s - self.t_last > loss_s + 1e-9
+
+    def loss_failsafe(self, t_s: float, loss_s: float, action: str
+                      ) -> tuple[FlightMode, str] | None:
+        """None while setpoints come; else the mode COM_OBL_RC_ACT's ``action``
+        ('hold', 'land', 'rtl') asks for and the failsafe's text."""
+        if not self.lost(t_s, loss_s):
+            return None
+        age = math.inf if self.t_last is None else t_s - self.t_last
+        mode = {"land": FlightMode.AUTO_LAND, "rtl": FlightMode.AUTO_RTL}.get(
+            action, FlightMode.AUTO_LOITER)
+        return mode, (f"failsafe: offboard setpoints lost for {age:.2f} s (COM_OF_LOSS_T "
+                      f"{loss_s:g} s), action {action}")
 
     def start(self) -> None:
         """Entering OFFBOARD: the integrators start again from the drone."""
