@@ -142,7 +142,7 @@ def _mavsdk(stack):
 
 
 def test_mavsdk_offboard_flies_a_square(stack, g):
-    from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+    from mavsdk.plugins.offboard import Offboard, PositionGlobalYaw, PositionNedYaw
     from mavsdk.plugins.telemetry import Telemetry
     m, system = _mavsdk(stack)
     try:
@@ -173,11 +173,20 @@ def test_mavsdk_offboard_flies_a_square(stack, g):
             off.set_position_ned(PositionNedYaw(n0 + dn, e0 + de, -ALT, 0.0))
             at(n0 + dn, e0 + de, 0.03, 30 / SPEED)
             assert tel.flight_mode().name == "OFFBOARD"
+        # MAVSDK's set_position_global (SET_POSITION_TARGET_GLOBAL_INT, above home)
+        from sitl_vehicle.config import load_drone_sitl
+        from sitl_vehicle.mavlink.geodesy import local_to_global
+        from conftest import ROOT
+        origin = load_drone_sitl(ROOT / "configs" / "sitl" / "drone.toml").origin
+        lat, lon, _ = local_to_global(origin, (n0 + 0.5, e0 + 0.5, -ALT))
+        off.set_position_global(PositionGlobalYaw(lat, lon, ALT, 0.0,
+                                                  PositionGlobalYaw.AltitudeType.REL_HOME))
+        at(n0 + 0.5, e0 + 0.5, 0.03, 30 / SPEED)
         off.stop()                          # back to HOLD
         t_end = time.monotonic() + 5
         while tel.flight_mode().name != "HOLD" and time.monotonic() < t_end:
             time.sleep(0.05)
         assert tel.flight_mode().name == "HOLD"
-        at(n0, e0, 0.05, 5)
+        at(n0 + 0.5, e0 + 0.5, 0.05, 5)
     finally:
         del m

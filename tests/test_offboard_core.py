@@ -59,6 +59,25 @@ def test_decode_offset_and_body_frames_are_relative_to_the_drone():
     assert same(sp.p, (1.0, 3.0, -1.0)) and same(sp.v, (0.0, 0.5, 0.0))
 
 
+def test_decode_global_int_setpoint_is_mavsdks_set_position_global():
+    from sitl_vehicle.config import load_drone_sitl
+    from sitl_vehicle.mavlink.decode import decode_setpoint_global
+    from sitl_vehicle.mavlink.geodesy import global_to_local
+    o = load_drone_sitl(ROOT / "configs" / "sitl" / "drone.toml").origin
+    lat, lon = int(o.lat_deg * 1e7) + 90, int(o.lon_deg * 1e7) - 130
+    want = global_to_local(o, lat / 1e7, lon / 1e7, o.alt_m + 2.0)
+    for frame, alt in ((MAV.MAV_FRAME_GLOBAL_INT, o.alt_m + 2.0),
+                       (MAV.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 2.0)):
+        m = MAV.MAVLink_set_position_target_global_int_message(0, 1, 1, frame, POS_ONLY, lat, lon,
+                                                               alt, 0, 0, 0, 0, 0, 0, 0, 0)
+        sp = decode_setpoint_global(m, o)
+        assert same(sp.p, want) and sp.p[2] == pytest.approx(-2.0) and 0.5 < sp.p[0] < 1.5
+    m = MAV.MAVLink_set_position_target_global_int_message(0, 1, 1, MAV.MAV_FRAME_LOCAL_NED,
+                                                           POS_ONLY, lat, lon, 2, 0, 0, 0, 0, 0,
+                                                           0, 0, 0)
+    assert "frame 1 not supported" in decode_setpoint_global(m, o).text
+
+
 @pytest.mark.parametrize("m,text", [
     (msg(POS_ONLY, frame=MAV.MAV_FRAME_GLOBAL_INT), "frame 5 not supported"),
     (msg(POS_ONLY | 512), "force setpoints"),

@@ -140,11 +140,44 @@ def mission_item_to_local(m, origin, fence_min, fence_max) -> MissionItem:
     return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, raw)
 
 
-# SET_POSITION_TARGET_LOCAL_NED: the frames we take (PX4's), and the type mask's bits
+# SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT: the frames we take (PX4's), the mask's bits
 SETPOINT_FRAMES = {M.MAV_FRAME_LOCAL_NED: "LOCAL_NED", M.MAV_FRAME_LOCAL_OFFSET_NED:
                    "LOCAL_OFFSET_NED", M.MAV_FRAME_BODY_NED: "BODY_NED",
                    M.MAV_FRAME_BODY_OFFSET_NED: "BODY_OFFSET_NED"}
+GLOBAL_SETPOINT_FRAMES = {M.MAV_FRAME_GLOBAL_INT: "GLOBAL_INT", M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
+                          "GLOBAL_RELATIVE_ALT_INT", M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT:
+                          "GLOBAL_TERRAIN_ALT_INT"}
 MASK_FORCE, MASK_YAW, MASK_YAW_RATE = 512, 1024, 2048
+
+
+def _setpoint_fields(msg, frames: dict, pos_names) -> tuple | Refused:
+    """The type mask applied: (position, velocity, acceleration, yaw, yaw rate) with
+    NaN for what it ignores; or why the setpoint is refused."""
+    mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
+    if frame not in frames:
+        return Refused(MavResult.UNSUPPORTED, f"offboard setpoint: frame {frame} not supported "
+                       f"({', '.join(frames.values())})")
+    if mask & MASK_FORCE:
+        return Refused(MavResult.UNSUPPORTED, "offboard setpoint: force setpoints (type mask "
+                       "bit 9) are not supported")
+
+    def group(names, bit0):
+        return [math.nan if mask & (bit0 << i) else float(getattr(msg, n))
+                for i, n in enumerate(names)]
+    p, v, a = group(pos_names, 1), group(("vx", "vy", "vz"), 8), group(("afx", "afy", "afz"), 64)
+    yaw = math.nan if mask & MASK_YAW else float(msg.yaw)
+    yaw_rate = math.nan if mask & MASK_YAW_RATE else float(msg.yaw_rate)
+    if any(math.isinf(x) for x in (*p, *v, *a, yaw, yaw_rate)):
+        return Refused(MavResult.DENIED, "offboard setpoint: infinite value")
+    return p, v, a, yaw, yaw_rate
+
+
+def _setpoint(p, v, a, yaw, yaw_rate) -> Setpoint | Refused:
+    sp = Setpoint(tuple(p), tuple(v), tuple(a), yaw, yaw_rate)
+    if sp.empty:
+        return Refused(MavResult.DENIED, "offboard setpoint: the type mask ignores every "
+                       "position, velocity and acceleration")
+    return sp
 
 
 def decode_setpoint(msg, p_ned: np.ndarray, yaw_rad: float) -> Setpoint | Refused:
@@ -154,29 +187,28 @@ def decode_setpoint(msg, p_ned: np.ndarray, yaw_rad: float) -> Setpoint | Refuse
     BODY_NED and BODY_OFFSET_NED are relative to the drone and turned by its yaw
     (velocity and acceleration too). Refused: another frame, force setpoints, infinite
     values, nothing set."""
-    mask, frame = int(msg.type_mask), int(msg.coordinate_frame)
-    if frame not in SETPOINT_FRAMES:
-        return Refused(MavResult.UNSUPPORTED, f"offboard setpoint: frame {frame} not supported "
-                       f"({', '.join(SETPOINT_FRAMES.values())})")
-    if mask & MASK_FORCE:
-        return Refused(MavResult.UNSUPPORTED, "offboard setpoint: force setpoints (type mask "
-                       "bit 9) are not supported")
-
-    def group(names, bit0):
-        return [math.nan if mask & (bit0 << i) else float(getattr(msg, n))
-                for i, n in enumerate(names)]
-    p, v, a = group("xyz", 1), group(("vx", "vy", "vz"), 8), group(("afx", "afy", "afz"), 64)
-    yaw = math.nan if mask & MASK_YAW else float(msg.yaw)
-    yaw_rate = math.nan if mask & MASK_YAW_RATE else float(msg.yaw_rate)
-    if any(math.isinf(x) for x in (*p, *v, *a, yaw, yaw_rate)):
-        return Refused(MavResult.DENIED, "offboard setpoint: infinite value")
+    fields = _setpoint_fields(msg, SETPOINT_FRAMES, "xyz")
+    if isinstance(fields, Refused):
+        return fields
+    p, v, a, yaw, yaw_rate = fields
+    frame = int(msg.coordinate_frame)
     if frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED):
         c, s = math.cos(yaw_rad), math.sin(yaw_rad)
         p, v, a = ([c * g[0] - s * g[1], s * g[0] + c * g[1], g[2]] for g in (p, v, a))
     if frame != M.MAV_FRAME_LOCAL_NED:
         p = [p[i] + float(p_ned[i]) for i in range(3)]
-    sp = Setpoint(tuple(p), tuple(v), tuple(a), yaw, yaw_rate)
-    if sp.empty:
-        return Refused(MavResult.DENIED, "offboard setpoint: the type mask ignores every "
-                       "position, velocity and acceleration")
-    return sp
+    return _setpoint(p, v, a, yaw, yaw_rate)
+
+
+def decode_setpoint_global(msg, origin) -> Setpoint | Refused:
+    """A SET_POSITION_TARGET_GLOBAL_INT (MAVSDK's set_position_global) as an absolute NED
+    setpoint: lat/lon in 1e-7 deg, the altitude AMSL (GLOBAL_INT) or above home
+    (RELATIVE_ALT, and TERRAIN_ALT over this flat world); velocity and acceleration NED."""
+    fields = _setpoint_fields(msg, GLOBAL_SETPOINT_FRAMES, ("lat_int", "lon_int", "alt"))
+    if isinstance(fields, Refused):
+        return fields
+    (lat, lon, alt), v, a, yaw, yaw_rate = fields
+    if int(msg.coordinate_frame) != M.MAV_FRAME_GLOBAL_INT:
+        alt += origin.alt_m
+    p = global_to_local(origin, lat / 1e7, lon / 1e7, alt)      # NaN stays on its axis
+    return _setpoint(p.tolist(), v, a, yaw, yaw_rate)

@@ -19,7 +19,8 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.core.modes import MavResult
-from sitl_vehicle.mavlink.decode import CoreCommand, Refused, decode_command, decode_setpoint
+from sitl_vehicle.mavlink.decode import (CoreCommand, Refused, decode_command, decode_setpoint,
+                                        decode_setpoint_global)
 from sitl_vehicle.mavlink.missions import MissionServer
 from sitl_vehicle.mavlink.params_proto import ParamServer
 from sitl_vehicle.mavlink.px4 import command_params, ftp_reply
@@ -68,7 +69,7 @@ class DroneServer:
         elif typ in ("COMMAND_LONG", "COMMAND_INT"):
             if self._ours(msg):
                 self._command(msg, link, addr)
-        elif typ == "SET_POSITION_TARGET_LOCAL_NED":
+        elif typ in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
             if self._ours(msg):
                 self._setpoint(msg)
         elif typ == "SET_MODE":
@@ -125,7 +126,10 @@ class DroneServer:
         core = self.core
         if core.inputs is None:
             return
-        sp = decode_setpoint(msg, core.inputs.p_ned, float(core.eul_meas[2]))
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            sp = decode_setpoint_global(msg, self.cfg.origin)
+        else:
+            sp = decode_setpoint(msg, core.inputs.p_ned, float(core.eul_meas[2]))
         if isinstance(sp, Refused):
             now = time.monotonic()
             if now - self._setpoint_warned > SETPOINT_WARN_S:
