@@ -64,7 +64,7 @@ def test_commands_refusals_and_unknown(make_stack):
     assert g.command(31999) == MAV.MAV_RESULT_UNSUPPORTED
     assert g.command(400, 7) == MAV.MAV_RESULT_DENIED                 # bad param
     assert g.command(176, 1, 4, 9) == MAV.MAV_RESULT_TEMPORARILY_REJECTED  # PRECLAND, no rover
-    assert g.command(176, 1, 6, 0) == MAV.MAV_RESULT_UNSUPPORTED      # OFFBOARD
+    assert g.command(176, 1, 6, 0) == MAV.MAV_RESULT_TEMPORARILY_REJECTED  # OFFBOARD, no stream
     # capabilities and home, as MAVSDK asks for them
     assert g.command(512, MAV.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == MAV.MAV_RESULT_ACCEPTED
     av = g.m.messages["AUTOPILOT_VERSION"]        # sent before the ACK
@@ -245,7 +245,7 @@ def test_motion_capture_loss_failsafe(make_stack):
     st = make_stack(speed=2.0, rover=False,
                     drone_extra=("--set", "failsafe.mocap_hold_s=1.0"))
     g = Gcs(st)
-    _takeoff(g, 1.0, speed=2.0)
+    _takeoff(g, 1.5, speed=2.0)             # MIS_TAKEOFF_ALT is the least (PX4)
     st.procs[-1].popen.terminate()         # the bridge goes: no more motion capture
     st.procs[-1].popen.wait(timeout=10)
     assert g.wait(lambda m: "motion capture lost" in m.text, 5, types=("STATUSTEXT",))
