@@ -16,7 +16,7 @@ from pathlib import Path
 from sitl_vehicle.config import parse_key
 from sitl_vehicle.mavlink.links import setup_signing
 
-from .common import EXIT_BAD_INPUT, EXIT_OK, CliError, say
+from .common import EXIT_BAD_INPUT, EXIT_OK, CliError, Progress, say
 from .link import GcsLink, M, link_id_for_client
 from .ports import check_free, parse_hostport, port_plan
 
@@ -238,20 +238,24 @@ def _stop_started(procs: list[dict]) -> None:
 
 
 def _wait_ready(p: dict, timeout: float) -> None:
+    """Until the process prints READY (one progress line meanwhile, updated in place)."""
     t0 = time.monotonic()
-    last = 0.0
-    while time.monotonic() - t0 < timeout:
-        text = Path(p["log"]).read_text(errors="replace")
-        if "READY" in text:
-            return
-        if p["popen"].poll() is not None:
-            raise CliError(f"{p['name']} exited ({p['popen'].returncode}):\n{text[-2000:]}")
-        if time.monotonic() - last > 5:
-            if last:
-                say(f"  waiting for {p['name']} ({time.monotonic() - t0:.0f} s; the first start "
-                    "compiles the flight core)")
-            last = time.monotonic()
-        time.sleep(0.1)
+    prog = Progress()
+    try:
+        while time.monotonic() - t0 < timeout:
+            text = Path(p["log"]).read_text(errors="replace")
+            if "READY" in text:
+                return
+            if p["popen"].poll() is not None:
+                raise CliError(f"{p['name']} exited ({p['popen'].returncode}):\n"
+                               f"{text[-2000:]}")
+            waited = time.monotonic() - t0
+            if waited > 5:
+                prog.update(f"  waiting for the {p['name']} ({waited:.0f} s; the first start "
+                            "compiles the flight core)")
+            time.sleep(0.1)
+    finally:
+        prog.done()
     raise CliError(f"{p['name']} not ready within {timeout:.0f} s; see {p['log']}")
 
 

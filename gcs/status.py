@@ -8,12 +8,13 @@ import json
 import math
 import sys
 import time
+from pathlib import Path
 
 from sitl_vehicle.processes.rover import MODES as ROVER_MODES
 
 from .common import EXIT_OK
 from .link import armed, landed_name, mode_name
-from .session import find_vehicle, open_link
+from .session import find_vehicle, link_alive, open_link
 from .supervisor import zenoh_session
 from .view import LiveView
 
@@ -86,9 +87,22 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=
     out["last_messages"] = [t for _, s, t in g.text_log if s in (d, r)][-5:]
     if zs is not None:
         out.update(zenoh_status(session, zs, stats))
+    link = link_status(session)
+    if link is not None:
+        out["link"] = link
     if heard is not None:
         out["stale_s"] = stale_fields(fields, heard, time.monotonic())
     return out
+
+
+def link_status(session: dict) -> dict | None:
+    """The link process's status file (gcs/router.py), when it is fresh."""
+    if not session.get("link_status") or not link_alive(session):
+        return None
+    try:
+        return json.loads(Path(session["link_status"]).read_text())
+    except (OSError, ValueError):
+        return None
 
 
 def stale_fields(fields: dict, heard: dict, now: float) -> dict:

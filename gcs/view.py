@@ -43,6 +43,11 @@ def rows(s: dict) -> list[tuple[str, str]]:
                         f"{_v(s, 'height_above_rover_m', ' m')}")]
     if "mocap" in s:
         out.append(("mocap", _mocap(s)))
+    if "link" in s:
+        ln = s["link"]
+        out.append(("link", f"{ln['clients']} client(s), {ln['tcp_clients']} tcp, outs "
+                            f"{', '.join(ln['outs']) or 'none'}; {ln['loss_percent']} % of "
+                            f"{ln['frames_from_vehicles']} frames lost"))
     out += [("EHGO", f"sigma_rho {_v(s, 'sig_rho', ' m/s^2')}  varsigma_xi "
                      f"{_v(s, 'vsig_xi', ' rad/s^2')}"),
             ("", f"rover v {_v(s, 'rov_vel', ' m/s')}  residual {_v(s, 'ehgo_res', ' m')}")]

@@ -152,10 +152,10 @@ class MavProxy:
 
 def test_mavproxy_arms_takes_off_and_lands(stack, tmp_path):
     """MAVProxy's own commands: `arm throttle`, `takeoff 1.5` (NAV_TAKEOFF with param7 =
-    1.5, which PX4 takes as below the minimum, i.e. MIS_TAKEOFF_ALT), and for the
-    landing `long NAV_LAND` (MAV_CMD_NAV_LAND, QGroundControl's Land: MAVProxy's `land` is
-    ArduPilot's DO_LAND_START, and its `mode LAND` fails on PX4 in MAVProxy 1.8 with
-    pymavlink 2.4.50 before anything is sent)."""
+    1.5, which PX4 takes as below the minimum, i.e. MIS_TAKEOFF_ALT), and `land`
+    (DO_LAND_START: without a mission landing sequence the vehicle lands where it is;
+    MAVProxy's `mode LAND` fails on PX4 in MAVProxy 1.8 with pymavlink 2.4.50 before
+    anything is sent)."""
     mp = MavProxy(stack, tmp_path)
     try:
         _wait(lambda: "Detected vehicle 1:1" in mp.text(), 30, "MAVProxy to see the drone")
@@ -168,7 +168,7 @@ def test_mavproxy_arms_takes_off_and_lands(stack, tmp_path):
         mp.until(lambda m: m.z < -1.3, "LOCAL_POSITION_NED", 30, "the climb above 1.3 m")
         mp.until(lambda m: abs(m.z + 1.5) < 0.1 and abs(m.vz) < 0.1, "LOCAL_POSITION_NED",
                  20, "the hover at 1.5 m")
-        mp.type("long NAV_LAND")
+        mp.type("land")
         mp.until(lambda m: m.landed_state == mavutil.mavlink.MAV_LANDED_STATE_ON_GROUND,
                  "EXTENDED_SYS_STATE", 40, "the landing")
         mp.until(lambda m: not m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED,

@@ -57,6 +57,10 @@ def decode_command(msg, p_ned: np.ndarray, origin) -> CoreCommand | Refused | No
         return CoreCommand("takeoff", (h,))
     if c == M.MAV_CMD_NAV_LAND:
         return CoreCommand("land", (fin[1] and int(p[1]) == LAND_ON_ROVER,))
+    if c == M.MAV_CMD_DO_LAND_START:
+        # MAVProxy's `land`: the start of a mission's landing sequence; a multirotor
+        # without one lands where it is (as QGroundControl's Land)
+        return CoreCommand("land", (False,))
     if c == M.MAV_CMD_DO_SET_MODE:
         if not fin[0] or not (int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
             return Refused(MavResult.DENIED, "set mode: only PX4 custom modes (param1 = 1)")
