@@ -9,9 +9,9 @@ import time
 import pytest
 
 from conftest import ROOT
-from test_gcs import free_offset, gcs
+from harness import free_offset, run_gcs as gcs
 
-from gcs.link import GcsLink
+from gcs.session import link_for
 
 pytestmark = pytest.mark.processes
 
@@ -54,9 +54,10 @@ def test_mode_by_px4_and_rover_names_options_after_the_subcommand(system):
     assert r.returncode == 2 and "AUTO.LOITER" in r.stderr and "Traceback" not in r.stderr
 
 
-def attitude_rate(port: int, vehicle_s: float = 2.0) -> float:
-    """ATTITUDE messages per second of the vehicle's time, counted here."""
-    g = GcsLink(port)
+def attitude_rate(session: dict, vehicle_s: float = 2.0) -> float:
+    """ATTITUDE messages per second of the vehicle's time, counted here (a client of
+    the session's link process, as every ground station)."""
+    g = link_for(session, quiet=True)
     try:
         assert g.recv(["HEARTBEAT"], 10, 1) is not None
         t0 = g.vehicle_s(1)
@@ -71,7 +72,7 @@ def attitude_rate(port: int, vehicle_s: float = 2.0) -> float:
 
 
 def test_rate_changes_what_the_vehicle_sends(system):
-    port = json.loads(system.read_text())["ports"]["gcs"]
+    port = json.loads(system.read_text())          # the session: its link's clients
     r = gcs(system, "rate", "attitude", "5")
     assert r.returncode == 0 and "set ATTITUDE to 5 Hz: accepted" in r.stdout, r.stderr
     assert "Hz measured" in r.stdout
