@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_vehicle.config import GuidanceParams, VehicleSettings
+from sitl_vehicle.core.fence import breached
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
@@ -62,12 +63,14 @@ class MissionItem:
     raw: tuple = ()              # the MISSION_ITEM_INT fields, for download
 
 
-def outside_fence(p, st: VehicleSettings) -> bool:
+def outside_fence(p, st: VehicleSettings, zones=()) -> bool:
     """Whether ``p`` (NED) is beyond the geofence box on an axis, compared as numpy
-    compares (a NaN is inside), on plain floats: this runs every tick."""
+    compares (a NaN is inside), on plain floats: this runs every tick; or outside the
+    uploaded fence plan ``zones`` (fence.breached)."""
     lo, hi = st.fence_min_ned_m, st.fence_max_ned_m
     x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
-    return x < lo[0] or y < lo[1] or z < lo[2] or x > hi[0] or y > hi[1] or z > hi[2]
+    return x < lo[0] or y < lo[1] or z < lo[2] or x > hi[0] or y > hi[1] or z > hi[2] or \
+        breached((x, y), zones)
 
 
 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
@@ -97,6 +100,7 @@ class Commander:
     mission_reached: list[int] = field(default_factory=list)
     rtl_phase: int = 0
     failsafes: set = field(default_factory=set)   # active: mocap_land, gcs, fence
+    fence: tuple = ()            # the uploaded fence plan (fence.FenceZone), beside the box
     t_mocap_lost: float | None = None
     events: list[str] = field(default_factory=list)
     last: Inputs | None = None
@@ -125,7 +129,7 @@ class Commander:
                        else "no motion capture received")
         elif not inp.observer_ok:
             out.append("observer not converged")
-        if outside_fence(inp.p_ned, self.settings):
+        if outside_fence(inp.p_ned, self.settings, self.fence):
             out.append("outside the geofence")
         return out
 
@@ -233,7 +237,7 @@ class Commander:
     def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
         if not self.armed or not self.in_air:
             return MavResult.DENIED, "reposition refused: not flying"
-        if outside_fence(p_ned, self.settings):
+        if outside_fence(p_ned, self.settings, self.fence):
             return MavResult.DENIED, "reposition refused: target outside the geofence"
         self._set_mode(FlightMode.AUTO_LOITER, "reposition")
         self.hold_ned = np.asarray(p_ned, float).copy()
@@ -444,7 +448,7 @@ class Commander:
 
     def _fence_failsafe(self, inp: Inputs) -> None:
         st, fs = self.settings, self.failsafes
-        out = outside_fence(inp.p_ned, st)
+        out = outside_fence(inp.p_ned, st, self.fence)
         if out and "fence" not in fs:
             fs.add("fence")
             self._say(f"failsafe: geofence breach at {np.round(inp.p_ned, 2).tolist()}, "

@@ -177,6 +177,12 @@ class FlightCore:
         self._record("set_mission", items)
         self.cmdr.set_mission(items)
 
+    def set_fence(self, zones: tuple) -> None:
+        """The uploaded fence plan (core.fence.FenceZone, local NED), enforced beside
+        the GF_* box with GF_ACTION; () clears it."""
+        self._record("set_fence", tuple(zones))
+        self.cmdr.fence = tuple(zones)
+
     def take_mission_reached(self) -> list[int]:
         """The mission items reached since the last call (MISSION_ITEM_REACHED)."""
         out, self.cmdr.mission_reached = self.cmdr.mission_reached, []

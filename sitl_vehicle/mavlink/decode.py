@@ -128,7 +128,14 @@ def mission_item_to_local(m, origin, fence_min, fence_max) -> MissionItem:
     if p is not None and cmd in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME) and \
             any(not fence_min[i] <= p[i] <= fence_max[i] for i in range(3)):
         raise ValueError("mission item outside the geofence")
-    raw = (m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3,
-           m.param4, int(x) if is_int else int(x * 1e7), int(y) if is_int else int(y * 1e7),
-           m.z)
-    return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, raw)
+    return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, item_raw(m))
+
+
+def item_raw(m) -> tuple:
+    """The MISSION_ITEM_INT fields of a MISSION_ITEM(_INT), for download: x, y as
+    integers, 1e7 deg in a global frame, 1e4 m in the local one."""
+    is_int = m.get_type() == "MISSION_ITEM_INT"
+    scale = 1e7 if m.frame in GLOBAL_FRAMES else 1e4
+    x, y = (int(m.x), int(m.y)) if is_int else (int(round(m.x * scale)), int(round(m.y * scale)))
+    return (m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2, m.param3,
+            m.param4, x, y, m.z)
