@@ -5,7 +5,8 @@
     gcs arm | disarm | takeoff [--alt M] | hold | goto X Y Z | track [--offset M]
     gcs land [--on-rover] | abort | rtl
     gcs param list | get NAME | set NAME VALUE | save FILE | load FILE
-    gcs mission run FILE.toml | mission upload FILE.toml
+    gcs mission run FILE.toml | upload FILE.plan|FILE.toml [--start] | start | pause
+    gcs mission clear | download [FILE.plan]    gcs fence upload FILE | download [FILE] | clear
     gcs rover drive | rover path NAME [--speed V] [--size M]
     gcs log list | log plot RUN | log export RUN --csv
     gcs demo [--speed N]          the whole story, unattended
@@ -22,6 +23,7 @@ import sys
 from .actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
 from .common import EXIT_FAILED, EXIT_INTERRUPTED, CliError
 from .demo import cmd_demo
+from .fence import cmd_fence
 from .logs import cmd_log
 from .mission import cmd_mission
 from .params import cmd_param
@@ -168,8 +170,24 @@ def _add_mission(sub) -> None:
     r.add_argument("--json", action="store_true",
                    help="last line: one JSON object (passed, checks, touchdown_error_m from "
                         "the truth, vehicle_time_s, wall_time_s)")
-    ms.add_parser("upload").add_argument("file")
+    u = ms.add_parser("upload", help="upload a QGroundControl .plan (mission and geofence) "
+                                     "or a mission TOML's [[item]]s")
+    u.add_argument("file")
+    u.add_argument("--start", action="store_true", help="then arm and MISSION_START")
+    ms.add_parser("start", help="arm if needed and MISSION_START (continues after a pause)")
+    ms.add_parser("pause", help="DO_PAUSE_CONTINUE: hold where it is (AUTO.LOITER)")
+    ms.add_parser("clear", help="MISSION_CLEAR_ALL")
+    ms.add_parser("download", help="print the mission; with FILE.plan also write it (with "
+                                   "the geofence) for QGroundControl").add_argument(
+        "file", nargs="?")
     p.set_defaults(func=cmd_mission)
+    f = _with_sysid(sub.add_parser("fence", help="the geofence plan: polygons and circles"))
+    fs = f.add_subparsers(dest="action", required=True)
+    fs.add_parser("upload", help="FILE.plan (its geoFence) or FILE.toml").add_argument("file")
+    fs.add_parser("download", help="print it; FILE.plan: write it").add_argument(
+        "file", nargs="?")
+    fs.add_parser("clear")
+    f.set_defaults(func=cmd_fence)
 
 
 def _add_rover(sub) -> None:

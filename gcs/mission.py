@@ -14,21 +14,23 @@ from sitl_vehicle.core.modes import LandedState
 from .actions import (do_arm, do_takeoff, follow_rover, go_to, hold, land, land_on_rover,
                       return_to_launch)
 from .common import EXIT_FAILED, EXIT_OK, CliError, say
-from .link import AUTOPILOT, M, VehicleTimer, armed, mode_name
-from .rover import set_path
+from .link import M, VehicleTimer, armed, mode_name
+from .mission_check import check_mission
+from .mission_proto import MISSION, download, pause, start, upload_plan, upload_rows
+from .mission_proto import clear as clear_plan
+from .params import set_one
+from .rover import PATHS, set_path
 from .session import with_link
 from .supervisor import LockstepGcs, TruthWatch, supervisor_state
 
-STEPS = ("arm", "disarm", "takeoff", "wait", "goto", "track", "land", "land_on_rover", "hold",
-         "rtl", "param", "rover_path")
-CONDITIONS = ("time", "altitude_above", "near", "landed", "disarmed", "mode", "hover")
-CHECKS = ("landed_on_rover_within_m", "landed", "disarmed", "mode", "near")
 MISSION_CMDS = {"takeoff": M.MAV_CMD_NAV_TAKEOFF, "waypoint": M.MAV_CMD_NAV_WAYPOINT,
                 "loiter": M.MAV_CMD_NAV_LOITER_TIME, "land": M.MAV_CMD_NAV_LAND,
                 "land_on_rover": M.MAV_CMD_NAV_LAND, "rtl": M.MAV_CMD_NAV_RETURN_TO_LAUNCH}
 
 
 def load_mission(path: str) -> dict:
+    """The mission TOML, checked whole (mission_check.py) before anything is sent: a
+    CliError listing every bad or missing key by its step."""
     try:
         with open(path, "rb") as f:
             m = tomllib.load(f)
@@ -36,15 +38,9 @@ def load_mission(path: str) -> dict:
         raise CliError(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as e:
         raise CliError(f"{path}: not valid TOML: {e}") from None
-    for i, st in enumerate(m.get("step", [])):
-        if st.get("do") not in STEPS:
-            raise CliError(f"{path}: step {i + 1}: 'do' must be one of {', '.join(STEPS)}")
-        if st["do"] == "wait" and st.get("until") not in CONDITIONS:
-            raise CliError(f"{path}: step {i + 1}: 'until' must be one of "
-                           f"{', '.join(CONDITIONS)}")
-    for i, c in enumerate(m.get("check", [])):
-        if c.get("kind") not in CHECKS:
-            raise CliError(f"{path}: check {i + 1}: 'kind' must be one of {', '.join(CHECKS)}")
+    errs = check_mission(m, tuple(PATHS))
+    if errs:
+        raise CliError(f"{path}: " + f"\n  {path}: ".join(errs))
     return m
 
 
@@ -70,9 +66,19 @@ def _holds(session, g, sysid, cond: str, st: dict) -> bool:
 
 
 def cmd_mission(args) -> int:
-    m = load_mission(args.file)
+    acts = {"start": lambda g, sysid: start(g, sysid), "pause": lambda g, sysid: pause(g, sysid),
+            "clear": lambda g, sysid: clear_plan(g, sysid, MISSION),
+            "download": lambda g, sysid: download(g, sysid, args.file)}
+    if args.action in acts:
+        return with_link(args, lambda s, g, sysid: acts[args.action](g, sysid))
     if args.action == "upload":
-        return with_link(args, lambda s, g, sysid: upload(g, sysid, m, args.file))
+        m = None if args.file.endswith(".plan") else load_mission(args.file)
+
+        def up(s, g, sysid):
+            upload_plan(g, sysid, args.file) if m is None else upload(g, sysid, m, args.file)
+            return start(g, sysid) if args.start else EXIT_OK
+        return with_link(args, up)
+    m = load_mission(args.file)
     run = run_mission_json if getattr(args, "json", False) else run_mission
     return with_link(args, lambda s, g, sysid: in_lockstep(s, g, lambda: run(s, g, sysid, m,
                                                                               args.file)))
@@ -164,10 +170,7 @@ def _run_step(session, g, sysid, i: int, st: dict) -> None:
         land_on_rover(session, g, sysid, wait=st.get("wait", False),
                       offset=st.get("offset_m"), timeout_s=st.get("timeout_s", 120))
     elif what == "param":
-        g.m.mav.param_set_send(sysid, AUTOPILOT, st["name"].encode(), float(st["value"]),
-                               M.MAV_PARAM_TYPE_REAL32)
-        if g.recv(["PARAM_VALUE"], 3, sysid, cond=lambda p: p.param_id == st["name"]) is None:
-            raise CliError(f"no answer setting {st['name']}")
+        set_one(g, sysid, st["name"], st["value"])       # its own type; a refusal raises
     elif what == "rover_path":
         set_path(g, session["rover_id"], st["name"], st.get("speed_mps", 0.3),
                  st.get("size_m", 1.2))
@@ -204,32 +207,17 @@ def check(session, g, sysid, c) -> tuple[bool, str]:
 
 
 def upload(g, sysid, m, path) -> int:
+    """A mission TOML's [[item]]s as MISSION_ITEM_INT in the local NED frame."""
     items = m.get("item", [])
     if not items:
         raise CliError(f"{path}: no [[item]] to upload")
-    msgs = []
-    for i, it in enumerate(items):
-        kind = it.get("kind")
-        if kind not in MISSION_CMDS:
-            raise CliError(f"{path}: item {i + 1}: kind must be one of {', '.join(MISSION_CMDS)}")
+    rows = []
+    for it in items:
         x, y, z = it.get("ned_m", [0.0, 0.0, 0.0])
-        precland = M.PRECISION_LAND_MODE_REQUIRED if kind == "land_on_rover" else 0
-        msgs.append(M.MAVLink_mission_item_int_message(
-            sysid, AUTOPILOT, i, M.MAV_FRAME_LOCAL_NED, MISSION_CMDS[kind], 0, 1,
-            float(it.get("seconds", it.get("hold_s", 0.0))), float(precland), 0.0, math.nan,
-            int(round(x * 1e4)), int(round(y * 1e4)), float(z), M.MAV_MISSION_TYPE_MISSION))
-    g.m.mav.mission_count_send(sysid, AUTOPILOT, len(msgs), M.MAV_MISSION_TYPE_MISSION)
-    for _ in range(len(msgs)):
-        req = g.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 5, sysid)
-        if req is None:
-            raise CliError("mission upload: no request from the vehicle")
-        if req.get_type() == "MISSION_ACK":
-            raise CliError(f"mission upload refused (MAV_MISSION_RESULT {req.type}): "
-                           f"{'; '.join(g.texts[-2:])}")
-        g.m.mav.send(msgs[req.seq])
-    ack = g.recv(["MISSION_ACK"], 5, sysid)
-    if ack is None or ack.type != M.MAV_MISSION_ACCEPTED:
-        raise CliError(f"mission upload refused: {ack.type if ack else 'no answer'} "
-                       f"{'; '.join(g.texts[-2:])}")
-    say(f"uploaded {len(msgs)} mission items")
+        precland = M.PRECISION_LAND_MODE_REQUIRED if it["kind"] == "land_on_rover" else 0
+        rows.append((M.MAV_FRAME_LOCAL_NED, MISSION_CMDS[it["kind"]], 1,
+                     float(it.get("seconds", it.get("hold_s", 0.0))), float(precland), 0.0,
+                     math.nan, int(round(x * 1e4)), int(round(y * 1e4)), float(z)))
+    upload_rows(g, sysid, rows, MISSION)
+    say(f"uploaded {len(rows)} mission items")
     return EXIT_OK

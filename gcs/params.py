@@ -1,18 +1,41 @@
 """``gcs param``: list, get, set, save and load the vehicle's parameters
 (PARAM_REQUEST_LIST / PARAM_REQUEST_READ / PARAM_SET); integer parameters travel
-bit-cast in the float field, as PX4 sends them."""
+bit-cast in the float field, as PX4 sends them. Names are case-insensitive, as in
+MAVProxy (``gcs param get mis_takeoff_alt``). Files are QGroundControl's parameter
+format (paramfile.py); load also reads gcs's older ``NAME<tab>VALUE`` lines."""
 from __future__ import annotations
 
+import math
+import struct
+import sys
 import time
 from pathlib import Path
 
 from sitl_vehicle.mavlink.px4 import pack_int_param, unpack_int_param
 
-from .common import EXIT_OK, CliError, say
+from .common import EXIT_BAD_INPUT, EXIT_OK, CliError, say
 from .link import AUTOPILOT, M
+from .paramfile import ParamFileError, format_qgc, parse_param_file
 from .session import with_link
 
 BY_NAME = -1                    # PARAM_REQUEST_READ param_index: look the name up
+
+
+def bad_input(text: str):
+    """Input gcs can judge itself: the message and exit 2, as argparse exits."""
+    print(f"gcs: {text}", file=sys.stderr, flush=True)
+    raise SystemExit(EXIT_BAD_INPUT)
+
+
+def number(name: str, text) -> float:
+    """A parameter value as a finite number, or exit 2."""
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        bad_input(f"{name}: {text!r} is not a number")
+    if not math.isfinite(v):
+        bad_input(f"{name}: {text!r} is not a finite number")
+    return v
 
 
 def value_of(m):
@@ -36,6 +59,7 @@ def fetch_all(g, sysid) -> dict:
 
 
 def get_one(g, sysid, name):
+    name = name.upper()
     g.m.mav.param_request_read_send(sysid, AUTOPILOT, name.encode(), BY_NAME)
     m = g.recv(["PARAM_VALUE", "PARAM_ERROR"], 3, sysid, cond=lambda m: m.param_id == name)
     if m is None:
@@ -45,27 +69,34 @@ def get_one(g, sysid, name):
     return m
 
 
-def set_one(g, sysid, name, text):
-    cur = get_one(g, sysid, name)
-    try:
-        v = float(text)
-    except ValueError:
-        raise CliError(f"{name}: {text!r} is not a number") from None
+def _float32(v: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", v))[0]
+
+
+def set_one(g, sysid, name, text, cur=None):
+    """PARAM_SET in the parameter's own type (from its PARAM_VALUE, or ``cur``); the
+    echoed value must be the one asked for: PX4 answers a refusal with the current
+    value (and this vehicle with PARAM_ERROR too), so anything else is a refusal,
+    a CliError with the vehicle's reason."""
+    name = name.upper()
+    v = number(name, text)
+    cur = cur if cur is not None else get_one(g, sysid, name)
     if cur.param_type == M.MAV_PARAM_TYPE_INT32:
         if v != int(v):
-            raise CliError(f"{name} is an integer parameter, got {text}")
-        wire = pack_int_param(int(v))
+            bad_input(f"{name} is an integer parameter, got {text}")
+        wire, want = pack_int_param(int(v)), int(v)
     else:
-        wire = v
+        wire = want = _float32(v)
     n = len(g.texts)
     g.m.mav.param_set_send(sysid, AUTOPILOT, name.encode(), wire, cur.param_type)
     m = g.recv(["PARAM_VALUE", "PARAM_ERROR"], 3, sysid, cond=lambda m: m.param_id == name)
     if m is None:
         raise CliError(f"no answer setting {name}")
-    if m.get_type() == "PARAM_ERROR":
+    if m.get_type() == "PARAM_ERROR" or value_of(m) != want:
         g.recv(["STATUSTEXT"], 0.5, sysid)
-        raise CliError(f"the vehicle refused {name} = {text}: "
-                       f"{'; '.join(g.texts[n:]) or 'out of range'}")
+        why = "; ".join(g.texts[n:]) or ("out of range" if m.get_type() == "PARAM_ERROR"
+                                         else f"it stayed {value_of(m):g}")
+        raise CliError(f"the vehicle refused {name} = {text}: {why}")
     return m
 
 
@@ -77,31 +108,40 @@ def _list(g, sysid, args) -> int:
 
 
 def _get(g, sysid, args) -> int:
-    say(f"{args.name} = {value_of(get_one(g, sysid, args.name)):g}")
+    say(f"{args.name.upper()} = {value_of(get_one(g, sysid, args.name)):g}")
     return EXIT_OK
 
 
 def _set(g, sysid, args) -> int:
     m = set_one(g, sysid, args.name, args.value)
-    say(f"{args.name} = {value_of(m):g}")
+    say(f"{args.name.upper()} = {value_of(m):g}")
     return EXIT_OK
 
 
 def _save(g, sysid, args) -> int:
     vals = fetch_all(g, sysid)
-    Path(args.file).write_text("".join(f"{n}\t{value_of(vals[n])!r}\n" for n in sorted(vals)))
-    say(f"saved {len(vals)} parameters to {args.file}")
+    rows = [(n, value_of(vals[n]), vals[n].param_type) for n in sorted(vals)]
+    Path(args.file).write_text(format_qgc(rows, sysid, AUTOPILOT))
+    say(f"saved {len(vals)} parameters to {args.file} (QGroundControl format)")
     return EXIT_OK
 
 
 def _load(g, sysid, args) -> int:
-    lines = [ln.split() for ln in Path(args.file).read_text().splitlines()
-             if ln.strip() and not ln.startswith("#")]
-    for parts in lines:
-        if len(parts) < 2:
-            raise CliError(f"{args.file}: bad line {' '.join(parts)!r}")
-        set_one(g, sysid, parts[0], parts[1])
-    say(f"loaded {len(lines)} parameters from {args.file}")
+    """Set what differs from the vehicle's values (the end is the same as setting
+    all, in a fraction of the messages)."""
+    vals = fetch_all(g, sysid)
+    changed = 0
+    for name, text, _ in args.rows:
+        cur = vals.get(name.upper())
+        if cur is None:
+            raise CliError(f"{args.file}: the vehicle has no parameter {name}")
+        v = float(text)
+        same = v == value_of(cur) if cur.param_type == M.MAV_PARAM_TYPE_INT32 else \
+            _float32(v) == value_of(cur)
+        if not same:
+            set_one(g, sysid, name, text, cur)
+            changed += 1
+    say(f"loaded {len(args.rows)} parameters from {args.file}: {changed} changed")
     return EXIT_OK
 
 
@@ -109,6 +149,16 @@ ACTIONS = {"list": _list, "get": _get, "set": _set, "save": _save, "load": _load
 
 
 def cmd_param(args) -> int:
+    if args.action == "set":
+        number(args.name.upper(), args.value)          # bad input before the link: exit 2
+    if args.action == "load":
+        try:
+            args.rows = parse_param_file(Path(args.file).read_text(), args.file)
+        except FileNotFoundError:
+            raise CliError(f"{args.file}: file not found") from None
+        except ParamFileError as e:
+            bad_input(str(e))
+
     def run(session, g, sysid):
         if args.action not in ACTIONS:
             raise CliError(f"unknown param action {args.action}")

@@ -71,7 +71,7 @@ def test_up_status_fly_land_params_down(system, tmp_path):
     r = gcs(system, "param", "get", "NOPE")
     assert r.returncode == 1 and "no parameter NOPE" in r.stderr
     assert gcs(system, "param", "save", str(tmp_path / "p.txt")).returncode == 0
-    assert "LND_DWELL\t0.2" in (tmp_path / "p.txt").read_text()
+    assert "\tLND_DWELL\t0.20000000298" in (tmp_path / "p.txt").read_text()      # QGC format
     # landing requested before flying: the supervisor's reason, exit 1
     r = gcs(system, "land", "--on-rover")
     assert r.returncode == 1 and "not flying" in r.stderr
