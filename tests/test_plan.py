@@ -27,7 +27,7 @@ def test_reads_a_qgc_plan():
     assert [it.command for it in p.items] == [22, 16, 16, 21]
     assert all(it.frame == RELATIVE and it.autocontinue for it in p.items)
     assert math.isnan(p.items[0].params[3]) and p.items[0].params[6] == 1.5   # null yaw
-    assert p.items[2].params[0] == 6                                          # hold 6 s
+    assert p.items[2].params[0] == 30                                         # hold 30 s
     assert p.home == (47.397742, 8.545594, 488.0)
     assert len(p.polygons) == 1 and p.polygons[0].inclusion and len(p.polygons[0].vertices_deg) == 4
     assert len(p.circles) == 1 and not p.circles[0].inclusion and p.circles[0].radius_m == 0.5
