@@ -16,7 +16,8 @@ from .actions import (do_arm, do_takeoff, follow_rover, go_to, hold, land, land_
 from .common import EXIT_FAILED, EXIT_OK, CliError, say
 from .link import M, VehicleTimer, armed, mode_name
 from .mission_check import check_mission
-from .mission_proto import MISSION, download, pause, start, upload_plan, upload_rows
+from .mission_proto import (MISSION, download, pause, read_plan_file, start, upload_plan,
+                            upload_rows)
 from .mission_proto import clear as clear_plan
 from .params import set_one
 from .rover import PATHS, set_path
@@ -72,10 +73,14 @@ def cmd_mission(args) -> int:
     if args.action in acts:
         return with_link(args, lambda s, g, sysid: acts[args.action](g, sysid))
     if args.action == "upload":
-        m = None if args.file.endswith(".plan") else load_mission(args.file)
+        plan = read_plan_file(args.file) if args.file.endswith(".plan") else None
+        m = load_mission(args.file) if plan is None else None       # checked before the link
 
         def up(s, g, sysid):
-            upload_plan(g, sysid, args.file) if m is None else upload(g, sysid, m, args.file)
+            if plan is not None:
+                upload_plan(g, sysid, plan, args.file)
+            else:
+                upload(g, sysid, m, args.file)
             return start(g, sysid) if args.start else EXIT_OK
         return with_link(args, up)
     m = load_mission(args.file)

@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 
 from sitl_vehicle.config import Origin
-from sitl_vehicle.mavlink.geodesy import global_to_local, local_to_global
+from sitl_vehicle.mavlink.geodesy import local_to_global
 
 from .actions import do_arm, report_result
 from .common import EXIT_OK, CliError, say
@@ -110,11 +110,6 @@ def to_global_fn(home: Origin):
     return f
 
 
-def to_local_fn(home: Origin):
-    """(lat, lon) deg -> (north, east) m."""
-    return lambda lat, lon: tuple(global_to_local(home, lat, lon, home.alt_m)[0:2])
-
-
 def global_fence(rows: list[tuple], home: Origin) -> list[tuple]:
     """Fence rows with local-NED vertices (1e-4 m) moved into MAV_FRAME_GLOBAL (1e-7 deg)."""
     out = []
@@ -156,8 +151,8 @@ def pause(g, sysid) -> int:
                          "pause the mission")
 
 
-def upload_plan(g, sysid, path: str) -> int:
-    plan = read_plan_file(path)
+def upload_plan(g, sysid, plan: Plan, path: str) -> int:
+    """A plan's mission, then its geofence when it has one."""
     if not plan.items:
         raise CliError(f"{path}: the plan has no mission items")
     upload_rows(g, sysid, [item_fields(it) for it in plan.items], MISSION)
