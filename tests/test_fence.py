@@ -146,3 +146,82 @@ def test_set_fence_is_recorded_and_replayed(tmp_path):
     recorded, ours = replay(other, records)
     assert len(ours) == 60 and np.array_equal(recorded, ours)
     assert other.cmdr.fence == zones and other.cmdr.fence_breached
+
+
+# ---------------------------------------------------------------------- the protocol
+class _Link:
+    def __init__(self):
+        self.out = []
+
+    def send(self, msg, addr):
+        self.out.append(msg)
+
+
+class _Edge:
+    """What MissionServer uses of the drone process: its core and a say()."""
+    def __init__(self, core):
+        self.core, self.texts = core, []
+
+    def say(self, text, severity):
+        self.texts.append(text)
+
+
+def _msg(m):
+    """A message as it arrives (source system and component set)."""
+    m.pack(MAV.MAVLink(None, 255, 190))
+    return m
+
+
+def _fence_upload(ms, link, rows):
+    ms.handle(_msg(MAV.MAVLink_mission_count_message(1, 1, len(rows), MAV.MAV_MISSION_TYPE_FENCE)),
+              link, None)
+    while link.out[-1].get_type() == "MISSION_REQUEST_INT":
+        req = link.out[-1]
+        assert req.mission_type == MAV.MAV_MISSION_TYPE_FENCE
+        cmd, p1, frame, x, y = rows[req.seq]
+        ms.handle(_msg(MAV.MAVLink_mission_item_int_message(
+            1, 1, req.seq, frame, cmd, 0, 1, p1, 0, 0, 0, x, y, 0.0,
+            MAV.MAV_MISSION_TYPE_FENCE)), link, None)
+    ack = link.out[-1]
+    assert ack.get_type() == "MISSION_ACK" and ack.mission_type == MAV.MAV_MISSION_TYPE_FENCE
+    return ack.type
+
+
+def test_fence_plan_over_the_mission_protocol():
+    from sitl_vehicle.mavlink.missions import MissionServer
+    cfg = load_drone_sitl(ROOT / "configs" / "sitl" / "drone.toml")
+    params = ParamStore(cfg.gains, cfg.guidance, cfg.settings)
+    core = FlightCore(CoreSetup(cfg.vehicle, dict(params.values), cfg.control_hz,
+                                (0.0, 0.0, -1.0), airborne=True), params)
+    edge, link = _Edge(core), _Link()
+    ms = MissionServer(edge, cfg)
+    LOCAL, FENCE = MAV.MAV_FRAME_LOCAL_NED, MAV.MAV_MISSION_TYPE_FENCE
+    square = [(POLYGON_INCLUSION, 4, LOCAL, int(n * 1e4), int(e * 1e4)) for n, e in SQUARE]
+    lat, lon, _ = local_to_global(cfg.origin, (1.0, 1.0, 0.0))
+    circle = [(CIRCLE_EXCLUSION, 0.5, MAV.MAV_FRAME_GLOBAL, round(lat * 1e7), round(lon * 1e7))]
+    assert _fence_upload(ms, link, square + circle) == MAV.MAV_MISSION_ACCEPTED
+    assert len(core.cmdr.fence) == 2 and edge.texts[-1] == "geofence uploaded: 2 zones"
+    np.testing.assert_allclose(core.cmdr.fence[1].center_ne_m, (1.0, 1.0), atol=0.012)
+    # download: the items as uploaded, with their mission type
+    ms.handle(_msg(MAV.MAVLink_mission_request_list_message(1, 1, FENCE)), link, None)
+    assert link.out[-1].get_type() == "MISSION_COUNT" and link.out[-1].count == 5
+    ms.handle(_msg(MAV.MAVLink_mission_request_int_message(1, 1, 4, FENCE)), link, None)
+    it = link.out[-1]
+    assert (it.command, it.param1, it.x, it.mission_type) == (CIRCLE_EXCLUSION, 0.5,
+                                                              round(lat * 1e7), FENCE)
+    # the main mission is apart: empty; a waypoint outside the plan is refused
+    ms.handle(_msg(MAV.MAVLink_mission_request_list_message(1, 1, 0)), link, None)
+    assert link.out[-1].count == 0
+    ms.handle(_msg(MAV.MAVLink_mission_count_message(1, 1, 1, 0)), link, None)
+    ms.handle(_msg(MAV.MAVLink_mission_item_int_message(
+        1, 1, 0, LOCAL, 16, 0, 1, 0, 0, 0, math.nan, 30000, 0, -1.0, 0)), link, None)
+    assert link.out[-1].type == MAV.MAV_MISSION_DENIED
+    assert edge.texts[-1] == "mission refused: item 0: mission item outside the geofence plan"
+    # a polygon short of its count is refused whole, the plan in force stays
+    assert _fence_upload(ms, link, square[:3]) == MAV.MAV_MISSION_INVALID
+    assert "polygon of 4 vertices" in edge.texts[-1] and len(core.cmdr.fence) == 2
+    # rally points are not supported; CLEAR_ALL(FENCE) clears the plan
+    ms.handle(_msg(MAV.MAVLink_mission_request_list_message(1, 1, 2)), link, None)
+    assert link.out[-1].type == MAV.MAV_MISSION_UNSUPPORTED
+    ms.handle(_msg(MAV.MAVLink_mission_clear_all_message(1, 1, FENCE)), link, None)
+    assert link.out[-1].type == MAV.MAV_MISSION_ACCEPTED and core.cmdr.fence == ()
