@@ -8,7 +8,8 @@
     gcs rate MSG HZ               a message's rate (0 stops it, 'default' resets it)
     gcs failure UNIT TYPE         inject a failure (SYS_FAILURE_EN = 1)
     gcs param list | get NAME | set NAME VALUE | save FILE | load FILE
-    gcs mission run FILE.toml | mission upload FILE.toml
+    gcs mission run FILE.toml | upload FILE.plan|FILE.toml [--start] | start | pause
+    gcs mission clear | download [FILE.plan]    gcs fence upload FILE | download [FILE] | clear
     gcs rover drive | rover path NAME [--speed V] [--size M]
     gcs log list | log plot RUN | log export RUN --csv
     gcs demo [--speed N]          the whole story, unattended
@@ -33,6 +34,7 @@ from .actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
 from .common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
                      CliError)
 from .demo import cmd_demo
+from .fence import cmd_fence
 from .logs import cmd_log
 from .mission import cmd_mission
 from .mode_rate import cmd_mode, cmd_rate
@@ -364,10 +366,34 @@ def _add_mission(sub) -> None:
     r.add_argument("--json", action="store_true",
                    help="last line: one JSON object (passed, checks, touchdown_error_m from "
                         "the truth, vehicle_time_s, wall_time_s)")
-    command(ms, "upload", "upload a file's [[item]] tables as a MAVLink mission",
-            "gcs mission upload configs/missions/survey.toml").add_argument(
-        "file", help="mission TOML with [[item]] tables")
+    u = command(ms, "upload", "upload a QGroundControl .plan (mission and geofence) or a "
+                "mission TOML's [[item]] tables as a MAVLink mission",
+                "gcs mission upload tests/data/qgc_square.plan --start")
+    u.add_argument("file", help="FILE.plan (QGroundControl) or FILE.toml ([[item]] tables)")
+    u.add_argument("--start", action="store_true", help="then arm and MISSION_START")
+    command(ms, "start", "arm if needed and MISSION_START (continues after a pause)",
+            "gcs mission start")
+    command(ms, "pause", "DO_PAUSE_CONTINUE 0: hold where it is (AUTO.LOITER), as PX4",
+            "gcs mission pause")
+    command(ms, "clear", "MISSION_CLEAR_ALL: remove the mission", "gcs mission clear")
+    command(ms, "download", "print the vehicle's mission (* the current item); with FILE.plan "
+            "also write it, with the geofence, for QGroundControl",
+            "gcs mission download flown.plan").add_argument(
+        "file", nargs="?", help="a .plan to write (optional)")
     p.set_defaults(func=cmd_mission)
+    f = command(sub, "fence", "the geofence plan: inclusion/exclusion polygons and circles "
+                "(MISSION_TYPE_FENCE), enforced with GF_ACTION",
+                "gcs fence upload tests/data/qgc_square.plan")
+    fs = f.add_subparsers(dest="action", required=True, metavar="ACTION",
+                          help="what to do (gcs fence ACTION --help)")
+    command(fs, "upload", "upload FILE.plan's geoFence or a fence TOML ([[polygon]], "
+            "[[circle]])", "gcs fence upload fence.toml").add_argument(
+        "file", help="FILE.plan or FILE.toml")
+    command(fs, "download", "print the vehicle's fence; with FILE.plan also write it",
+            "gcs fence download fence.plan").add_argument(
+        "file", nargs="?", help="a .plan to write (optional)")
+    command(fs, "clear", "remove the fence (MISSION_CLEAR_ALL, type FENCE)", "gcs fence clear")
+    f.set_defaults(func=cmd_fence)
 
 
 def _add_rover(sub) -> None:
