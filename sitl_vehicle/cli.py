@@ -6,6 +6,9 @@
     sitl-vehicle sim configs/scenarios/paper_sec5.toml --seed 1 --out runs/sec5
     sitl-vehicle sim configs/scenarios/paper_sec5.toml --seeds 1-10 --out runs/sec5
     sitl-vehicle sim SCENARIO --set gains.observer.eps_rover=0.1 --gains FILE ...
+    sitl-vehicle sweep configs/sweeps/speed_x_noise.toml [--workers N] [--out DIR]
+    sitl-vehicle sweep SWEEP.toml --scheduler tcp://127.0.0.1:8786    (a Dask cluster)
+    sitl-vehicle sweep --plot DIR     the figures and summary.md of a sweep's folder
 
 Exit codes: 0 every run succeeded (landed on the rover, or a hover completed),
 1 some run did not, 2 bad input (a configuration error, named with file and key).
@@ -103,6 +106,25 @@ def cmd_sim(args) -> int:
     return 0 if all(m["success"] for m in results) else 1
 
 
+def cmd_sweep(args) -> int:
+    from sitl_vehicle.sweep.runner import sweep_main
+    return sweep_main(args, ["sweep", *args.argv])
+
+
+def _sweep_parser(sub) -> None:
+    w = sub.add_parser("sweep", help="Monte Carlo sweep of a scenario's landing envelope")
+    w.add_argument("sweep", nargs="?", help="sweep TOML, e.g. configs/sweeps/speed_x_noise.toml")
+    w.add_argument("--out", help="output folder (default runs/sweeps/<sweep name>); a "
+                                 "re-run skips the runs already in its results.csv")
+    w.add_argument("--workers", type=int, default=0, metavar="N",
+                   help="local worker processes (default: one per core)")
+    w.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="run on this Dask cluster (dask scheduler / dask worker) instead")
+    w.add_argument("--plot", metavar="DIR", help="only draw the figures and summary.md of DIR")
+    w.add_argument("--no-plots", action="store_true", help="skip the figures at the end")
+    w.set_defaults(func=cmd_sweep)
+
+
 def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
     from sitl_vehicle.config import CONFIG_DIR
     p.add_argument("--config", default=str(CONFIG_DIR / "sitl" / default_config),
@@ -196,6 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     s.add_argument("-v", "--verbose", action="store_true", help="progress every second")
     s.set_defaults(func=cmd_sim)
+    _sweep_parser(sub)
     return ap
 
 
@@ -204,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0].startswith("-") and argv[0] not in ("-h", "--help"):
         argv = ["drone", *argv]
     args = build_parser().parse_args(argv)
+    args.argv = argv[1:]
     return args.func(args)
 
 
