@@ -114,7 +114,9 @@ def test_a_run_through_the_worker_has_every_metric_and_a_crash_is_a_result():
     sc = load_scenario(SCENARIOS / "hover.toml", ["sim.duration_s=2.0"])
     m = run_one(Task("abc", sc, 1))
     assert m["run_id"] == "abc" and m["error"] == "" and m["run_wall_s"] > 0
-    assert set(m) - {"seed", "run_id", "worker", "error", "run_wall_s"} <= set(METRIC_KEYS)
+    assert set(m) - {"seed", "run_id", "worker", "error", "run_wall_s", "run_cpu_s"} <= \
+        set(METRIC_KEYS)
+    assert 0 < m["run_cpu_s"] <= m["run_wall_s"] * 1.05 + 0.01
     bad = run_one(Task("def", None, 1))
     assert bad["exit_reason"] == "error" and bad["success"] is False and bad["error"]
 

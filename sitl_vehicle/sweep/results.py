@@ -5,7 +5,7 @@ already in the file. A torn last line (a kill mid-write) is cut off and re-run.
 
 Columns: ``index``, ``run_id``, ``seed``, one per axis (its name), every key of
 metrics.json (:data:`METRIC_KEYS`; lists as JSON, None empty), then ``run_wall_s``,
-``worker`` and ``error``.
+``run_cpu_s``, ``worker`` and ``error``.
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ METRIC_KEYS = (
     "hover_max_error_m", "estimation_window_s", "sigma_rho_err_rms", "varsigma_xi_err_rms",
     "max_tilt_deg", "motor_saturation_fraction", "estimate_saturation_fraction",
     "sim_time_s", "wall_time_s", "realtime_factor")
-TAIL = ("run_wall_s", "worker", "error")
+TAIL = ("run_wall_s", "run_cpu_s", "worker", "error")
 RESULTS = "results.csv"
 PLAN = "sweep.json"
 

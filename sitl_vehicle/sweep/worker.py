@@ -28,9 +28,10 @@ class Task:
 
 def run_one(task: Task) -> dict:
     """Fly one run; returns its metrics (metrics.json's keys) with ``run_id``,
-    ``run_wall_s`` (the whole task, in the worker), ``worker`` (host:pid) and
+    ``run_wall_s`` and ``run_cpu_s`` (the whole task, in the worker: their difference is
+    the time the worker waited for a core), ``worker`` (host:pid) and
     ``error`` (empty, or what went wrong)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         from sitl_vehicle.lockstep.sim import run
         m = dict(run(task.scenario, task.seed).metrics)
@@ -41,6 +42,7 @@ def run_one(task: Task) -> dict:
              "success": False, "exit_reason": ERROR_EXIT, "error": tb}
     m["run_id"] = task.run_id
     m["run_wall_s"] = time.perf_counter() - t0
+    m["run_cpu_s"] = time.process_time() - c0
     m["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return m
 
