@@ -10,6 +10,8 @@ re-run flies them; a run whose flight raised is a result (``exit_reason = "error
 """
 from __future__ import annotations
 
+import dataclasses
+import multiprocessing
 import os
 import shlex
 import signal
@@ -105,10 +107,24 @@ def _quiet_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _warm(sc) -> None:
+    """Fly 50 ms of the scenario here, so the flight core's compiled code is loaded
+    (from numba's cache) once, before the pool forks: the workers inherit it instead
+    of each loading it on its first run (bench/sweep.py measures the difference)."""
+    from sitl_vehicle.lockstep.sim import run
+    run(dataclasses.replace(sc, duration_s=0.05), 0)
+
+
 def local_results(tasks: list[Task], workers: int):
     """Yield (task, metrics or None, machinery error or None) as runs finish, on a
-    process pool. Workers load the flight core from numba's cache (cache=True)."""
-    ex = ProcessPoolExecutor(max_workers=workers, initializer=_quiet_sigint)
+    process pool. The workers are forked (where the platform can) from this process
+    with the flight core already loaded (_warm); elsewhere each loads it from numba's
+    cache (cache=True: never a recompile)."""
+    fork = "fork" in multiprocessing.get_all_start_methods()
+    if fork and tasks:
+        _warm(tasks[0].scenario)
+    ex = ProcessPoolExecutor(max_workers=workers, initializer=_quiet_sigint,
+                             mp_context=multiprocessing.get_context("fork") if fork else None)
     try:
         futs = {ex.submit(run_one, t): t for t in tasks}
         for f in as_completed(futs):
