@@ -176,31 +176,36 @@ def run_sweep(spec: SweepSpec, base: Path, out: Path, workers: int, scheduler: s
     todo = [r for r in runs if r.run_id not in results.done]
     counts = {"total": len(runs), "skipped": len(runs) - len(todo), "ran": 0,
               "not_landed": 0, "errors": 0, "lost": 0, "interrupted": False}
-    by_id = {r.run_id: r for r in todo}
     tasks = [Task(r.run_id, scs[r.overrides], r.seed) for r in todo]
-    bar = Progress(len(runs), counts["skipped"], stream)
     source = (dask_results(tasks, scheduler) if scheduler
               else local_results(tasks, max(1, min(workers, len(tasks) or 1))))
+    bar = Progress(len(runs), counts["skipped"], stream)
     try:
-        for task, m, err in source:
-            if err is not None:
-                counts["lost"] += 1
-                print(f"\nsweep: run {task.run_id} lost ({type(err).__name__}: {err}); "
-                      "a re-run flies it", file=stream)
-                continue
-            results.append(by_id[task.run_id], m)
-            counts["ran"] += 1
-            counts["errors"] += m["exit_reason"] == "error"
-            counts["not_landed"] += not m["success"]
-            bar.update(bool(m["success"]), m["exit_reason"] == "error")
+        _record(source, {r.run_id: r for r in todo}, results, counts, bar, stream)
     except KeyboardInterrupt:
         counts["interrupted"] = True
     finally:
-        if hasattr(source, "close"):
-            source.close()
+        source.close()
         results.close()
         bar.finish()
     return counts
+
+
+def _record(source, by_id: dict, results: ResultsFile, counts: dict, bar: Progress,
+            stream) -> None:
+    """Append each result as it comes and count it; a run lost to the machinery is
+    said and left for the re-run."""
+    for task, m, err in source:
+        if err is not None:
+            counts["lost"] += 1
+            print(f"\nsweep: run {task.run_id} lost ({type(err).__name__}: {err}); "
+                  "a re-run flies it", file=stream)
+            continue
+        results.append(by_id[task.run_id], m)
+        counts["ran"] += 1
+        counts["errors"] += m["exit_reason"] == "error"
+        counts["not_landed"] += not m["success"]
+        bar.update(bool(m["success"]), m["exit_reason"] == "error")
 
 
 def sweep_main(args, argv: list[str]) -> int:
