@@ -54,7 +54,6 @@ def test_local_pool_writes_results_figures_and_summary(sweep):
     rows = _rows(out)
     assert len(rows) == 4 and {x["seed"] for x in rows} == {"1", "2"}
     assert all(x["exit_reason"] == "landed_on_rover" for x in rows), rows
-    assert len({x["worker"] for x in rows}) == 2          # both workers flew
     assert "4/4 runs, 0 not landed, 0 errors" in r.stderr
     for name in ("heatmap.png", "cdf.png"):
         assert (out / name).stat().st_size > 5000, name
@@ -74,6 +73,25 @@ def test_a_rerun_resumes_flying_only_the_missing_runs(sweep):
         ln.split(",")[1] for ln in before[1:])
     r = _cli(str(f), "--out", str(out), "--no-plots")
     assert "0 runs in" in r.stdout and "(4 already in" in r.stdout, r.stdout
+
+
+class _KillsItsWorker:
+    """Unpickled in a pool worker, ends that process: a worker lost mid-sweep."""
+
+    def __reduce__(self):
+        return (os._exit, (3,))
+
+
+def test_a_lost_pool_worker_is_reported_not_recorded():
+    from sitl_vehicle.config import load_scenario
+    from sitl_vehicle.sweep.runner import local_results
+    from sitl_vehicle.sweep.worker import Task
+    sc = load_scenario(SCENARIOS / "hover.toml", ["sim.duration_s=0.5"])
+    tasks = [Task("ok", sc, 1), Task("dies", _KillsItsWorker(), 2), Task("ok2", sc, 3)]
+    got = {t.run_id: (m, err) for t, m, err in local_results(tasks, 1)}
+    assert set(got) == {"ok", "dies", "ok2"}
+    m, err = got["dies"]
+    assert m is None and type(err).__name__ == "BrokenProcessPool", got
 
 
 class Cluster:

@@ -65,8 +65,9 @@ def heatmap(plan: dict, rows: list[dict], path: Path) -> Path:
     fig.colorbar(im1, ax=list(grid_axes[0]), label="landed on the rover (%)")
     fig.colorbar(im2, ax=list(grid_axes[1]), label="median touchdown error (cm)")
     pooled = [a["name"] for a in axes[3:]]
+    ns = len(plan["seeds"])
     fig.suptitle(f"{Path(plan['sweep_file']).name}: {len(rows)} runs, "
-                 f"{len(plan['seeds'])} seeds a cell"
+                 f"{ns} seed{'s' if ns != 1 else ''} a cell"
                  + (f" (pooled over {', '.join(pooled)})" if pooled else ""), fontsize=9)
     fig.savefig(path, dpi=110)
     plt.close(fig)
