@@ -3,6 +3,7 @@ of two worker processes, resumed after losing half of them, then the same sweep 
 Dask cluster of a scheduler and two workers started here as separate processes; the
 cluster's numbers are the pool's, run id by run id, to the last digit."""
 import csv
+import json
 import os
 import socket
 import subprocess
@@ -73,6 +74,12 @@ def test_a_rerun_resumes_flying_only_the_missing_runs(sweep):
         ln.split(",")[1] for ln in before[1:])
     r = _cli(str(f), "--out", str(out), "--no-plots")
     assert "0 runs in" in r.stdout and "(4 already in" in r.stdout, r.stdout
+    # results of another base (here: its fingerprint changed) are not resumed
+    plan = json.loads((out / "sweep.json").read_text())
+    (out / "sweep.json").write_text(json.dumps({**plan, "base_fingerprint": "0" * 12}))
+    r = _cli(str(f), "--out", str(out), "--no-plots")
+    assert r.returncode == 2 and "another base scenario" in r.stderr, r.stderr
+    (out / "sweep.json").write_text(json.dumps(plan))
 
 
 class _KillsItsWorker:

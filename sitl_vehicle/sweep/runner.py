@@ -11,6 +11,7 @@ re-run flies them; a run whose flight raised is a result (``exit_reason = "error
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import multiprocessing
 import os
 import shlex
@@ -24,7 +25,7 @@ from sitl_vehicle.config import ConfigError, _read_toml, load_scenario
 from sitl_vehicle.sweep.plan import (RunSpec, SweepSpec, expand, parse_sweep, points,
                                      point_overrides)
 from sitl_vehicle.sweep.progress import Progress
-from sitl_vehicle.sweep.results import PLAN, RESULTS, ResultsFile, write_plan
+from sitl_vehicle.sweep.results import PLAN, RESULTS, ResultsFile, read_plan, write_plan
 from sitl_vehicle.sweep.worker import Task, run_one
 
 
@@ -90,8 +91,26 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
+def base_fingerprint(spec: SweepSpec, base: Path) -> str:
+    """What the base flies (the scenario with the fixed overrides, its vehicle, gains
+    and guidance files as loaded): a run id names only the overrides and the seed, so
+    a results folder is only resumed while this is unchanged."""
+    return hashlib.sha1(repr(_load(base, spec.fixed)).encode()).hexdigest()[:12]
+
+
+def _check_base_unchanged(out: Path, fingerprint: str) -> None:
+    if not (out / RESULTS).exists() or not (out / PLAN).exists():
+        return
+    was = read_plan(out).get("base_fingerprint")
+    if was != fingerprint:
+        raise ConfigError(f"{out / RESULTS}: its runs flew another base scenario (the base, "
+                          "its vehicle, gains or guidance file or the fixed overrides changed "
+                          "since); choose another --out, or delete the folder")
+
+
 def plan_json(spec: SweepSpec, base: Path, runs: list[RunSpec], argv: list[str]) -> dict:
-    return {"sweep_file": spec.file, "base": str(base), "seeds": list(spec.seeds),
+    return {"sweep_file": spec.file, "base": str(base),
+            "base_fingerprint": base_fingerprint(spec, base), "seeds": list(spec.seeds),
             "set": list(spec.fixed), "command": "sitl-vehicle " + shlex.join(argv),
             "axes": [{"name": a.name, "keys": list(a.keys), "values": list(a.values),
                       "template": a.template}
@@ -170,9 +189,11 @@ def run_sweep(spec: SweepSpec, base: Path, out: Path, workers: int, scheduler: s
     runs = expand(spec)
     check_axes(spec, base)
     scs = scenarios(spec, base)
+    plan = plan_json(spec, base, runs, argv)
+    _check_base_unchanged(out, plan["base_fingerprint"])
     out.mkdir(parents=True, exist_ok=True)
     results = ResultsFile(out, spec.axes)
-    write_plan(out, plan_json(spec, base, runs, argv))
+    write_plan(out, plan)
     todo = [r for r in runs if r.run_id not in results.done]
     counts = {"total": len(runs), "skipped": len(runs) - len(todo), "ran": 0,
               "not_landed": 0, "errors": 0, "lost": 0, "interrupted": False}
