@@ -2,6 +2,7 @@
 files, readiness from their READY lines, teardown by terminate, wait, kill."""
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import socket
@@ -50,6 +51,51 @@ def run_gcs(session: Path | None, *args, timeout=240, input=None):
     pre = ["--session", str(session)] if session is not None else []
     return subprocess.run([PY, "-m", "gcs.cli", *pre, *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout, input=input)
+
+
+def wait_for(pred, timeout: float, what: str):
+    """pred()'s first true value within ``timeout`` s (wall), else an AssertionError."""
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@contextlib.contextmanager
+def gcs_system(tmp: Path, *extra: str, speed: str = "2"):
+    """A system started with `gcs up` as a user starts it (its own port block), yielded
+    as its session file; `gcs down` and the logs printed at the end."""
+    session = tmp / "session.json"
+    r = run_gcs(session, "up", "--speed", speed, "--port-offset", str(free_offset()),
+                "--run-dir", str(tmp / "run"), *extra)
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        yield session
+    finally:
+        if session.exists():
+            run_gcs(session, "down")
+        for log in (tmp / "run").glob("*.log"):
+            print(f"--- {log.name}\n{log.read_text()[-3000:]}")
+
+
+@contextlib.contextmanager
+def running_stack(tmp: Path, speed: float = 1.0):
+    """A drone, a rover and a bridge (the harness's own ports), stopped at the end; the
+    logs printed when starting or the test failed."""
+    st = Stack(tmp, speed=speed)
+    try:
+        st.start_drone()
+        st.start_rover()
+        st.start_bridge()
+        yield st
+    except BaseException:
+        print(st.logs())
+        raise
+    finally:
+        st.stop()
 
 
 @dataclass

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from harness import Stack, free_port
+from harness import free_port, running_stack, wait_for
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -22,17 +22,8 @@ LISTEN_S = 10.0                # the pymavlink ground station listens this long
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    st = Stack(tmp_path_factory.mktemp("clients"), speed=1.0)
-    try:
-        st.start_drone()
-        st.start_rover()
-        st.start_bridge()
+    with running_stack(tmp_path_factory.mktemp("clients")) as st:
         yield st
-    except Exception:
-        print(st.logs())
-        raise
-    finally:
-        st.stop()
 
 
 def lost_by_sequence(conn, seconds: float) -> tuple[int, int, dict]:
@@ -75,7 +66,7 @@ def test_mavsdk_mission_raw_uploads_and_downloads_the_same_mission(stack):
     m = Mavsdk(cfg)
     m.add_any_connection(f"udpin://127.0.0.1:{stack.ports['api']}")
     try:
-        system = _wait(lambda: next((s for s in m.get_systems()
+        system = wait_for(lambda: next((s for s in m.get_systems()
                                      if s.has_autopilot() and s.get_system_id() == 1), None),
                        15, "the drone's autopilot")
         mission = MissionRaw(system)
@@ -95,16 +86,6 @@ def test_mavsdk_mission_raw_uploads_and_downloads_the_same_mission(stack):
         mission.clear_mission()
     finally:
         m.destroy()
-
-
-def _wait(pred, timeout, what):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
 class MavProxy:
@@ -158,7 +139,7 @@ def test_mavproxy_arms_takes_off_and_lands(stack, tmp_path):
     anything is sent)."""
     mp = MavProxy(stack, tmp_path)
     try:
-        _wait(lambda: "Detected vehicle 1:1" in mp.text(), 30, "MAVProxy to see the drone")
+        wait_for(lambda: "Detected vehicle 1:1" in mp.text(), 30, "MAVProxy to see the drone")
         mp.until(lambda m: m.onboard_control_sensors_health &
                  mavutil.mavlink.MAV_SYS_STATUS_PREARM_CHECK, "SYS_STATUS", 20, "pre-arm ok")
         mp.type("arm throttle")

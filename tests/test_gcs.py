@@ -4,27 +4,19 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from conftest import ROOT
 
-from harness import free_offset, run_gcs as gcs
+from harness import free_offset, gcs_system, run_gcs as gcs
 
 pytestmark = pytest.mark.processes
 
 @pytest.fixture()
 def system(tmp_path):
-    session = tmp_path / "session.json"
-    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
-            str(tmp_path / "run"))
-    assert r.returncode == 0, r.stdout + r.stderr
-    yield session
-    if session.exists():
-        gcs(session, "down")
-    for log in (tmp_path / "run").glob("*.log"):
-        print(f"--- {log.name}\n{log.read_text()[-3000:]}")
+    with gcs_system(tmp_path) as session:
+        yield session
 
 
 def test_up_status_fly_land_params_down(system, tmp_path):

@@ -9,7 +9,7 @@ import time
 import pytest
 
 from conftest import ROOT
-from harness import free_offset, run_gcs as gcs
+from harness import gcs_system, run_gcs as gcs
 
 from gcs.session import link_for
 
@@ -18,15 +18,8 @@ pytestmark = pytest.mark.processes
 
 @pytest.fixture(scope="module")
 def system(tmp_path_factory):
-    tmp = tmp_path_factory.mktemp("gcs_commands")
-    session = tmp / "session.json"
-    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
-            str(tmp / "run"))
-    assert r.returncode == 0, r.stdout + r.stderr
-    yield session
-    gcs(session, "down")
-    for log in (tmp / "run").glob("*.log"):
-        print(f"--- {log.name}\n{log.read_text()[-2000:]}")
+    with gcs_system(tmp_path_factory.mktemp("gcs_commands")) as session:
+        yield session
 
 
 def status(session, *extra) -> dict:

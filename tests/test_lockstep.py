@@ -11,7 +11,7 @@ import pytest
 
 from conftest import ROOT
 from faultlib import Flight, report
-from test_gcs import free_offset, gcs
+from harness import free_offset, run_gcs as gcs
 
 pytestmark = pytest.mark.processes
 

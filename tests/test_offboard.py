@@ -9,7 +9,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as MAV
 
-from harness import Gcs, Stack
+from harness import Gcs, running_stack
 
 pytestmark = pytest.mark.processes
 
@@ -23,17 +23,8 @@ ALT = 2.0                                    # MIS_TAKEOFF_ALT of this module
 
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory):
-    st = Stack(tmp_path_factory.mktemp("offboard"), speed=SPEED)
-    try:
-        st.start_drone()
-        st.start_rover()
-        st.start_bridge()
+    with running_stack(tmp_path_factory.mktemp("offboard"), SPEED) as st:
         yield st
-    except Exception:
-        print(st.logs())
-        raise
-    finally:
-        st.stop()
 
 
 @pytest.fixture(scope="module")

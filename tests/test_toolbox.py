@@ -13,7 +13,7 @@ import time
 import pytest
 
 from gcs.plan import read_plan
-from test_gcs import free_offset, gcs
+from harness import gcs_system, run_gcs as gcs
 
 from conftest import ROOT
 
@@ -23,16 +23,8 @@ PLAN = ROOT / "tests" / "data" / "qgc_square.plan"
 
 @pytest.fixture(scope="module")
 def system(tmp_path_factory):
-    d = tmp_path_factory.mktemp("toolbox")
-    session = d / "session.json"
-    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
-            str(d / "run"))
-    assert r.returncode == 0, r.stdout + r.stderr
-    yield session
-    if session.exists():
-        gcs(session, "down")
-    for log in (d / "run").glob("*.log"):
-        print(f"--- {log.name}\n{log.read_text()[-3000:]}")
+    with gcs_system(tmp_path_factory.mktemp("toolbox")) as session:
+        yield session
 
 
 def ok(r):

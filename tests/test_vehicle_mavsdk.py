@@ -1,12 +1,11 @@
 """The real-time vehicle as MAVSDK 4.x sees it: connect, telemetry, arm, take off,
 hold, land, disarm; parameters. Real processes on loopback; motion capture from the
 vehicle's world over zenoh through the bridge's relay."""
-import math
 import time
 
 import pytest
 
-from harness import Stack
+from harness import running_stack, wait_for
 
 from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.plugins.action import Action  # noqa: E402
@@ -16,29 +15,10 @@ from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 pytestmark = pytest.mark.processes
 
 
-def wait_for(pred, timeout, what):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        v = pred()
-        if v:
-            return v
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 @pytest.fixture()
 def stack(tmp_path):
-    st = Stack(tmp_path, speed=1.0)
-    try:
-        st.start_drone()
-        st.start_rover()
-        st.start_bridge()
+    with running_stack(tmp_path) as st:
         yield st
-    except Exception:
-        print(st.logs())
-        raise
-    finally:
-        st.stop()
 
 
 def _connect(stack):
