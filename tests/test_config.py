@@ -34,6 +34,7 @@ def test_vehicle_and_guidance_load():
     assert v.mass_kg == 1.824 and v.n_rotors == 6
     assert 400 < v.hover_speed_radps < 410
     load_guidance(CONFIGS / "guidance.toml")
+    assert load_guidance(CONFIGS / "guidance_paper.toml").approach == "paper"
 
 
 def test_paper_gains_are_table_2():

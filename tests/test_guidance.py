@@ -2,11 +2,12 @@
 from dataclasses import replace
 
 import numpy as np
+import pytest
 from numpy.testing import assert_allclose
 
 from sitl_vehicle.config import load_guidance
 from sitl_vehicle.core.guidance import (LandingPhase, LandingState, landing_start, landing_step,
-                                   offset_filter_step)
+                                   offset_filter_step, reference_step)
 
 from conftest import ROOT
 
@@ -101,3 +102,53 @@ def test_offset_filter_is_smooth_and_speed_limited():
     # is at most 3 w * 2 amax = 24 m/s^3, so the acceleration moves <= 0.24 per tick
     assert np.max(np.abs(np.diff(traj[:, 0:6], axis=0))) < 0.05
     assert np.max(np.abs(np.diff(traj[:, 6:9], axis=0))) <= 24.0 * 0.01 * 1.001
+
+
+PAPER_G = load_guidance(ROOT / "configs" / "guidance_paper.toml")
+OURS_G = load_guidance(ROOT / "configs" / "guidance.toml")
+
+
+def test_guidance_files_select_the_approach():
+    assert OURS_G.approach == "filter" and OURS_G.landing.rule == "shaped"
+    assert PAPER_G.approach == "paper" and PAPER_G.landing.rule == "paper_step"
+    assert PAPER_G.landing.handoff_radius_m == 0.04 and PAPER_G.landing.final_offset_m == 0.0
+
+
+def test_paper_approach_sets_the_offset_at_once_without_feedforward():
+    # the state as it is after the rebase at the request: the drone's relative position,
+    # moving; the paper's reference is rover + [0, 0, -1] from this tick on
+    state = np.array([-12.0, -1.0, -4.5, 1.0, 2.0, 3.0, 0.5, 0.5, 0.5, 7.0, 7.0, 7.0])
+    target = np.array([0.0, 0.0, -1.0])
+    reference_step(state, target, np.array([2.5, 2.5, 1.0]), PAPER_G, 0.01)
+    assert_allclose(state[0:3], target, rtol=0, atol=0)
+    assert_allclose(state[3:12], 0.0, rtol=0, atol=0)
+    # the handoff step at 4 cm: the z offset drops to 0 in the same tick
+    reference_step(state, np.zeros(3), np.ones(3), PAPER_G, 0.01)
+    assert_allclose(state, 0.0, rtol=0, atol=0)
+
+
+def test_filter_approach_is_the_offset_filter_bit_for_bit():
+    a, b = np.zeros(12), np.zeros(12)
+    target, vmax = np.array([10.0, -3.0, -1.0]), np.array([2.5, 2.5, 1.0])
+    for _ in range(200):
+        reference_step(a, target, vmax, OURS_G, 0.01)
+        offset_filter_step(b, target, vmax, OURS_G.max_accel_mps2, OURS_G.bandwidth_radps,
+                           0.01)
+    assert np.array_equal(a, b)
+    assert np.max(np.abs(a[3:6])) <= 2.5 * 1.01 and a[0] < 10.0      # still on its way
+
+
+def test_follow_rule_never_hands_off():
+    p = replace(P, rule="follow")
+    out = run_rule(p, [0.2, 0.01, 0.0, 0.001] * 50)
+    assert all(s.phase is LandingPhase.APPROACH for s, _ in out)
+    assert all(c.target_z_offset_m == -p.z_offset_m and not c.snap_z for _, c in out)
+
+
+def test_approach_key_is_checked(tmp_path):
+    from sitl_vehicle.config import ConfigError
+    bad = tmp_path / "g.toml"
+    bad.write_text((ROOT / "configs" / "guidance_paper.toml").read_text()
+                   .replace('approach = "paper"', 'approach = "teleport"'))
+    with pytest.raises(ConfigError, match="reference.approach"):
+        load_guidance(bad)

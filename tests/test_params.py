@@ -82,7 +82,7 @@ def test_set_within_bounds_returns_and_stores_the_value(ps):
 
 @pytest.mark.parametrize("name,value", [("MIS_TAKEOFF_ALT", 0.19), ("MIS_TAKEOFF_ALT", 100.01),
                                         ("FS_GCS_ACT", 4), ("FS_GCS_ACT", -1),
-                                        ("LND_RULE", 3), ("FS_MOCAP_TO", 0.0),
+                                        ("LND_RULE", 4), ("FS_MOCAP_TO", 0.0),
                                         ("EHGO_EV_DELAY", 150.5)])
 def test_set_outside_bounds_raises_and_keeps_the_old_value(ps, name, value):
     old = ps.get(name)

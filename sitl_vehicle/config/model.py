@@ -151,7 +151,10 @@ def _gains(t: _Table) -> GainParams:
     return g
 
 
-LANDING_RULES = ("shaped", "ramp", "paper_step")
+LANDING_RULES = ("shaped", "ramp", "paper_step", "follow")
+# how the offset reaches its target: "filter" (ours: the third-order filter with
+# limits) or "paper" (Sec. 6.2: the offset set at once, (51) the only bound)
+APPROACHES = ("filter", "paper")
 
 
 @dataclass(frozen=True)
@@ -172,6 +175,7 @@ class GuidanceParams:
     max_speed_mps: tuple[float, float, float]
     max_accel_mps2: float
     landing: LandingParams
+    approach: str = "filter"
 
 
 def _guidance(t: _Table) -> GuidanceParams:
@@ -189,6 +193,7 @@ def _guidance(t: _Table) -> GuidanceParams:
             pause_radius_m=la.num("pause_radius_m", 0.001, 5.0),
             final_offset_m=la.num("final_offset_m", 0.0, 2.0),
         ),
+        approach=r.string("approach", APPROACHES),
     )
     r.done(), la.done(), t.done()
     if g.landing.pause_radius_m < g.landing.handoff_radius_m:

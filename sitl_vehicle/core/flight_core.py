@@ -28,7 +28,7 @@ from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm
-from sitl_vehicle.core.guidance import offset_filter_step
+from sitl_vehicle.core.guidance import reference_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack, StaleRun
 from sitl_vehicle.params import ParamStore
@@ -357,9 +357,7 @@ class FlightCore:
             if gd.snap_z:
                 self.off[2] = gd.target[2]
                 self.off[5] = self.off[8] = self.off[11] = 0.0
-            g = self.cmdr.guidance
-            offset_filter_step(self.off, gd.target, gd.vmax, g.max_accel_mps2,
-                               g.bandwidth_radps, self.dt)
+            reference_step(self.off, gd.target, gd.vmax, self.cmdr.guidance, self.dt)
             u0 = self.ap.mem[MEM_URHO:MEM_URHO + 3].copy()
             w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off, predict=late).copy()
             self.fusion.record(self.k, u0, self.ap.diag[D_URHO1:D_URHO1 + 3])

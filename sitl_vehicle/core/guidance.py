@@ -5,7 +5,11 @@ platform, or a fixed anchor) plus an offset o on the controller side, never in t
 measurement (PAPER_NOTES item 6). ``offset_filter_step`` moves o toward a target
 through a critically damped third-order filter with speed and acceleration limits,
 so o, do/dt and d2o/dt2 are continuous and the feedforward terms of u_t (eq. 23) and of
-its rate (26) are defined.
+its rate (26) are defined. With ``[reference] approach = "paper"`` there is no filter
+(``paper_reference_step``): the offset is its target at once, so at the landing request
+the reference is the rover estimate plus the z-offset from that tick on, and (51), the
+tanh bound on the position error, is the only thing that limits the approach, as in
+Sec. 6.2 of the paper.
 
 ``landing_step`` is the landing supervisor's decision rule, shared by the lockstep
 runner and the bridge: approach with a z-offset, hand off within the radius, shape
@@ -19,6 +23,8 @@ the descent. Rules:
   platform top (so the touchdown happens at a steady, small speed); the descent
   pauses while the drone is farther than ``pause_radius_m`` and resumes inside the
   handoff radius, so the drone never drops onto the platform edge.
+* ``follow``: no handoff; the drone follows the rover with the z-offset (the tracking
+  runs that measure every configuration over one stated window).
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ from enum import Enum
 import numpy as np
 from numba import njit
 
-from sitl_vehicle.config import LandingParams
+from sitl_vehicle.config import GuidanceParams, LandingParams
 
 
 @njit(cache=True)
@@ -52,6 +58,26 @@ def offset_filter_step(state: np.ndarray, target: np.ndarray, vmax: np.ndarray,
             state[6 + i] += h * j
             state[3 + i] += h * state[6 + i]
             state[i] += h * state[3 + i]
+
+
+@njit(cache=True)
+def paper_reference_step(state: np.ndarray, target: np.ndarray) -> None:
+    """The paper's reference (Sec. 6.2): the offset ``state`` (12,) set to ``target``
+    at once, its derivatives zero (no feedforward from the offset into u_t of (23) or
+    its rate (26)); a step in the reference is bounded only by (51)."""
+    for i in range(3):
+        state[i] = target[i]
+        state[3 + i] = state[6 + i] = state[9 + i] = 0.0
+
+
+def reference_step(state: np.ndarray, target: np.ndarray, vmax: np.ndarray,
+                   g: GuidanceParams, dt: float) -> None:
+    """One tick of the offset toward ``target``, as the guidance file's
+    ``reference.approach`` says: ``filter`` (offset_filter_step) or ``paper``."""
+    if g.approach == "paper":
+        paper_reference_step(state, target)
+    else:
+        offset_filter_step(state, target, vmax, g.max_accel_mps2, g.bandwidth_radps, dt)
 
 
 class LandingPhase(Enum):
@@ -107,6 +133,8 @@ def landing_step(st: LandingState, p: LandingParams, t_s: float, horiz_dist_m: f
         return replace(st, phase=LandingPhase.ABORTED, abort_reason=why), hold_high
     inside = horiz_dist_m < p.handoff_radius_m
     if st.phase is LandingPhase.APPROACH:
+        if p.rule == "follow":
+            return st, hold_high
         if p.rule == "paper_step":
             if inside:
                 return (replace(st, phase=LandingPhase.DESCEND, t_handoff_s=t_s),

@@ -33,7 +33,7 @@ from sitl_vehicle.config import DroneSitlConfig
 from sitl_vehicle.core.autopilot import Autopilot
 from sitl_vehicle.core.flight_core import FlightCore
 from sitl_vehicle.recording import Recorder
-from sitl_vehicle.core.guidance import offset_filter_step
+from sitl_vehicle.core.guidance import offset_filter_step, paper_reference_step
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.server import DroneServer
@@ -358,6 +358,7 @@ class DroneVehicle:
         ap.tick(np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(12))
         self.world.warm_up()
         offset_filter_step(np.zeros(12), np.zeros(3), np.ones(3), 1.0, 1.0, self.dt)
+        paper_reference_step(np.zeros(12), np.zeros(3))
         est = type(self.core.rover_est)(self.core.model.mats, self.dt)
         for _ in range(3):                    # the third update runs the compiled step
             est.update(np.zeros(3))
