@@ -10,6 +10,11 @@ Windows (stated in metrics.json as ``*_window_s``):
   sigma_xi - d2(theta_r)/dt2 + [f(theta2) - f(xi2 + theta_r_dot_hat)] plus the torque
   the observer's rotor model misses; theta_r is differentiated numerically
   (central differences at 100 Hz, a 5-sample moving average before each).
+* the fixed window ``FIXED_WINDOW_S`` (10-30 s after the start), one for every
+  configuration: tracking error to the commanded reference, both estimation errors
+  and the saturation fractions, given (``fixed_*`` keys) only when the flight lasts
+  through the whole window; bench/reproduce.py reads them from a separate tracking run
+  of each configuration (``guidance.landing.rule=follow``: no handoff).
 """
 from __future__ import annotations
 
@@ -23,6 +28,9 @@ from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA
 from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_matrix
 from sitl_vehicle.lockstep.record import COL, ExitReason, cols
 from sitl_vehicle.world.plant import CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ
+
+
+FIXED_WINDOW_S = (10.0, 30.0)
 
 
 def _smooth(a: np.ndarray, n: int = 5) -> np.ndarray:
@@ -85,6 +93,7 @@ def compute_metrics(sc, seed, series, cs, exit_reason, t_request, land, event_ti
     est, sig_err, vs_err = _estimation_metrics(series, k_est0, k_est1, dt, model.inertia)
     m.update(est)
     m.update(_actuator_metrics(series, end_flight, sc.vehicle))
+    m.update(fixed_window_metrics(series, sig_err, vs_err, end_flight, dt, sc.vehicle))
     m["sim_time_s"] = float(t[-1] + dt) if t.size else 0.0
     m["_series_estimation_errors"] = (sig_err, vs_err)
     return m
@@ -124,6 +133,27 @@ def _landing_tracking_metrics(series, t_request, end_flight, dt) -> dict:
             "tracking_rms_m": _rms(err[k_a:end_flight]),
             "tracking_max_m": float(norm[k_a:end_flight].max()) if end_flight > k_a
             else None}
+
+
+def fixed_window_metrics(series, sig_err, vs_err, end_flight, dt, vehicle,
+                         window_s=FIXED_WINDOW_S) -> dict:
+    """Tracking, estimation and saturation over ``window_s`` [t0, t1) when the flight
+    (before any touchdown) covers all of it, else Nones. The tracking error is drone -
+    (reference system + the offset), the reference the controller is commanded to."""
+    k0, k1 = (int(round(w / dt)) for w in window_s)
+    keys = ("fixed_tracking_rms_m", "fixed_sigma_rho_err_rms", "fixed_varsigma_xi_err_rms",
+            "fixed_estimate_saturation_fraction", "fixed_motor_saturation_fraction")
+    m = {"fixed_window_s": list(window_s), **{k: None for k in keys}}
+    if end_flight < k1 or series.shape[0] < k1:
+        return m
+    err = series[k0:k1, cols("x", 3)] - (series[k0:k1, cols("rover", 3)]
+                                          + series[k0:k1, cols("off", 3)])
+    act = _actuator_metrics(series[k0:k1], k1 - k0, vehicle)
+    return {"fixed_window_s": list(window_s), "fixed_tracking_rms_m": _rms(err),
+            "fixed_sigma_rho_err_rms": _rms(sig_err[k0:k1]),
+            "fixed_varsigma_xi_err_rms": _rms(vs_err[k0:k1]),
+            "fixed_estimate_saturation_fraction": act["estimate_saturation_fraction"],
+            "fixed_motor_saturation_fraction": act["motor_saturation_fraction"]}
 
 
 def _hover_tracking_metrics(series, hold_ned, end_flight, dt) -> dict:
