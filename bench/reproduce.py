@@ -232,8 +232,9 @@ def claim_figures(claim, results, out: Path) -> list[Path]:
     if claim == "a" and kept:
         runs = [(SHORT.get(lab, lab), k[0]) for lab, k in kept.items()]
         paths.append(paper_figs.fig2_landings(runs, out / "fig2_landings.png"))
-    if claim == "b" and kept:
-        k = next(iter(kept.values()))
+    headline = [r["_kept"] for r in results if r["label"] == KEEP["a"][1] and r.get("_kept")]
+    if claim == "b" and (headline or kept):
+        k = headline[0] if headline else next(iter(kept.values()))
         paths.append(paper_figs.fig3_estimation(k[1], FIXED_WINDOW_S, out / "fig3_estimation.png"))
     if claim == "c":
         runs = [(float(lab.split("tau_m ")[1].split(",")[0]), "rotor model" in lab, k[0])
@@ -251,7 +252,7 @@ SHORT = {"**the paper as written**: its law (Table 2), approach and step rule":
          "the paper as written", "our controller, shaped rule (default)": "ours (default)"}
 KEEP = {"a": ("**the paper as written**: its law (Table 2), approach and step rule",
               "our controller, shaped rule (default)"),
-        "b": ("our controller, shaped rule (default)",), "g": ("experiment_like, our controller",)}
+        "b": ("our controller, no measurement noise",), "g": ("experiment_like, our controller",)}
 
 
 def fig9(guidance_all, out: Path) -> Path:
