@@ -63,12 +63,13 @@ def load_bridge_config(path, overrides=None) -> dict:
         "safe_height_m": sup.num("safe_height_m", 0.1, 50.0),
         "stats_hz": sup.num("stats_hz", 0.1, 100.0),
         "zenoh_mode": zt.string("mode", ("peer", "client")),
-        "zenoh": _zenoh(_Table({k: zt.data[k] for k in ("listen", "connect") if k in zt.data},
+        "zenoh": _zenoh(_Table({k: zt.data[k] for k in ("listen", "connect", "config")
+                                if k in zt.data},
                                f, "zenoh")),
         "landing": _guidance(_Table(tables["guidance"], str(gpath), "")).landing,
         "signing_key": _signing_key(top),
     }
-    zt.seen.update({"listen", "connect"})
+    zt.seen.update({"listen", "connect", "config"})
     for t in (ident, link, sup, zt):
         t.done()
     top.done()
@@ -112,7 +113,8 @@ class Bridge:
     # ------------------------------------------------------------------ zenoh
     def open(self) -> None:
         c = self.cfg
-        self.zs = open_session(c["zenoh"].listen, c["zenoh"].connect, c["zenoh_mode"])
+        self.zs = open_session(c["zenoh"].listen, c["zenoh"].connect, c["zenoh_mode"],
+                               c["zenoh"].config or None)
         self.relay = MocapRelay(self.zs, c["namespace"], c["vehicle_port"], c["system_id"],
                                 c["rover_id"], c["drone_body"], c["rover_body"], c["max_age_s"],
                                 signing_key=c["signing_key"])
@@ -353,7 +355,7 @@ def replay(args) -> int:
     except OSError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    zs = open_session(args.listen, args.connect or [])
+    zs = open_session(args.listen, args.connect or [], config=args.zenoh_config)
     pubs = {}
     seq = {}
     stop = []
@@ -391,6 +393,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.add_argument("--loop", action="store_true")
         ap.add_argument("--listen", action="append", default=[])
         ap.add_argument("--connect", action="append", default=[])
+        ap.add_argument("--zenoh-config", help="a zenoh config file: in a secured session "
+                        "the motion-capture source's, RUN/secure/zenoh-mocap.json5")
         return replay(ap.parse_args(argv[1:]))
     ap = argparse.ArgumentParser(prog="sitl-bridge", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

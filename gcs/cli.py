@@ -122,6 +122,10 @@ def _add_session(sub) -> None:
     up.add_argument("--signing-key", help="MAVLink 2 signing key, 64 hex digits: the "
                                           "vehicle then takes only signed messages; gcs "
                                           "and the bridge sign with it (kept in the session)")
+    up.add_argument("--secure", action="store_true",
+                    help="a session CA and a certificate per process role, zenoh over TLS "
+                         "with mutual authentication and access control by role, and "
+                         "MAVLink signing with a generated key (unless --signing-key)")
     up.add_argument("--scenario", metavar="FILE",
                     help="scenario TOML (e.g. configs/scenarios/experiment_like.toml), passed "
                          "as an absolute path to the vehicle and the rover")
@@ -252,6 +256,9 @@ def _add_demo(sub) -> None:
     p.add_argument("--out", action="append", metavar="udp:HOST:PORT",
                    help="forward the MAVLink stream to this ground station too")
     p.add_argument("--alt", type=float, default=1.5)
+    p.add_argument("--secure", action="store_true",
+                   help="as 'gcs up --secure': TLS with mutual authentication, access "
+                        "control by role, MAVLink signing")
     p.set_defaults(func=cmd_demo)
 
 

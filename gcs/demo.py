@@ -22,6 +22,7 @@ def cmd_demo(args) -> int:
                             instance=args.instance, out=args.out,
                             rover_mode="AUTO", drone_config=None, rover_config=None,
                             set_drone=None, set_rover=None, set_bridge=None, signing_key=None,
+                            secure=args.secure,
                             scenario=None, realtime=args.realtime, seed=args.seed,
                             lockstep_timeout=args.lockstep_timeout)
     t0 = time.monotonic()

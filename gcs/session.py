@@ -67,6 +67,8 @@ def proc_alive(p: dict) -> bool:
 def save_session(path: Path, session: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(session, indent=1))
+    if session.get("signing_key"):          # the key is a secret: the owner's only
+        os.chmod(path, 0o600)
 
 
 def cmd_up(args) -> int:
@@ -86,6 +88,9 @@ def cmd_up(args) -> int:
     say(f"  ground-station link: vehicles send to udp {pt['gcs']}; other ground stations "
         f"connect to udp 127.0.0.1:{pt['gcs_clients']} (udpout) or tcp 127.0.0.1:"
         f"{pt['gcs_tcp']}" + "".join(f"; out {o}" for o in session.get("outs", [])))
+    if session.get("secure"):
+        say(f"  secured: zenoh over TLS with mutual authentication and access control by "
+            f"role, MAVLink signed (certificates in {session['secure']['dir']})")
     if held(session):
         say(f"seeded (--seed {session['seed']}): vehicle time is held at 0 until "
             "'gcs mission run' starts it, so the same seed and mission fly the same")
@@ -128,7 +133,12 @@ def start_system(args) -> dict:
     check_free(ports, instance)
     run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    argvs = process_argvs(args, ports, run_dir, outs)
+    sec = None
+    if getattr(args, "secure", False):          # certificates, zenoh configs, signing key
+        from .secure import prepare
+        sec = prepare(run_dir, "sitl", args.signing_key)
+        args.signing_key = sec.pop("signing_key")
+    argvs = process_argvs(args, ports, run_dir, outs, sec)
     procs = []
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     try:
@@ -146,7 +156,7 @@ def start_system(args) -> dict:
                    "clock": "realtime" if getattr(args, "realtime", False) else "lockstep",
                    "seed": getattr(args, "seed", None),
                    "namespace": "sitl", "drone_id": 1, "rover_id": 2,
-                   "signing_key": args.signing_key or "",
+                   "signing_key": args.signing_key or "", "secure": sec,
                    "procs": [{k: v for k, v in p.items() if k != "popen"} for p in procs]}
         _wait_link(session, timeout=15)
         return session
@@ -170,10 +180,12 @@ def link_argv(ports: dict, run_dir: Path, outs, key: str | None) -> list[str]:
     return argv
 
 
-def process_argvs(args, ports: dict, run_dir: Path, outs=()) -> dict[str, list[str]]:
+def process_argvs(args, ports: dict, run_dir: Path, outs=(), sec=None) -> dict[str, list[str]]:
     """The command lines of the link, the vehicle, the rover and the bridge, in start
-    order (the link first: it owns the port the vehicles send to)."""
+    order (the link first: it owns the port the vehicles send to); with ``sec``
+    (gcs/secure.py) every zenoh endpoint is tls/ and each process gets its role's config."""
     py = sys.executable
+    z = "tls" if sec else "tcp"
     common = ["--speed", "max" if not math.isfinite(args.speed) else str(args.speed),
               "--log-dir", str(run_dir)]
     clock = ["--realtime"] if getattr(args, "realtime", False) else \
@@ -191,7 +203,7 @@ def process_argvs(args, ports: dict, run_dir: Path, outs=()) -> dict[str, list[s
              "--set", f"mavlink.api_port={ports['api']}",
              "--set", f"mavlink.api_local_port={ports['api_local']}",
              "--set", f"mavlink.bridge_port={ports['bridge']}",
-             "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_drone"]}"]',
+             "--set", f'zenoh.listen=["{z}/127.0.0.1:{ports["z_drone"]}"]',
              "--seed", str(getattr(args, "seed", None) or 0)]
     if getattr(args, "seed", None) is not None and not getattr(args, "realtime", False):
         drone.append("--wait-gcs")          # a seeded session starts with its mission
@@ -202,15 +214,15 @@ def process_argvs(args, ports: dict, run_dir: Path, outs=()) -> dict[str, list[s
              "--set", f"mavlink.gcs_local_port={ports['rover_gcs_local']}",
              "--set", f"mavlink.api_port={ports['api']}",
              "--set", f"mavlink.api_local_port={ports['rover_api_local']}",
-             "--set", f'zenoh.listen=["tcp/127.0.0.1:{ports["z_rover"]}"]',
+             "--set", f'zenoh.listen=["{z}/127.0.0.1:{ports["z_rover"]}"]',
              "--set", f"rover.start_mode={args.rover_mode}",
              "--seed", str(getattr(args, "seed", None) or 0)]
     if args.rover_config:
         rover += ["--config", args.rover_config]
     bridge = [py, "-m", "bridge.main", "--vehicle-port", str(ports["bridge"]),
-              "--gcs-port", str(ports["gcs"]), "--connect", f"tcp/127.0.0.1:{ports['z_drone']}",
-              "--connect", f"tcp/127.0.0.1:{ports['z_rover']}",
-              "--listen", f"tcp/127.0.0.1:{ports['z_bridge']}", *clock]   # no wait: last
+              "--gcs-port", str(ports["gcs"]), "--connect", f"{z}/127.0.0.1:{ports['z_drone']}",
+              "--connect", f"{z}/127.0.0.1:{ports['z_rover']}",
+              "--listen", f"{z}/127.0.0.1:{ports['z_bridge']}", *clock]   # no wait: last
     if args.signing_key:
         try:
             parse_key(args.signing_key)
@@ -218,6 +230,8 @@ def process_argvs(args, ports: dict, run_dir: Path, outs=()) -> dict[str, list[s
             raise CliError(f"--signing-key: {e}") from None
         for argv in (drone, rover, bridge):     # the rover is commanded too
             argv += ["--set", f"security.signing_key={args.signing_key}"]
+    for role, argv in ((("drone", drone), ("rover", rover), ("bridge", bridge)) if sec else ()):
+        argv += ["--set", f"zenoh.config={json.dumps(sec['configs'][role])}"]
     for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
                         (args.set_bridge, bridge)):
         for kv in extra or []:

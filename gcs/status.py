@@ -11,6 +11,7 @@ from pathlib import Path
 
 from .common import EXIT_OK, CliError, say
 from .link import armed, landed_name, mode_name
+from .secure import describe
 from .session import find_vehicle, open_link
 from .supervisor import zenoh_session
 
@@ -27,6 +28,8 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None) -> dic
     if hb is not None:
         out["mode"] = mode_name(hb.custom_mode)
         out["armed"] = armed(hb)
+    if not session.get("connect"):
+        out["security"] = describe(session, None if hb is None else bool(hb._signed))
     ess = L.get((d, "EXTENDED_SYS_STATE"))
     if ess is not None:
         out["landed_state"] = landed_name(ess.landed_state)
@@ -134,6 +137,8 @@ def _fmt_status(s: dict) -> str:
             for b, v in s["mocap"].items()))
     lines.append(f"EHGO sigma_rho {s.get('sig_rho')} m/s^2  varsigma_xi {s.get('vsig_xi')} "
                  f"rad/s^2  rover v {s.get('rov_vel')} m/s  residual {s.get('ehgo_res')} m")
+    if "security" in s:
+        lines.append(f"security: {s['security']}")
     for t in s.get("last_messages", []):
         lines.append(f"  > {t}")
     return "\n".join(lines)

@@ -21,9 +21,11 @@ def zenoh_session(session: dict):
                        "--direct' is the vehicle's own precision landing)")
     key = session["ports"]["z_bridge"]
     if key not in _ZS:
+        from .secure import config_for, endpoint
         p = session["ports"]
-        _ZS[key] = open_session((), [f"tcp/127.0.0.1:{p[k]}" for k in ("z_bridge", "z_drone",
-                                                                       "z_rover") if k in p])
+        _ZS[key] = open_session((), [endpoint(session, p[k]) for k in ("z_bridge", "z_drone",
+                                                                       "z_rover") if k in p],
+                                config=config_for(session, "gcs"))
     return _ZS[key]
 
 

@@ -10,11 +10,13 @@ from collections import deque
 import zenoh
 
 
-def open_session(listen=(), connect=(), mode: str = "peer"):
+def open_session(listen=(), connect=(), mode: str = "peer", config: str | None = None):
     """Open a zenoh session. ``mode`` 'peer' (default) or 'client' (to a zenohd
     router named in ``connect``). Scouting by multicast is always off: endpoints
-    are explicit, loopback by default."""
-    cfg = zenoh.Config()
+    are explicit, loopback by default. ``config``: a zenoh config file (JSON5) read
+    first, e.g. the TLS certificates and access control of a secured session
+    (gcs/secure.py writes them); the endpoints and the settings here override it."""
+    cfg = zenoh.Config.from_file(str(config)) if config else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")
     cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))

@@ -68,6 +68,7 @@ class Origin:
 class ZenohEndpoints:
     listen: tuple[str, ...]
     connect: tuple[str, ...]
+    config: str = ""        # a zenoh config file (TLS, access control), '' for none
 
 
 @dataclass(frozen=True)
@@ -127,8 +128,11 @@ def _zenoh(t: _Table) -> ZenohEndpoints:
             if not x.startswith(("tcp/", "udp/", "tls/", "quic/", "unixsock-stream/")):
                 raise t._err(key, f"endpoint {x!r} has no known protocol prefix")
         out.append(tuple(v))
+    config = t.string("config") if "config" in t.data else ""
+    if config and not Path(config).is_file():
+        raise t._err("config", f"= {config!r}: no such zenoh config file")
     t.done()
-    return ZenohEndpoints(*out)
+    return ZenohEndpoints(*out, config=config)
 
 
 def _ports(t: _Table, keys: tuple[str, ...]) -> dict:

@@ -123,7 +123,7 @@ class DroneVehicle:
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,w1,w2,w3,w4,w5,w6,"
                            "contact,mode,armed\n")
         from sitl_vehicle.zenoh_io import Inbox, open_session
-        self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
+        self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
         ns = c.namespace
         self.pub_mocap = publisher(self.zs, f"{ns}/mocap/drone/pose")
         self.pub_truth = self.zs.declare_publisher(f"{ns}/truth/drone/state")

@@ -107,7 +107,7 @@ class RoverVehicle:
                               c.system_id, tlog=self.tlog, tlog_sent=False)]
         sign_links(self.links, c.signing_key)
         from sitl_vehicle.zenoh_io import open_session
-        self.zs = open_session(c.zenoh.listen, c.zenoh.connect)
+        self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
         self.pub_mocap = publisher(self.zs, f"{c.namespace}/mocap/{c.body}/pose")
         self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
         self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
