@@ -1,6 +1,6 @@
 """``gcs``: start, watch and command the SITL system.
 
-    gcs up [--speed N]            start vehicle, rover and bridge; wait until ready
+    gcs up [--speed N] [--secure] start vehicle, rover and bridge; wait until ready
     gcs status [--json]           one snapshot        gcs watch [--json]  live view
     gcs arm | disarm | takeoff [--alt M] | hold | goto X Y Z | track [--offset M]
     gcs land [--on-rover] | abort | rtl
@@ -8,7 +8,8 @@
     gcs mission run FILE.toml | mission upload FILE.toml
     gcs rover drive | rover path NAME [--speed V] [--size M]
     gcs log list | log plot RUN | log export RUN --csv
-    gcs demo [--speed N]          the whole story, unattended
+    gcs demo [--speed N] [--secure]  the whole story, unattended
+    gcs secure init DIR --router tls/HOST:PORT   certificates and configs across machines
     gcs down                      stop what `gcs up` started
 
 Exit codes: 0 done, 1 refused or failed (the vehicle's reason is printed), 2 bad input.
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rover(sub)
     _add_log(sub)
     _add_demo(sub)
+    _add_secure(sub)
     return ap
 
 
@@ -246,6 +248,19 @@ def _add_log(sub) -> None:
     le.add_argument("run", nargs="?")
     le.add_argument("--csv", action="store_true", required=True)
     p.set_defaults(func=cmd_log)
+
+
+def _add_secure(sub) -> None:
+    from .secure import cmd_secure
+    p = sub.add_parser("secure", help="the certificates and zenoh configs of a secured "
+                                      "deployment across machines (a router between)")
+    ss = p.add_subparsers(dest="secure_cmd", required=True)
+    i = ss.add_parser("init", help="a CA, a certificate per role, router.json5 and "
+                                   "client-<role>.json5 in DIR")
+    i.add_argument("dir")
+    i.add_argument("--router", required=True, metavar="tls/HOST:PORT")
+    i.add_argument("--namespace", default="sitl")
+    p.set_defaults(func=cmd_secure)
 
 
 def _add_demo(sub) -> None:

@@ -173,3 +173,35 @@ def describe(session: dict, signed_seen: bool | None) -> str:
     return (f"secured: zenoh over TLS with mutual authentication (session CA "
             f"{session['secure']['dir']}/ca.pem), access control by role, MAVLink signing "
             f"on every link ({seen})")
+
+
+def init_router(out: Path, ns: str, router: str) -> dict:
+    """Across machines (``gcs secure init DIR --router tls/HOST:PORT``): a CA, a
+    certificate per role and one for the router; ``router.json5`` (mode router, listening
+    on ``router``, the access control of ``ns``: the router is where roles are judged)
+    and ``client-<role>.json5`` (TLS to the router, whose certificate the CA signed; no
+    access control of their own: the router is their only link). Returns {name: path}."""
+    out = out.resolve()
+    make_pki(out, (*ROLES, "router"))
+    files = {"router": write_config(out / "router.json5", out, "router", ns, {
+        "mode": "router", "listen": {"endpoints": [router]},
+        "scouting": {"multicast": {"enabled": False}}})}
+    for role in ROLES:
+        files[role] = write_config(out / f"client-{role}.json5", out, role, None, {
+            "mode": "client", "connect": {"endpoints": [router]},
+            "scouting": {"multicast": {"enabled": False}}})
+    return files
+
+
+def cmd_secure(args) -> int:
+    """``gcs secure init DIR``: the files of a secured deployment across machines."""
+    from .common import EXIT_BAD_INPUT, EXIT_OK, say
+    if not args.router.startswith("tls/") or ":" not in args.router:
+        say(f"gcs secure init: --router {args.router!r}: expected a tls/HOST:PORT endpoint")
+        return EXIT_BAD_INPUT
+    files = init_router(Path(args.dir), args.namespace, args.router)
+    for name, path in files.items():
+        say(f"  {name:7s} {path}")
+    say(f"the CA's key was not kept: {args.dir}/ca.pem and the certificates above are the "
+        "whole PKI; copy each role's .pem, .key, ca.pem and config to its machine")
+    return EXIT_OK

@@ -11,8 +11,8 @@ import zenoh
 
 
 def open_session(listen=(), connect=(), mode: str = "peer", config: str | None = None):
-    """Open a zenoh session. ``mode`` 'peer' (default) or 'client' (to a zenohd
-    router named in ``connect``). Scouting by multicast is always off: endpoints
+    """Open a zenoh session. ``mode`` 'peer' (default), 'client' (to a zenohd
+    router named in ``connect``) or 'router' (a router of our own, as zenohd). Scouting by multicast is always off: endpoints
     are explicit, loopback by default. ``config``: a zenoh config file (JSON5) read
     first, e.g. the TLS certificates and access control of a secured session
     (gcs/secure.py writes them); the endpoints and the settings here override it."""

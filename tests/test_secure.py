@@ -166,3 +166,36 @@ def test_control_the_same_spoof_with_the_mocap_role_does_move_it(system):
     finally:
         for z in (member, source):
             z.close()
+
+
+def test_across_machines_a_router_between_judges_the_roles(tmp_path):
+    """Item 2 on loopback: the files of 'gcs secure init --router', a zenoh session in
+    router mode with router.json5 (what zenohd would load) and clients with
+    client-<role>.json5; the router alone holds the access control."""
+    from harness import free_port
+    import socket
+    from gcs.secure import init_router
+    from sitl_vehicle.zenoh_io import open_session
+    ep = f"tls/127.0.0.1:{free_port(socket.SOCK_STREAM)}"
+    files = init_router(tmp_path / "pki", NS, ep)
+    router = open_session((ep,), (), mode="router", config=files["router"])
+    client = {r: open_session((), (ep,), mode="client", config=files[r])
+              for r in ("bridge", "drone", "gcs", "mocap")}
+    got = []
+    try:
+        client["bridge"].declare_subscriber(f"{NS}/mocap/**",
+                                            lambda s: got.append(bytes(s.payload.to_bytes())))
+        client["bridge"].declare_queryable(f"{NS}/landing/request",
+                                           lambda q: q.reply(q.key_expr, b'{"ok": 1}'))
+        time.sleep(1.0)
+        for role in ("drone", "gcs", "mocap"):
+            client[role].put(f"{NS}/mocap/drone/pose", role.encode())
+        time.sleep(1.0)
+        assert sorted(got) == [b"drone", b"mocap"]      # the gcs role's pose never came
+        assert supervisor_answers(client["gcs"])
+        assert not supervisor_answers(client["mocap"], 1.0)
+        with pytest.raises(Exception):                   # no certificate: no session at all
+            open_session((), (ep,), mode="client")
+    finally:
+        for z in (*client.values(), router):
+            z.close()
