@@ -92,6 +92,7 @@ class Stack:
     drone_id: int = 1
     rover_id: int = 2
     realtime: bool = False        # wall-clock mode for all three (no lockstep)
+    secure: dict | None = None    # gcs/secure.py prepare(): tls/ endpoints, role configs
 
     def __post_init__(self):
         (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l,
@@ -103,6 +104,16 @@ class Stack:
     def clock_args(self) -> list[str]:
         return ["--realtime"] if self.realtime else []
 
+    def ep(self, key: str) -> str:
+        """A zenoh endpoint of the stack: tls/ when secured."""
+        return f"{'tls' if self.secure else 'tcp'}/127.0.0.1:{self.ports[key]}"
+
+    def zcfg(self, role: str) -> list[str]:
+        if not self.secure:
+            return []
+        import json
+        return ["--set", f"zenoh.config={json.dumps(self.secure['configs'][role])}"]
+
     def drone_args(self, extra=()) -> list[str]:
         p = self.ports
         return ["--speed", str(self.speed), *self.clock_args(), "--log-dir", str(self.tmp / "run"),
@@ -113,7 +124,8 @@ class Stack:
                 "--set", f"mavlink.api_port={p['api']}",
                 "--set", f"mavlink.api_local_port={p['api_local']}",
                 "--set", f"mavlink.bridge_port={p['bridge']}",
-                "--set", f'zenoh.listen=["tcp/127.0.0.1:{p["z_drone"]}"]', *extra]
+                "--set", f'zenoh.listen=["{self.ep("z_drone")}"]', *self.zcfg("drone"),
+                *extra]
 
     def rover_args(self, extra=()) -> list[str]:
         p = self.ports
@@ -125,16 +137,17 @@ class Stack:
                 "--set", f"mavlink.gcs_local_port={p['rover_gcs_local']}",
                 "--set", f"mavlink.api_port={p['api']}",
                 "--set", f"mavlink.api_local_port={p['rover_api_local']}",
-                "--set", f'zenoh.listen=["tcp/127.0.0.1:{p["z_rover"]}"]', *extra]
+                "--set", f'zenoh.listen=["{self.ep("z_rover")}"]', *self.zcfg("rover"),
+                *extra]
 
     def bridge_args(self, extra=()) -> list[str]:
         p = self.ports
         return ["--vehicle-port", str(p["bridge"]), "--gcs-port", str(p["gcs"]),
                 "--namespace", self.ns, "--set", f"identity.system_id={self.drone_id}",
                 "--set", f"identity.rover_id={self.rover_id}",
-                "--connect", f"tcp/127.0.0.1:{p['z_drone']}",
-                "--connect", f"tcp/127.0.0.1:{p['z_rover']}",
-                "--listen", f"tcp/127.0.0.1:{p['z_bridge']}", *self.clock_args(), *extra]
+                "--connect", self.ep("z_drone"), "--connect", self.ep("z_rover"),
+                "--listen", self.ep("z_bridge"), *self.zcfg("bridge"), *self.clock_args(),
+                *extra]
 
     def start(self, name: str, argv: list[str], ready: str = "READY",
               timeout: float = 90.0) -> Proc:
@@ -165,10 +178,8 @@ class Stack:
     def zenoh(self):
         """A zenoh peer of the test, connected to the vehicles' endpoints."""
         from sitl_vehicle.zenoh_io import open_session
-        p = self.ports
-        return open_session((), (f"tcp/127.0.0.1:{p['z_drone']}",
-                                 f"tcp/127.0.0.1:{p['z_rover']}",
-                                 f"tcp/127.0.0.1:{p['z_bridge']}"))
+        return open_session((), tuple(self.ep(k) for k in ("z_drone", "z_rover", "z_bridge")),
+                            config=self.secure["configs"]["gcs"] if self.secure else None)
 
     def request(self, zs, payload: dict, timeout: float = 5.0) -> dict:
         from sitl_vehicle.zenoh_io import query_json
