@@ -70,16 +70,17 @@ def supervisor_answers(zs, timeout=3.0) -> bool:
     return query_json(zs, f"{NS}/landing/request", {"action": "status"}, timeout) is not None
 
 
-def spoof(zs, start, seconds=3.0):
+def spoof(zs, truth, seconds=3.0):
     """The issue's attack: drone poses from where it is, drifting 1 cm a sample at
-    100 Hz (slow enough for the jump gate), stamped like the real ones."""
+    100 Hz (slow enough for the jump gate), stamped just after the latest real time
+    (the attacker hears the truth) with sequence numbers above the real ones."""
     from sitl_vehicle.codecs import MocapPose, encode_pose
     pub = zs.declare_publisher(f"{NS}/mocap/drone/pose")
-    p = list(start.p_ned_m)
-    t_us = start.t_us
+    p = list(truth.last.p_ned_m)
+    t_us = 0
     for k in range(int(seconds * 100)):
         p[0] += 0.01
-        t_us += 10_000
+        t_us = max(t_us + 1, truth.last.t_us + 5_000)
         pub.put(encode_pose(MocapPose(t_us, 10_000_000 + k, tuple(p), (1.0, 0.0, 0.0, 0.0))))
         time.sleep(0.01)
     pub.undeclare()
@@ -127,7 +128,7 @@ def test_wrong_role_cannot_spoof_mocap_or_query_the_supervisor(system):
         truth = Truth(member)
         time.sleep(2.0)                               # settled in the hover
         p0 = truth.wait().p_ned_m
-        spoof(spoofer, truth.last)
+        spoof(spoofer, truth)
         time.sleep(1.0)
         moved = math.dist(truth.last.p_ned_m, p0)
         print(f"wrong role: the drone moved {moved:.3f} m under 3 s of spoofed poses")
@@ -158,7 +159,7 @@ def test_control_the_same_spoof_with_the_mocap_role_does_move_it(system):
         truth = Truth(member)
         time.sleep(2.0)
         p0 = truth.wait().p_ned_m
-        spoof(source, truth.last)
+        spoof(source, truth)
         time.sleep(1.0)
         moved = math.dist(truth.last.p_ned_m, p0)
         print(f"mocap role: the drone moved {moved:.3f} m under 3 s of spoofed poses")
