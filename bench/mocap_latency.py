@@ -4,13 +4,14 @@ that uses the sample, and the rate the bridge delivered; in one run over plain t
 as gcs up --secure makes it (zenoh over TLS with mutual authentication, access control).
 Exit 1 when a p99 is over the 5 ms budget.
 
-    python bench/mocap_latency.py [--seconds 10] [--json] [--plain-only]
+    python bench/mocap_latency.py [--seconds 10] [--json] [--plain-only] [--rounds N]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import re
+import statistics
 import sys
 import tempfile
 import time
@@ -65,14 +66,19 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--plain-only", action="store_true", help="skip the TLS run")
+    ap.add_argument("--rounds", type=int, default=1, help="plain and TLS alternated N times")
     args = ap.parse_args()
-    out = {}
-    for name, secure in (("plain", False), ("tls", True))[:1 if args.plain_only else 2]:
-        res = measure(args.seconds, secure)
-        if res is None:
-            return 1
-        out[name] = res
-        print(f"{name:5s} motion capture over zenoh + bridge + MAVLink, {res['samples']} "
+    runs: dict[str, list[dict]] = {}
+    for _ in range(args.rounds):          # alternated, so a busy spell hits both alike
+        for name, secure in (("plain", False), ("tls", True))[:1 if args.plain_only else 2]:
+            res = measure(args.seconds, secure)
+            if res is None:
+                return 1
+            runs.setdefault(name, []).append(res)
+    out = {name: {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+           for name, rs in runs.items()}
+    for name, res in out.items():
+        print(f"{name:5s} (median of {args.rounds}) motion capture over zenoh + bridge + MAVLink, {res['samples']} "
               f"samples: capture to arrival p50 {res['arrival_p50_ms']} ms, p99 "
               f"{res['arrival_p99_ms']} ms (budget p99 < {BUDGET_P99_MS:g} ms); capture to the "
               f"tick that uses it p50 {res['use_p50_ms']} ms, p99 {res['use_p99_ms']} ms (the "
