@@ -1,6 +1,6 @@
 """``gcs``: start, watch and command the SITL system.
 
-    gcs up [--speed N]            start vehicle, rover and bridge; wait until ready
+    gcs up [--speed N] [--secure] start vehicle, rover and bridge; wait until ready
     gcs status [--json]           one snapshot        gcs watch [--json]  live view
     gcs arm | disarm | takeoff [--alt M] | hold | goto X Y Z | track [--offset M]
     gcs land [--on-rover] | abort | rtl
@@ -12,7 +12,8 @@
     gcs mission clear | download [FILE.plan]    gcs fence upload FILE | download [FILE] | clear
     gcs rover drive | rover path NAME [--speed V] [--size M]
     gcs log list | log plot RUN | log export RUN --csv
-    gcs demo [--speed N]          the whole story, unattended
+    gcs demo [--speed N] [--secure]  the whole story, unattended
+    gcs secure init DIR --router tls/HOST:PORT   certificates and configs across machines
     gcs down                      stop what `gcs up` started
 
 Global options (before or after the subcommand): --session FILE, --sysid N,
@@ -141,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
                          help="what to do (gcs COMMAND --help)")
     for add in (_add_session, _add_status, _add_flight, _add_mode_rate, _add_failure,
-                _add_param, _add_mission, _add_rover, _add_log, _add_demo):
+                _add_param, _add_mission, _add_rover, _add_log, _add_demo, _add_secure):
         add(sub)
     return ap
 
@@ -186,6 +187,7 @@ def _add_session(sub) -> None:
                     help="MAVLink 2 signing key, 64 hex digits: the vehicle then takes only "
                          "signed messages; gcs and the bridge sign with it (kept in the "
                          "session)")
+    _secure_flag(up)
     up.add_argument("--scenario", metavar="FILE",
                     help="scenario TOML (e.g. configs/scenarios/experiment_like.toml), passed "
                          "as an absolute path to the vehicle and the rover")
@@ -193,6 +195,30 @@ def _add_session(sub) -> None:
     command(sub, "down", "stop what 'gcs up' started (SIGTERM, SIGKILL after 10 s)",
             "gcs down").set_defaults(func=cmd_down)
     _add_link(sub)
+
+
+def _secure_flag(p) -> None:
+    p.add_argument("--secure", action="store_true",
+                   help="a session CA and a certificate per process role, zenoh over TLS "
+                        "with mutual authentication and access control by role, and "
+                        "MAVLink signing with a generated key (unless --signing-key)")
+
+
+def _add_secure(sub) -> None:
+    from .secure import cmd_secure
+    p = command(sub, "secure", "the certificates and zenoh configs of a secured deployment "
+                "across machines (a zenoh router between)",
+                "gcs secure init deploy/ --router tls/192.168.1.10:7447")
+    ss = p.add_subparsers(dest="secure_cmd", required=True, metavar="ACTION",
+                          help="what to do (gcs secure ACTION --help)")
+    i = command(ss, "init", "write a CA, a certificate per role, router.json5 and "
+                "client-<role>.json5 into DIR", "gcs secure init deploy/ --router "
+                "tls/192.168.1.10:7447")
+    i.add_argument("dir", help="folder to write (created)")
+    i.add_argument("--router", required=True, metavar="tls/HOST:PORT",
+                   help="the zenoh router's TLS endpoint every process connects to")
+    i.add_argument("--namespace", default="sitl", help="key namespace (default sitl)")
+    p.set_defaults(func=cmd_secure)
 
 
 def _outs(p) -> None:
@@ -441,6 +467,7 @@ def _add_demo(sub) -> None:
     _outs(p)
     p.add_argument("--alt", type=POSITIVE, default=1.5, metavar="M",
                    help="hover height in m (default 1.5)")
+    _secure_flag(p)
     p.set_defaults(func=cmd_demo)
 
 

@@ -14,6 +14,7 @@ from sitl_vehicle.processes.rover import MODES as ROVER_MODES
 
 from .common import EXIT_OK
 from .link import armed, landed_name, mode_name
+from .secure import describe
 from .session import find_vehicle, link_alive, open_link
 from .supervisor import zenoh_session
 from .view import LiveView
@@ -90,6 +91,9 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=
     link = link_status(session)
     if link is not None:
         out["link"] = link
+    if not session.get("connect"):
+        hb = g.last.get((d, "HEARTBEAT"))
+        out["security"] = describe(session, None if hb is None else bool(hb._signed))
     if heard is not None:
         out["stale_s"] = stale_fields(fields, heard, time.monotonic())
     return out

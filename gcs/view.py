@@ -51,6 +51,8 @@ def rows(s: dict) -> list[tuple[str, str]]:
     out += [("EHGO", f"sigma_rho {_v(s, 'sig_rho', ' m/s^2')}  varsigma_xi "
                      f"{_v(s, 'vsig_xi', ' rad/s^2')}"),
             ("", f"rover v {_v(s, 'rov_vel', ' m/s')}  residual {_v(s, 'ehgo_res', ' m')}")]
+    if "security" in s:
+        out.append(("security", s["security"]))
     out += [(">", t) for t in s.get("last_messages", [])]
     return out
 

@@ -26,7 +26,11 @@ METRIC_KEYS = (
     "touchdown_speed_mps", "tracking_window_s", "tracking_rms_m", "tracking_max_m",
     "hover_max_error_m", "estimation_window_s", "sigma_rho_err_rms", "varsigma_xi_err_rms",
     "max_tilt_deg", "motor_saturation_fraction", "estimate_saturation_fraction",
-    "sim_time_s", "wall_time_s", "realtime_factor")
+    "sim_time_s", "wall_time_s", "realtime_factor",
+    # the one stated tracking window of every row (10-30 s, metrics.fixed_window_metrics)
+    "fixed_window_s", "fixed_tracking_rms_m", "fixed_sigma_rho_err_rms",
+    "fixed_varsigma_xi_err_rms", "fixed_motor_saturation_fraction",
+    "fixed_estimate_saturation_fraction")
 TAIL = ("run_wall_s", "run_cpu_s", "worker", "error")
 RESULTS = "results.csv"
 PLAN = "sweep.json"
