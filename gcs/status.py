@@ -151,6 +151,8 @@ class Watcher:
             self._heard(msg)
         g._note = note
         g.ehgo = self.ehgo
+        for msg in list(g.last.values()):     # heard just now, before the Watcher was
+            self._heard(msg)
         self.zs = None
         self.stats: dict = {}
         if session.get("connect"):

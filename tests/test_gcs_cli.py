@@ -260,3 +260,14 @@ def test_an_accepted_takeoff_stays_armed(capsys):
     assert do_takeoff({}, g, 1, alt=1.5, wait=False) == 0
     assert g.sent == [ARM, (M.MAV_CMD_NAV_TAKEOFF, (0,))]
     assert "take off to 1.50 m: accepted" in capsys.readouterr().out
+
+
+def test_what_was_heard_before_the_watch_began_is_not_stale():
+    """gcs status/watch find the vehicle first (its HEARTBEAT is read then): the live
+    view must not call that field stale, never heard, until the next heartbeat."""
+    from gcs.status import Watcher
+    hb = M.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
+    hb._header = SimpleNamespace(srcSystem=1, srcComponent=1)
+    g = SimpleNamespace(_note=lambda msg: None, last={(1, "HEARTBEAT"): hb})
+    w = Watcher({"connect": "udpin:127.0.0.1:1", "rover_id": 2}, g, 1)
+    assert "HEARTBEAT" in w.heard

@@ -102,7 +102,7 @@ def test_ground_station_loss_runs_the_configured_action(make_stack):
                     drone_extra=("--set", "failsafe.gcs_action=land",
                                  "--set", "failsafe.gcs_timeout_s=2.0"))
     g = Gcs(st)
-    _takeoff(g, 1.0, speed=2.0)
+    _takeoff(g, 1.5, speed=2.0)
     # stop sending heartbeats: read without answering
     t0 = time.monotonic()
     mode = None
