@@ -22,8 +22,7 @@ from typing import Callable
 import numpy as np
 
 from sitl_vehicle.config import VehicleParams
-from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot,
-                                         RoverEstimator, make_model)
+from sitl_vehicle.core.autopilot import D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot, make_model
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
@@ -31,10 +30,10 @@ from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import reference_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 from sitl_vehicle.core.offboard import Setpoint, tracking_filter_step
+from sitl_vehicle.core.rover_track import RoverTrack
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack, StaleRun
 from sitl_vehicle.params import ParamStore
 
-REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
 # Drone samples older than this at a tick are fused at their own time and the estimate
 # predicted to now (fusion.DelayedFusion); back to plain interpolation below LATE_LEAVE_S.
 # Older than LATE_MAX_S is a gap (flown on the prediction, reseated after).
@@ -63,7 +62,8 @@ class FlightCore:
         self.dt = 1.0 / setup.control_hz
         self.model = make_model(self.vehicle, params.gains())
         self.ap = Autopilot(self.model)
-        self.rover_est = RoverEstimator(self.model.mats, self.dt)
+        self.rover = RoverTrack(self.model.mats, self.dt)
+        self.rover_est = self.rover.est
         self.cmdr = Commander(params.settings(), params.guidance())
         self.off = np.zeros(12)
         self.source = RefSource.ANCHOR
@@ -76,10 +76,7 @@ class FlightCore:
         self.fusion = DelayedFusion()
         self.counts = dict(rejected=0, stale=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
         self.frozen_runs = {"motion capture": 0, "rover": 0}
-        self.mocap_gap_ticks = self.rover_gap_ticks = 0
-        self._rover_c_at_gap = np.zeros((4, 3))
-        self._rover_gap_since = 0.0
-        self._rover_before = (np.zeros((4, 3)), np.zeros(3), 0)
+        self.mocap_gap_ticks = 0
         self._dr = None              # dead reckoning through a gap: (position, velocity)
         self.ap_started = False
         self.gcs_last: float | None = None
@@ -174,8 +171,7 @@ class FlightCore:
         if verdict == "reject":
             return "reject"
         if verdict == "reopen":      # restart the rover estimate from them
-            self.rover_gap_ticks = max(self.rover_gap_ticks, REACQUIRE_GAP_TICKS)
-            self._rover_gap_since = -math.inf
+            self.rover.restart_on_next()
         self.rover_meas.add(t_capture_s, t_rx_s, p)
         return "ok"
 
@@ -257,7 +253,7 @@ class FlightCore:
         gd = self.guidance = self.cmdr.tick(inp)
         if reacquired and self.source is RefSource.ROVER:
             # the rover estimate was restarted: a change of coordinates for the EHGO
-            self._rebase(*self._rover_before[0:2])
+            self._rebase(*self.rover.before[0:2])
         self._switch_source(gd.source, r_meas)
         yc = r_meas if self.source is RefSource.ROVER and r_meas is not None else np.zeros(3)
         w_des = self._control(gd, yc, late)
@@ -311,41 +307,17 @@ class FlightCore:
 
     def _rover_measurement(self, t: float, late: bool, rover_age: float):
         """The rover's measurement of this tick and the standalone rover estimate's
-        update: (r_meas or None, reacquired, fused)."""
-        st, est = self.cmdr.settings, self.rover_est
-        r_meas = self.rover_meas.at(t) if rover_age <= st.rover_timeout_s else None
-        reacquired = False
-        fused = late and self.source is RefSource.ROVER and self.rover_gap_ticks == 0 \
-            and rover_age <= LATE_MAX_S and est.n_samples >= 2
-        if fused:
-            self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
-            # fused with the drone's samples at their own time (fusion.DelayedFusion):
-            # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
-            # on the same samples (fed the late samples as current, or counting them as
-            # a gap and restarting on them, it would be off by centimetres). After a
-            # real gap (past LATE_MAX_S) the estimate restarts on the samples as before.
-            est.restart(self.ap.chi[PC1:PC1 + 12].reshape(4, 3))
-            return est.c[0] + est.c[1] * self.dt, False, True
-        if r_meas is None and est.n_samples >= 2:
-            # a gap: position and velocity of the estimate only; extrapolating its own
-            # acceleration and jerk open loop would let a kicked estimate run away
-            if self.rover_gap_ticks == 0:
-                self._rover_c_at_gap = est.c.copy()
-                self._rover_gap_since = t - rover_age      # its newest sample's time
-            self.rover_gap_ticks += 1
-            r_meas = est.c[0] + est.c[1] * self.dt
-        elif r_meas is not None:
-            # unseen for REACQUIRE_GAP_TICKS or more, counting the time it was late
-            # before the gap (predicted then, not fed): a restart, not a step
-            if self.rover_gap_ticks > 0 and est.n_samples >= 2 and \
-                    t - self._rover_gap_since >= REACQUIRE_GAP_TICKS * self.dt - 1e-9:
-                self._reacquire_rover(t)
-                reacquired = True
-            self.rover_gap_ticks = 0
-        self._rover_before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
-        if r_meas is not None:
-            est.update(r_meas)
-        return r_meas, reacquired, False
+        update (rover_track.RoverTrack): (r_meas or None, reacquired, fused)."""
+        fusing = late and self.source is RefSource.ROVER and rover_age <= LATE_MAX_S
+        out = self.rover.measure(t, self.rover_meas, rover_age,
+                                 self.cmdr.settings.rover_timeout_s,
+                                 self.ap.chi[PC1:PC1 + 12].reshape(4, 3) if fusing else None)
+        if out[1]:
+            n = self.counts["rover_reacquired"] = self.counts["rover_reacquired"] + 1
+            if n <= 5 or n % 100 == 0:
+                self._event("notice", f"rover track back after {self.rover.last_gap_s:.2f} s:"
+                            f" rover estimate restarted ({n} times)")
+        return out
 
     def _commander_inputs(self, t: float, late: bool, r_meas, mocap_age: float,
                           rover_age: float) -> Inputs:
@@ -400,7 +372,7 @@ class FlightCore:
     def _switch_source(self, source: RefSource, r_meas) -> None:
         if source is self.source:
             return
-        c_before, y_before, n_before = self._rover_before
+        c_before, y_before, n_before = self.rover.before
         if source is RefSource.ROVER and (r_meas is None or n_before < 2):
             return
         if source is RefSource.ROVER:
@@ -510,33 +482,6 @@ class FlightCore:
         if n <= 5 or n % 100 == 0:
             self._event("notice", f"motion capture back after {self.mocap_gap_ticks * self.dt:.2f}"
                         f" s: estimate moved {100 * float(np.linalg.norm(delta)):.1f} cm onto it")
-
-    def _reacquire_rover(self, t: float) -> None:
-        """The rover's samples are back after a gap bridged by prediction. Where the
-        rover really is now differs from the prediction by a step, which the high-gain
-        rover block (lightly damped, PAPER_NOTES item 8) would turn into a jerk estimate
-        of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
-        samples, as at the first contact: position and velocity at the previous tick
-        from the newest samples, the acceleration it had when the gap began, no jerk.
-        If the drone is tracking the rover, the EHGO is rebased onto it (a change of
-        coordinates, no kick)."""
-        tp, w = t - self.dt, 0.05
-        # from the samples at their own time (the newest, and 50 ms before it), then
-        # on to the previous tick at that velocity: after a stall the first samples
-        # back are a burst from the past, and the track's own two-sample extrapolation
-        # over that age put the restart centimetres off (a kick of metres, measured)
-        last = self.rover_meas.last
-        p1 = last.p.copy()
-        p0 = self.rover_meas.at(last.t_s - w)
-        c = np.zeros((4, 3))
-        c[1] = (p1 - p0) / w if p0 is not None else self._rover_c_at_gap[1]
-        c[0] = p1 + c[1] * (tp - last.t_s)
-        c[2] = self._rover_c_at_gap[2]
-        self.rover_est.restart(c)
-        n = self.counts["rover_reacquired"] = self.counts["rover_reacquired"] + 1
-        if n <= 5 or n % 100 == 0:
-            self._event("notice", f"rover track back after {self.rover_gap_ticks * self.dt:.2f} s:"
-                        f" rover estimate restarted ({n} times)")
 
     # ------------------------------------------------------------------ sample verdicts
     def _stale(self, what: str, track: SampledTrack, t_capture_s: float | None,

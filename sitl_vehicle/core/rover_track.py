@@ -1,0 +1,100 @@
+"""The flight core's standalone rover estimate through the rover's samples, late
+samples and gaps: the rover block of (30c-d) run on its own (autopilot.RoverEstimator),
+with what a gap leaves behind (the estimate when it began, when the newest sample was)
+and the restart when samples return. Pure: the caller hands in the rover's track
+(tracks.SampledTrack), the tick's time and, while samples are fused late, the EHGO's
+block 3; nothing here reads a clock or touches the EHGO."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sitl_vehicle.core.autopilot import RoverEstimator
+from sitl_vehicle.core.tracks import SampledTrack
+
+REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
+
+
+class RoverTrack:
+    """The rover estimate of a flight core, tick by tick (``measure``)."""
+
+    def __init__(self, mats, dt_s: float):
+        self.est = RoverEstimator(mats, dt_s)
+        self.dt = dt_s
+        self.gap_ticks = 0
+        self.c_at_gap = np.zeros((4, 3))
+        self.gap_since = 0.0
+        # the estimate before this tick's update: (c, y_prev, n_samples), what the EHGO
+        # is rebased onto (it is at the previous tick too)
+        self.before = (np.zeros((4, 3)), np.zeros(3), 0)
+        self.last_gap_s = 0.0        # the gap the last restart ended
+
+    def restart_on_next(self) -> None:
+        """The jump gate reopened on the rover's stream: the next sample restarts the
+        estimate, whatever the gap."""
+        self.gap_ticks = max(self.gap_ticks, REACQUIRE_GAP_TICKS)
+        self.gap_since = -math.inf
+
+    def measure(self, t: float, track: SampledTrack, rover_age: float, timeout_s: float,
+                block3: np.ndarray | None):
+        """The rover's measurement of this tick and the estimate's update:
+        (r_meas or None, restarted, fused). ``block3`` (4, 3), given while the
+        samples are fused late with the drone's (the EHGO tracking the rover, the
+        newest rover sample inside the fusion horizon), is the EHGO's block 3."""
+        est = self.est
+        r_meas = track.at(t) if rover_age <= timeout_s else None
+        if block3 is not None and self.gap_ticks == 0 and est.n_samples >= 2:
+            self.before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
+            # fused with the drone's samples at their own time (fusion.DelayedFusion):
+            # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
+            # on the same samples (fed the late samples as current, or counting them as
+            # a gap and restarting on them, it would be off by centimetres). After a
+            # real gap (past LATE_MAX_S) the estimate restarts on the samples as before.
+            est.restart(block3)
+            return est.c[0] + est.c[1] * self.dt, False, True
+        restarted = False
+        if r_meas is None and est.n_samples >= 2:
+            # a gap: position and velocity of the estimate only; extrapolating its own
+            # acceleration and jerk open loop would let a kicked estimate run away
+            if self.gap_ticks == 0:
+                self.c_at_gap = est.c.copy()
+                self.gap_since = t - rover_age      # its newest sample's time
+            self.gap_ticks += 1
+            r_meas = est.c[0] + est.c[1] * self.dt
+        elif r_meas is not None:
+            # unseen for REACQUIRE_GAP_TICKS or more, counting the time it was late
+            # before the gap (predicted then, not fed): a restart, not a step
+            if self.gap_ticks > 0 and est.n_samples >= 2 and \
+                    t - self.gap_since >= REACQUIRE_GAP_TICKS * self.dt - 1e-9:
+                self._restart(t, track)
+                restarted = True
+            self.gap_ticks = 0
+        self.before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
+        if r_meas is not None:
+            est.update(r_meas)
+        return r_meas, restarted, False
+
+    def _restart(self, t: float, track: SampledTrack) -> None:
+        """The rover's samples are back after a gap bridged by prediction. Where the
+        rover really is now differs from the prediction by a step, which the high-gain
+        rover block (lightly damped, PAPER_NOTES item 8) would turn into a jerk estimate
+        of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
+        samples, as at the first contact: position and velocity at the previous tick
+        from the newest samples, the acceleration it had when the gap began, no jerk.
+        (The flight core rebases the EHGO onto it if it tracks the rover: a change of
+        coordinates, no kick.)"""
+        tp, w = t - self.dt, 0.05
+        # from the samples at their own time (the newest, and 50 ms before it), then
+        # on to the previous tick at that velocity: after a stall the first samples
+        # back are a burst from the past, and the track's own two-sample extrapolation
+        # over that age put the restart centimetres off (a kick of metres, measured)
+        last = track.last
+        p1 = last.p.copy()
+        p0 = track.at(last.t_s - w)
+        c = np.zeros((4, 3))
+        c[1] = (p1 - p0) / w if p0 is not None else self.c_at_gap[1]
+        c[0] = p1 + c[1] * (tp - last.t_s)
+        c[2] = self.c_at_gap[2]
+        self.est.restart(c)
+        self.last_gap_s = self.gap_ticks * self.dt
