@@ -787,3 +787,21 @@ def test_events_are_values_taken_once_in_order():
     s.arm(False, force=True)
     assert taken == ["armed", "mode AUTO.TAKEOFF: to 2.00 m"]    # a value, not a view
     assert s.c.take_events() == ["disarmed by command"]
+
+
+def test_landing_on_the_rover_refused_above_the_latency_it_holds():
+    """EHGO_EV_DELAY above 80 ms: AUTO.PRECLAND is DENIED with the reason (with 100 ms
+    a descent was taken for a touchdown, from 125 ms it never settles: lockstep,
+    measured); following the rover is still allowed, and 80 ms lands."""
+    s = airborne(Sim(EHGO_EV_DELAY=150.0))
+    s.rover = np.array([1.0, 0.0, -0.3])
+    s.tick()
+    assert s.set_mode(M.AUTO_PRECLAND) == (DENIED, "AUTO.PRECLAND refused: motion capture "
+                                           "150 ms late (EHGO_EV_DELAY); a landing holds "
+                                           "up to 80 ms")
+    assert s.c.mode is M.AUTO_LOITER
+    assert s.set_mode(M.AUTO_FOLLOW_TARGET)[0] is ACC
+    s2 = airborne(Sim(EHGO_EV_DELAY=80.0))
+    s2.rover = np.array([1.0, 0.0, -0.3])
+    s2.tick()
+    assert s2.set_mode(M.AUTO_PRECLAND)[0] is ACC

@@ -47,3 +47,19 @@ def test_a_0_2_s_rover_dropout_costs_under_a_centimetre_in_the_median():
     costs = [_cost(s, f"dropouts=[{{t_s = {AT}, duration_s = 0.2}}]") for s in (2, 3, 4, 5)]
     # before: +3.0, +4.3, +1.3, +4.0 cm
     assert statistics.median(costs) < 0.01 and max(costs) < 0.03, costs
+
+
+def test_150_ms_of_latency_with_ev_delay_150_neither_drops_samples_nor_crashes():
+    """The issue's run: 150 ms on both bodies from the first sample, EHGO_EV_DELAY
+    150. A sample exactly 150 ms old was stale by a rounding, one in two dropped, and
+    the drone crashed 1.7 s after the landing request (4.6 m off). Now the samples
+    are fused, the landing is refused (above 80 ms) and the drone holds."""
+    sc = load_scenario(SCENARIO, ["rover.random.speed_mps=0.5", "mocap.latency_ms=150.0",
+                                  "rover.mocap.latency_ms=150.0", "params.EHGO_EV_DELAY=150.0",
+                                  "sim.duration_s=8.0"])
+    res = run(sc, 1)
+    assert res.metrics["exit_reason"] == "timeout", res.events
+    assert not any("stale" in text or "failsafe" in text for _, text in res.events), res.events
+    x = res.series[:, [COL["x0"], COL["x1"], COL["x2"]]]
+    # the landing refused, it holds where it started: no flyaway, no crash
+    assert np.abs(x - [-1.5, 0.5, -1.5]).max() < 0.05

@@ -78,6 +78,10 @@ def outside_fence(p, st: VehicleSettings, zones=()) -> bool:
 
 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
 MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 21, 22
+# Latency of the motion capture above which a landing on the rover is refused: with
+# 100 ms a descent was taken for a touchdown (fell 3.9 m/s), 125-150 ms never settle
+# (lockstep, random rover 0.5-1 m/s, measured); up to 75 ms it lands.
+LAND_MAX_LATENCY_MS = 80
 MISSION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL,
                     MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF}
 
@@ -209,6 +213,10 @@ class Commander:
             if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
                 return MavResult.TEMPORARILY_REJECTED, \
                     f"{mode.px4_name} refused: the rover estimate is not settled"
+            late_ms = 1e3 * self.settings.mocap_delay_s
+            if mode is FlightMode.AUTO_PRECLAND and late_ms > LAND_MAX_LATENCY_MS:
+                return MavResult.DENIED, f"{mode.px4_name} refused: motion capture {late_ms:.0f}" \
+                    f" ms late (EHGO_EV_DELAY); a landing holds up to {LAND_MAX_LATENCY_MS} ms"
         if mode is FlightMode.AUTO_MISSION:
             if not self.mission:
                 return MavResult.DENIED, "mission refused: no mission uploaded"

@@ -36,8 +36,10 @@ from sitl_vehicle.params import ParamStore
 
 # Drone samples older than this at a tick are fused at their own time and the estimate
 # predicted to now (fusion.DelayedFusion); back to plain interpolation below LATE_LEAVE_S.
-# Older than LATE_MAX_S is a gap (flown on the prediction, reseated after).
-LATE_ENTER_S, LATE_LEAVE_S, LATE_MAX_S = 0.025, 0.015, 0.15
+# Older than LATE_MAX_S is a gap (flown on the prediction, reseated after), or than
+# EHGO_EV_DELAY and LATE_MARGIN_S if that is more: with 150 ms known and 150 the limit,
+# a sample one tick late was stale, half were dropped and the drone crashed (measured).
+LATE_ENTER_S, LATE_LEAVE_S, LATE_MAX_S, LATE_MARGIN_S = 0.025, 0.015, 0.15, 0.05
 
 
 @dataclass(frozen=True)
@@ -68,10 +70,8 @@ class FlightCore:
         self.off = np.zeros(12)
         self.source = RefSource.ANCHOR
         self.mocap, self.rover_meas = SampledTrack(), SampledTrack()
-        self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
+        self._set_delay()
         self.mocap_gate, self.rover_gate = JumpGate(), JumpGate()
-        # older on arrival than the fusion can use: dropped, counted (tracks.admit)
-        self.mocap.max_age_s = self.rover_meas.max_age_s = LATE_MAX_S
         self.stale_runs = {w: StaleRun(w) for w in ("motion capture", "rover")}
         self.fusion = DelayedFusion()
         self.counts = dict(rejected=0, stale=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
@@ -227,7 +227,13 @@ class FlightCore:
         self.rover_est.mats = self.model.mats
         self.cmdr.settings = self.params.settings()
         self.cmdr.guidance = self.params.guidance()
-        self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
+        self._set_delay()
+
+    def _set_delay(self) -> None:
+        d = self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
+        # older on arrival than the fusion can use: dropped, counted (tracks.admit)
+        self.late_max_s = self.mocap.max_age_s = self.rover_meas.max_age_s = \
+            max(LATE_MAX_S, d + LATE_MARGIN_S)
 
     def shift_rover_clock(self, delta_s: float) -> None:
         """Our clock paused (a stall) while the rover's ran on (tracks.SampledTrack)."""
@@ -284,9 +290,9 @@ class FlightCore:
         st, fz = self.cmdr.settings, self.fusion
         late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
         rover_late = self.source is RefSource.ROVER and \
-            late_s < rover_age <= min(LATE_MAX_S, st.rover_timeout_s)
+            late_s < rover_age <= min(self.late_max_s, st.rover_timeout_s)
         late = st.late_fusion and self.ap_started and \
-            mocap_age <= min(LATE_MAX_S, st.mocap_timeout_s) and \
+            mocap_age <= min(self.late_max_s, st.mocap_timeout_s) and \
             (mocap_age > late_s or rover_late)
         if late:
             self._fuse_late()
@@ -309,7 +315,7 @@ class FlightCore:
     def _rover_measurement(self, t: float, late: bool, rover_age: float):
         """The rover's measurement of this tick and the standalone rover estimate's
         update (rover_track.RoverTrack): (r_meas or None, reacquired, fused)."""
-        fusing = late and self.source is RefSource.ROVER and rover_age <= LATE_MAX_S
+        fusing = late and self.source is RefSource.ROVER and rover_age <= self.late_max_s
         out = self.rover.measure(t, self.rover_meas, rover_age,
                                  self.cmdr.settings.rover_timeout_s,
                                  self.ap.chi[PC1:PC1 + 12].reshape(4, 3) if fusing else None)
