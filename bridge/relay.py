@@ -24,6 +24,10 @@ from sitl_vehicle.codecs import DecodeError, MocapPose, decode_pose
 
 COMPANION_COMPONENT = 191       # MAV_COMP_ID_ONBOARD_COMPUTER
 RELEARN_S, STEADY_S = 0.5, 0.05  # as the vehicle's tracks (core/tracks.py)
+# A pose behind the last one forwarded by less than these (sequence numbers, capture
+# time) is out of order; further behind, the last one was from a sender that jumped
+# ahead (or this sender restarted), and the pose is judged on its own.
+SEQ_WINDOW, T_WINDOW_US = 1000, 1_000_000
 
 
 @dataclass
@@ -37,6 +41,18 @@ class BodyStats:
     last_t_us: int = -1
     last_rx_mono: float = 0.0
     rx_times: list = field(default_factory=list)
+
+
+def out_of_order(st: BodyStats, seq: int, t_us: int) -> bool:
+    """A reordered or repeated pose: its sequence number or capture time at or a little
+    behind the last forwarded one. Only a little (SEQ_WINDOW, T_WINDOW_US): a peer
+    allowed to publish motion capture that sent poses numbered 10,000,000 on made every
+    later real pose "out of order" for good (the real stream locked out, the drone
+    dragged 32 m off by the drifting poses, tests/test_secure.py); a wrapped uint32
+    counter is far behind too."""
+    if st.last_seq < 0:
+        return False
+    return 0 <= st.last_seq - seq < SEQ_WINDOW or 0 <= st.last_t_us - t_us < T_WINDOW_US
 
 
 class MocapRelay:
@@ -84,8 +100,7 @@ class MocapRelay:
                 self.on_processed()
 
     def _relay(self, body: str, st: BodyStats, pose: MocapPose) -> None:
-        if st.last_seq >= 0 and (pose.seq <= st.last_seq and st.last_seq - pose.seq < 1 << 30
-                                 or pose.t_us <= st.last_t_us):
+        if out_of_order(st, pose.seq, pose.t_us):
             st.out_of_order += 1
             return
         now = self.clock()

@@ -238,3 +238,20 @@ def test_supervisor_never_fights_a_failsafe():
     assert sup.phase is Phase.ABORTED and "left FOLLOW_TARGET" in sup.reason
     assert all(a.kind != "follow" for a in acts)
     assert sup.step(_inp(0.4, mode=(4, 6))) == []     # and does not reposition it either
+
+
+def test_a_sender_far_ahead_does_not_lock_the_real_stream_out():
+    """bridge.relay.out_of_order: a repeat or a reorder is out of order; a pose behind
+    a sender that jumped far ahead (sequence numbers from 10,000,000, as the spoofer of
+    tests/test_secure.py) is judged on its own, as is a wrapped counter."""
+    from bridge.relay import BodyStats, out_of_order
+    st = BodyStats(last_seq=5000, last_t_us=50_000_000)
+    assert not out_of_order(BodyStats(), 0, 0)                     # the first pose
+    assert out_of_order(st, 5000, 50_000_000)                      # a repeat
+    assert out_of_order(st, 4990, 49_900_000)                      # reordered
+    assert out_of_order(st, 5001, 49_990_000)                      # time went back 10 ms
+    assert not out_of_order(st, 5001, 50_010_000)                  # the next one
+    spoofed = BodyStats(last_seq=10_000_000, last_t_us=50_005_000)
+    assert not out_of_order(spoofed, 5001, 50_010_000)             # the real one after it
+    wrapped = BodyStats(last_seq=0xFFFFFFFF, last_t_us=50_000_000)
+    assert not out_of_order(wrapped, 0, 50_010_000)
