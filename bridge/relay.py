@@ -71,18 +71,20 @@ class MocapRelay:
         self.max_age_s = max_age_s
         self.stats = {"drone": BodyStats(), "rover": BodyStats()}
         self.latest: dict[str, MocapPose] = {}
-        self.subs = [
-            session.declare_subscriber(f"{namespace}/mocap/{drone_body}/pose",
-                                       lambda s: self._on("drone", s)),
-            session.declare_subscriber(f"{namespace}/mocap/{rover_body}/pose",
-                                       lambda s: self._on("rover", s)),
-        ]
         self._offset: dict[str, float] = {}          # least (arrival - capture) seen
         self._old: dict[str, tuple[float, float]] = {}   # a run of stale samples
         # every pose decoded, forwarded or dropped (the lockstep waits on these)
         self.processed_seq = {"drone": -1, "rover": -1}
         self.clock = time.monotonic        # vehicle time in lockstep (bridge/follower.py)
         self.on_processed = None           # called after each pose (the lockstep's advance)
+        # last: a sample may arrive on zenoh's thread as soon as a subscriber is declared,
+        # and everything _on uses must be there by then
+        self.subs = [
+            session.declare_subscriber(f"{namespace}/mocap/{drone_body}/pose",
+                                       lambda s: self._on("drone", s)),
+            session.declare_subscriber(f"{namespace}/mocap/{rover_body}/pose",
+                                       lambda s: self._on("rover", s)),
+        ]
 
     def _on(self, body: str, sample) -> None:
         st = self.stats[body]

@@ -121,8 +121,9 @@ def test_mocap_dropouts_while_tracking_and_in_the_descent(flight):
     rms, _ = _track_case(f, "1 dropout", "drone, tracking, 50 ms",
                          lambda: f.inject(VIO, OFF, 0, 0.05))
     assert rms < base + 0.02, f.logs()
-    # 200 ms is the timeout: the failsafe holds where it is
-    _track_case(f, "1 dropout", "drone, tracking, 200 ms", lambda: f.inject(VIO, OFF, 0, 0.2),
+    # past the timeout (FS_MOCAP_TO 200 ms; a dropout of exactly 200 ms is on the edge of
+    # it, one tick of sample phase either way): the failsafe holds where it is
+    _track_case(f, "1 dropout", "drone, tracking, 300 ms", lambda: f.inject(VIO, OFF, 0, 0.3),
                 expect_mode="AUTO.LOITER")
     # the rover lost for good while tracking: the vehicle stops following and holds
     f.follow(1.0, settle_s=4.0)
