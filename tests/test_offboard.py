@@ -81,7 +81,7 @@ def test_mavproxy_takeoff_1_5_flies_to_mis_takeoff_alt_with_a_warning(g):
         MAV.MAV_RESULT_ACCEPTED, g.texts
     hov = g.wait(lambda m: abs(m.z + ALT) < 0.05 and abs(m.vz) < 0.05, 30 / SPEED)
     assert hov is not None, g.texts
-    assert any(t.startswith("warning: takeoff altitude -486.50 m is below the minimum: "
+    assert any(t.startswith("takeoff altitude -486.50 m is below the minimum: "
                             f"taking off to MIS_TAKEOFF_ALT {ALT:.2f} m") for t in g.texts[n:]), \
         g.texts[n:]
 

@@ -106,9 +106,9 @@ class FlightCore:
         if not self.events and not self.cmdr.events:
             return []
         for text in self.cmdr.take_events():
-            sev = "warning" if "failsafe" in text or "refused" in text or \
-                text.startswith("warning") else "info"
-            self.events.append((sev, text))
+            warn = text.startswith("warning: ")       # the Commander's mark: the severity
+            sev = "warning" if warn or "failsafe" in text or "refused" in text else "info"
+            self.events.append((sev, text[len("warning: "):] if warn else text))
         ev, self.events = self.events, []
         return ev
 
