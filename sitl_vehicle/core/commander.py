@@ -1,6 +1,7 @@
-"""Flight modes, arming, failsafes and missions: the commander of the simulated
-Pixhawk, as pure logic. No sockets, clocks or files: the vehicle process hands it the
-time and the estimates each tick and gets back what the reference should do.
+"""Flight modes, arming, failsafes (failsafes.py) and missions: the commander of the
+simulated Pixhawk, as pure logic. No sockets, clocks or files: the vehicle process
+hands it the time and the estimates each tick and gets back what the reference should
+do.
 
 The reference the controller tracks is p_r = p_c1 + o (guidance.py). The commander
 chooses the reference system (``ANCHOR``: a fixed point at the origin, so the offset
@@ -15,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sitl_vehicle.config import GuidanceParams, VehicleSettings
-from sitl_vehicle.core.fence import breached
+from sitl_vehicle.core.failsafes import Failsafes, outside_fence
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
@@ -66,16 +67,6 @@ class MissionItem:
     raw: tuple = ()              # the MISSION_ITEM_INT fields, for download
 
 
-def outside_fence(p, st: VehicleSettings, zones=()) -> bool:
-    """Whether ``p`` (NED) is beyond the geofence box on an axis, compared as numpy
-    compares (a NaN is inside), on plain floats: this runs every tick; or outside the
-    uploaded fence plan ``zones`` (fence.breached)."""
-    lo, hi = st.fence_min_ned_m, st.fence_max_ned_m
-    x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
-    return x < lo[0] or y < lo[1] or z < lo[2] or x > hi[0] or y > hi[1] or z > hi[2] or \
-        breached((x, y), zones)
-
-
 MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
 MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 21, 22
 # Latency of the motion capture above which a landing on the rover is refused: with
@@ -87,7 +78,7 @@ MISSION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_R
 
 
 @dataclass
-class Commander:
+class Commander(Failsafes):
     settings: VehicleSettings
     guidance: GuidanceParams
     armed: bool = False
@@ -273,13 +264,6 @@ class Commander:
         self.hold_ned = np.asarray(p_ned, float).copy()
         return MavResult.ACCEPTED, "repositioning"
 
-    def abort_landing(self, inp: Inputs, why: str) -> None:
-        """Climb back to the approach height over the rover position and hold there."""
-        self.hold_ned = inp.p_ned.copy()
-        if inp.rover_p_ned is not None:
-            self.hold_ned[2] = min(inp.p_ned[2], inp.rover_p_ned[2] - self.guidance.landing.z_offset_m)
-        self._set_mode(FlightMode.AUTO_LOITER, f"landing aborted: {why}")
-
     # ------------------------------------------------------------------ the tick
     def tick(self, inp: Inputs) -> Guidance:
         self.last = inp
@@ -443,87 +427,6 @@ class Commander:
                 self._touchdown(inp, on_rover=True)
         return Guidance(RefSource.ROVER, np.array([0.0, 0.0, cmd.target_z_offset_m]),
                         np.array([vxy, vxy, cmd.z_speed_mps]), Motors.FLY, snap_z=cmd.snap_z)
-
-    # ------------------------------------------------------------------ failsafes
-    # Each failsafe has its own flag (they can be active together: a blind drone that
-    # has also lost its ground station must still land), and an action never
-    # downgrades a landing: hold or return do not interrupt AUTO.LAND or AUTO.PRECLAND
-    # (as PX4's data-link loss action does not), a fence "land" does.
-    LANDINGS = (FlightMode.AUTO_LAND, FlightMode.AUTO_PRECLAND)
-
-    def _failsafe_action(self, inp: Inputs, action: str, why: str) -> None:
-        if not self.armed or not self.in_air or action == "none":
-            return
-        target = {"hold": FlightMode.AUTO_LOITER, "land": FlightMode.AUTO_LAND,
-                  "rtl": FlightMode.AUTO_RTL}[action]
-        if self.mode is not target and not (target is not FlightMode.AUTO_LAND and
-                                             self.mode in self.LANDINGS):
-            self._enter(inp, target, why)
-
-    def _failsafes(self, inp: Inputs) -> None:
-        self._mocap_failsafe(inp)
-        self._gcs_failsafe(inp)
-        self._fence_failsafe(inp)
-
-    def _mocap_failsafe(self, inp: Inputs) -> None:
-        """Motion capture lost: hold on the prediction, then land in place."""
-        st, fs = self.settings, self.failsafes
-        if inp.mocap_age_s > st.mocap_timeout_s:
-            if self.t_mocap_lost is None:
-                self.t_mocap_lost = inp.t_s
-                if not math.isfinite(inp.mocap_age_s):
-                    self._say("waiting for motion capture")
-                elif self.armed and self.in_air:
-                    self._say(f"failsafe: motion capture lost for {inp.mocap_age_s:.2f} s, "
-                              "holding on the observer's prediction")
-                    if self.mode is not FlightMode.AUTO_LAND:    # blind: no precland
-                        self._enter(inp, FlightMode.AUTO_LOITER, "motion capture lost")
-                else:
-                    self._say("motion capture lost")
-            elif "mocap_land" not in fs and \
-                    inp.t_s - self.t_mocap_lost > st.mocap_hold_s and self.in_air:
-                fs.add("mocap_land")
-                if self.mode is not FlightMode.AUTO_LAND:
-                    self._enter(inp, FlightMode.AUTO_LAND, "motion capture still lost")
-        elif self.t_mocap_lost is not None:
-            self._say("motion capture back")
-            self.t_mocap_lost = None
-            fs.discard("mocap_land")
-
-    def _gcs_failsafe(self, inp: Inputs) -> None:
-        st, fs = self.settings, self.failsafes
-        if inp.gcs_age_s is not None and inp.gcs_age_s > st.gcs_timeout_s:
-            if "gcs" not in fs:
-                fs.add("gcs")
-                if st.gcs_except_mission and self.mode is FlightMode.AUTO_MISSION:
-                    self._say("failsafe: ground station lost; the mission flies on "
-                              "(COM_DLL_EXCEPT)")
-                else:
-                    self._say(f"failsafe: ground station lost, action {st.gcs_action}")
-                    self._failsafe_action(inp, st.gcs_action, "ground station lost")
-        elif "gcs" in fs:
-            fs.discard("gcs")
-            self._say("ground station back")
-
-    def _fence_failsafe(self, inp: Inputs) -> None:
-        st, fs = self.settings, self.failsafes
-        out = outside_fence(inp.p_ned, st, self.fence)
-        if out and "fence" not in fs:
-            fs.add("fence")
-            self._say(f"failsafe: geofence breach at {np.round(inp.p_ned, 2).tolist()}, "
-                      f"action {st.fence_action}")
-            self._failsafe_action(inp, st.fence_action, "geofence breach")
-        elif not out:
-            fs.discard("fence")
-
-    @property
-    def failsafe(self) -> str:
-        """The active failsafes, comma-separated ('' when none)."""
-        return ",".join(sorted(self.failsafes))
-
-    @property
-    def fence_breached(self) -> bool:
-        return "fence" in self.failsafes
 
     # ------------------------------------------------------------------ missions
     def set_mission(self, items: list[MissionItem]) -> None:

@@ -2,7 +2,7 @@
 inclusion and exclusion polygons and circles, checked as PX4's Geofence checks them
 (navigator/geofence.cpp): the vehicle must be inside at least one inclusion zone when
 there is one, and outside every exclusion zone. Horizontal only; the GF_* box of the
-Commander (commander.outside_fence) bounds the height. Pure: the MAVLink edge
+Commander (failsafes.outside_fence) bounds the height. Pure: the MAVLink edge
 (mavlink/missions.py) converts the items' latitude and longitude with geodesy.py.
 """
 from __future__ import annotations
