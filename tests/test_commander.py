@@ -345,6 +345,26 @@ def test_follow_holds_when_the_rover_is_lost():
     assert g.source is RefSource.ANCHOR and g.target == pytest.approx([3.0, 0.0, -1.3])
 
 
+
+def test_the_rover_lost_hold_is_where_the_drone_can_stop_not_where_it_was():
+    """Moving at the rover's speed, a hold where the failsafe fired is overshot by the
+    braking and flown back to: it holds at p + v |v| / (2 REF_ACC_MAX) per axis, the
+    speed bounded by REF_VXY_MAX / REF_VZ_MAX, not past the geofence box."""
+    s = following(Sim(), rover=(3.0, 0.0, -0.3))
+    s.p[:] = (3.0, 0.0, -1.3)
+    s.v[:] = (1.2, -0.8, 0.0)
+    s.rover_on = False
+    s.until(lambda: s.c.mode is M.AUTO_LOITER, 1.0)
+    a = s.c.guidance.max_accel_mps2                                # 2 m/s^2
+    assert s.c.hold_ned == pytest.approx([3.0 + 1.44 / (2 * a), -0.64 / (2 * a), -1.3])
+    assert s.tick().target == pytest.approx(s.c.hold_ned)
+    fast = following(Sim(REF_VXY_MAX=1.0, GF_Y_MAX=0.2))
+    fast.p[:] = (3.0, 0.0, -1.3)
+    fast.v[:] = (-30.0, 30.0, float("nan"))      # 1 m/s at most; past the fence: at it
+    fast.rover_on = False
+    fast.until(lambda: fast.c.mode is M.AUTO_LOITER, 1.0)
+    assert fast.c.hold_ned == pytest.approx([3.0 - 1 / (2 * a), 0.2, -1.3])
+
 def test_mission_mode_refusals():
     s = Sim()
     assert s.set_mode(M.AUTO_MISSION) == (DENIED, "mission refused: no mission uploaded")

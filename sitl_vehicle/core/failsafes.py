@@ -1,7 +1,7 @@
 """The Commander's failsafes, as pure logic (no sockets, clocks or files): motion
 capture lost (hold on the prediction, then land in place), ground station lost, the
 geofence (box and uploaded plan), and the landing abort that a lost rover or an abort
-request ends in (climb to the approach height and hold).
+request ends in (hold at the stopping point, at least the approach height).
 
 ``Failsafes`` is mixed into ``commander.Commander``, which holds the state these
 decisions read and change (settings, guidance, armed, mode, in_air, failsafes,
@@ -27,6 +27,16 @@ def outside_fence(p, st: VehicleSettings, zones=()) -> bool:
     x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
     return x < lo[0] or y < lo[1] or z < lo[2] or x > hi[0] or y > hi[1] or z > hi[2] or \
         breached((x, y), zones)
+
+
+def stopping_point(p, v, vmax, a_max: float) -> np.ndarray:
+    """Where a body at ``p`` moving at ``v`` (NED) stops braking at ``a_max`` on each
+    axis: p + v |v| / (2 a_max), the speed first bounded by the guidance's limit
+    ``vmax`` per axis (the reference never moves faster); a velocity that is not finite
+    adds nothing."""
+    v = np.asarray(v, float)
+    v = np.clip(np.where(np.isfinite(v), v, 0.0), -np.asarray(vmax), np.asarray(vmax))
+    return np.asarray(p, float) + v * np.abs(v) / (2.0 * a_max)
 
 
 class Failsafes:
@@ -113,8 +123,14 @@ class Failsafes:
         return "fence" in self.failsafes
 
     def abort_landing(self, inp, why: str) -> None:
-        """Climb back to the approach height over the rover position and hold there."""
-        self.hold_ned = inp.p_ned.copy()
+        """Hold where the drone can stop (stopping_point: moving at the rover's speed,
+        a hold where it is was overshot and flown back to), at least the approach height
+        over the rover, never further past the geofence box than it is."""
+        g, st = self.guidance, self.settings
+        stop = stopping_point(inp.p_ned, inp.v_ned, g.max_speed_mps, g.max_accel_mps2)
+        lo = np.minimum(st.fence_min_ned_m, inp.p_ned)
+        self.hold_ned = np.clip(stop, lo, np.maximum(st.fence_max_ned_m, inp.p_ned))
         if inp.rover_p_ned is not None:
-            self.hold_ned[2] = min(inp.p_ned[2], inp.rover_p_ned[2] - self.guidance.landing.z_offset_m)
+            self.hold_ned[2] = min(self.hold_ned[2],
+                                   inp.rover_p_ned[2] - g.landing.z_offset_m)
         self._set_mode(FlightMode.AUTO_LOITER, f"landing aborted: {why}")
