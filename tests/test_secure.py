@@ -147,26 +147,45 @@ def test_landing_on_the_moving_rover_secured(system):
     assert "landed on the rover" in r.stdout
 
 
-def test_control_the_same_spoof_with_the_mocap_role_does_move_it(system):
+def test_control_the_same_spoof_with_the_mocap_role_reaches_the_vehicle(system):
     """What the access control stops: the very same poses from the one role allowed to
-    publish motion capture reach the vehicle and drag it off."""
+    publish motion capture get through to the bridge (its count of drone samples grows
+    by the spoofed ones) and on to the vehicle, whose jump gate and the real stream
+    beside them are all that is left (bridge/relay.py no longer lets the spoof's
+    sequence numbers lock the real stream out)."""
     path, session = system
     r = gcs(path, "takeoff", "--alt", "1.5")
     assert r.returncode == 0, r.stdout + r.stderr
     member = peer(session, "gcs")
     source = peer(session, "mocap")
+    counts = []
+    sub = member.declare_subscriber(
+        f"{NS}/bridge/stats",
+        lambda smp: counts.append(json.loads(bytes(smp.payload.to_bytes()))["drone"]["received"]))
     try:
         truth = Truth(member)
         time.sleep(2.0)
         p0 = truth.wait().p_ned_m
+        n0, k0 = fresh(counts), truth.n          # the bridge's count as of now
         spoof(source, truth)
         time.sleep(1.0)
+        n1, real = fresh(counts), truth.n - k0   # the real poses: one a tick, as the truth
         moved = math.dist(truth.last.p_ned_m, p0)
-        print(f"mocap role: the drone moved {moved:.3f} m under 3 s of spoofed poses")
-        assert moved > 0.3
+        print(f"mocap role: the bridge got {n1 - n0} drone samples, {real} of them real; "
+              f"the drone moved {moved:.3f} m")
+        assert n1 - n0 - real > 250, (n0, n1, real)       # 300 spoofed
     finally:
+        sub.undeclare()
         for z in (member, source):
             z.close()
+
+
+def fresh(counts: list, timeout: float = 5.0):
+    """The next value the bridge publishes (its statistics come about once a second)."""
+    n, t_end = len(counts), time.monotonic() + timeout
+    while len(counts) == n and time.monotonic() < t_end:
+        time.sleep(0.01)
+    return counts[-1]
 
 
 def test_across_machines_a_router_between_judges_the_roles(tmp_path):

@@ -24,7 +24,7 @@ import numpy as np
 from sitl_vehicle.config import VehicleParams
 from sitl_vehicle.core.autopilot import D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot, make_model
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
-from sitl_vehicle.core.ehgo import PC1, PC2, PC3, RHO1, RHO2
+from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import reference_step
@@ -77,7 +77,6 @@ class FlightCore:
         self.counts = dict(rejected=0, stale=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
         self.frozen_runs = {"motion capture": 0, "rover": 0}
         self.mocap_gap_ticks = 0
-        self._bridge = None          # a late rover gap's start: (t0, velocity there)
         self._dr = None              # dead reckoning through a gap: (position, velocity)
         self.ap_started = False
         self.gcs_last: float | None = None
@@ -436,25 +435,7 @@ class FlightCore:
             return None
         if self.source is not RefSource.ROVER:
             return p, np.zeros(3)
-        yc = self.rover_meas.at(tj)
-        span = self.rover_meas.around(tj)
-        if yc is None or span is None or span[2] - span[0] <= LATE_ENTER_S:
-            return p, yc
-        return p, self._bridge_rover(tj, *span)
-
-    def _bridge_rover(self, tj: float, t0: float, p0, t1: float, p1) -> np.ndarray:
-        """The rover at tj inside a gap of its samples (t0 to t1) fused late: the
-        quadratic from p0 at the estimate's velocity there to p1, not the chord. The
-        chord's kinks (a velocity step of a T / 2 at each end: 2 cm/s for 100 ms at
-        0.4 m/s^2) read as jerks to the high-gain rover block (30c-d), whose
-        acceleration estimate p_c3 couples into the drone's (30b): a 0.1 s frozen rover
-        at 1 m/s cost 4 cm of tracking RMS, 27 cm at worst (measured); for constant
-        acceleration the quadratic is exact."""
-        if self._bridge is None or self._bridge[0] != t0:
-            z = self.fusion.z        # the horizon: the gap's start (catch_up is in order)
-            self._bridge = (t0, z[PC2:PC2 + 3] - z[PC3:PC3 + 3] * (self.fusion.k * self.dt - t0))
-        v0, T, s = self._bridge[1], t1 - t0, tj - t0
-        return p0 + v0 * s + (p1 - p0 - v0 * T) * (s / T) ** 2
+        return p, self.rover_meas.at(tj)
 
     def _leave_late(self) -> None:
         """Samples are current again: the horizon is brought up to the last tick and

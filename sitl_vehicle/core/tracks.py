@@ -166,16 +166,6 @@ class SampledTrack:
         return np.array([a[0] + w * (b[0] - a[0]), a[1] + w * (b[1] - a[1]),
                          a[2] + w * (b[2] - a[2])])
 
-    def around(self, t: float) -> tuple | None:
-        """The samples either side of t, (t0, p0, t1, p1), t0 < t <= t1; None when t
-        is not inside the kept samples."""
-        ts, n = self._t, len(self._t)
-        lo = n - self.keep if n > self.keep else 0
-        if n - lo < 2 or not ts[lo] < t <= ts[-1]:
-            return None
-        j = bisect.bisect_left(ts, t, lo, n)
-        return ts[j - 1], np.array(self._p[j - 1]), ts[j], np.array(self._p[j])
-
 
 class JumpGate:
     """The innovation gate of a sample stream: a sample further than the limit from
