@@ -96,8 +96,10 @@ def fig3_estimation(res, window_s, path: Path) -> Path:
 
 
 def fig1_rotational(runs: list[tuple[float, bool, object]], bound: float, path: Path) -> Path:
-    """Fig. 1: varsigma_xi_hat (roll) against its bound, with and without the rotor
-    model in the observer, one row per tau_m; the roll tracking error beside it."""
+    """Fig. 1: varsigma_xi_hat (roll) clipped by (32), as the attitude law uses it,
+    against its bound, with and without the rotor model in the observer, one row per
+    tau_m (the unclipped start transient's peak in the legend); the roll tracking
+    error beside it."""
     taus = sorted({tau for tau, _, _ in runs})
     fig, axs = plt.subplots(len(taus), 2, figsize=(11, 2.4 * len(taus)), sharex=True,
                             squeeze=False)
@@ -105,10 +107,12 @@ def fig1_rotational(runs: list[tuple[float, bool, object]], bound: float, path: 
         i = taus.index(tau)
         s = res.series
         t = s[:, 0]
-        vs = s[:, cols("chi", 30)][:, VARSIGMA]
+        raw = s[:, cols("chi", 30)][:, VARSIGMA]
+        vs = np.clip(raw, -bound, bound)         # (32): what the attitude law (33) uses
         err = np.degrees(s[:, cols("x", 9)][:, 6] - s[:, cols("diag", 3)][:, 0])
         at = 100 * res.metrics["estimate_saturation_fraction"]
-        lab = ("with rotor model" if model else "w_hat = w_des") + f" ({at:.0f} % at bound)"
+        lab = ("with rotor model" if model else "w_hat = w_des") + \
+            f" ({at:.0f} % at bound; unclipped peak {np.nanmax(np.abs(raw)):.0f})"
         c = "tab:blue" if model else "tab:red"
         axs[i, 0].plot(t, vs, color=c, lw=0.7, label=lab)
         axs[i, 1].plot(t, err, color=c, lw=0.7, label=lab)
@@ -117,10 +121,12 @@ def fig1_rotational(runs: list[tuple[float, bool, object]], bound: float, path: 
     for i in range(len(taus)):
         for b in (bound, -bound):
             axs[i, 0].axhline(b, color="k", ls="--", lw=0.7)
+        axs[i, 0].set_ylim(-1.4 * bound, 1.4 * bound)
         for a in axs[i]:
             a.grid(alpha=0.3)
             a.legend(fontsize=7, loc="upper right")
-    axs[0, 0].set_title(f"Fig. 1: disturbance estimate and its (32) bound +-{bound:g} (dashed)")
+    axs[0, 0].set_title("Fig. 1 (full vehicle in hover): varsigma_xi_hat as the law uses it, "
+                        f"clipped by (32) to +-{bound:g}", fontsize=9)
     axs[0, 1].set_title("roll tracking error")
     axs[-1, 0].set_xlabel("t (s)")
     axs[-1, 1].set_xlabel("t (s)")
@@ -228,4 +234,36 @@ def rows_summary(rows: list[dict], title: str, path: Path) -> Path:
     axs[0].set_yticks(y, labels, fontsize=8)
     axs[0].invert_yaxis()
     fig.suptitle(title, fontsize=10)
+    return _save(fig, path)
+
+
+def fig1_rotational_only(runs: list[tuple[float, bool, object]], path: Path) -> Path:
+    """Fig. 1 in the paper's setup (lockstep/rotational.py: the rotational subsystem
+    alone): the clipped varsigma_xi_hat (roll) the attitude law uses, against its
+    bound, with and without the rotor model, one row per tau_m; the roll beside it."""
+    taus = sorted({tau for tau, _, _ in runs})
+    fig, axs = plt.subplots(len(taus), 2, figsize=(11, 2.2 * len(taus)), sharex=True,
+                            squeeze=False)
+    bound = runs[0][2].bound
+    for tau, model, r in runs:
+        i = taus.index(tau)
+        lab = ("with rotor model" if model else "w_hat = w_des") + \
+            f" ({100 * r.at_bound_fraction():.0f} % at bound)"
+        c = "tab:blue" if model else "tab:red"
+        axs[i, 0].plot(r.t, r.varsigma_used[:, 0], color=c, lw=0.7, label=lab)
+        axs[i, 1].plot(r.t, np.degrees(r.eul[:, 0]), color=c, lw=0.7, label=lab)
+        axs[i, 0].set_ylabel(f"tau_m {tau:.3f} s\nvarsigma_xi phi (rad/s^2)", fontsize=8)
+        axs[i, 1].set_ylabel("phi (deg)", fontsize=8)
+    for i in range(len(taus)):
+        for b in (bound, -bound):
+            axs[i, 0].axhline(b, color="k", ls="--", lw=0.7)
+        axs[i, 0].set_ylim(-1.3 * bound, 1.3 * bound)
+        for a in axs[i]:
+            a.grid(alpha=0.3)
+            a.legend(fontsize=7, loc="upper right")
+    axs[0, 0].set_title("Fig. 1, rotational subsystem alone: varsigma_xi_hat as used "
+                        f"(clipped by (32) to +-{bound:g})", fontsize=9)
+    axs[0, 1].set_title("roll (reference 0), no translation, no disturbance", fontsize=9)
+    axs[-1, 0].set_xlabel("t (s)")
+    axs[-1, 1].set_xlabel("t (s)")
     return _save(fig, path)

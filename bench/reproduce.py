@@ -27,6 +27,7 @@ from bench import paper_figs  # noqa: E402
 from sitl_vehicle.cli import _seeds  # noqa: E402
 from sitl_vehicle.config import load_scenario  # noqa: E402
 from sitl_vehicle.lockstep.metrics import FIXED_WINDOW_S  # noqa: E402
+from sitl_vehicle.lockstep.rotational import simulate_rotational  # noqa: E402
 from sitl_vehicle.lockstep.sim import run  # noqa: E402
 
 PAPER = "configs/gains/paper.toml"
@@ -173,12 +174,20 @@ def summarize(pairs: list[tuple[dict, dict]]) -> dict:
             return None
         return (statistics.median(vals), min(vals), max(vals))
     lm, tm = [p[0] for p in pairs], [p[1] for p in pairs]
+    # a touchdown error only for the runs that landed on the rover: any contact (a
+    # crash, the ground) is a touchdown event, metres off
+    landed = [m for m in lm if m["exit_reason"] == "landed_on_rover"]
+    return _summary(lm, tm, landed, med)
+
+
+def _summary(lm, tm, landed, med) -> dict:
     hover = lm[0]["t_request_s"] is None
     pre = "" if hover else "fixed_"      # hover rows: their own window, 1 s to the end
     trk = "tracking_rms_m" if hover else "fixed_tracking_rms_m"
     return {"n": len(lm), "landed": sum(m["exit_reason"] == "landed_on_rover" for m in lm),
             "hover": hover, "reasons": sorted({m["exit_reason"] for m in lm}),
-            "td_cm": med(lm, "touchdown_horizontal_error_m", 100), "t_td": med(lm, "t_touchdown_s"),
+            "td_cm": med(landed, "touchdown_horizontal_error_m", 100),
+            "t_td": med(landed, "t_touchdown_s"),
             "fx_trk_cm": med(tm, trk, 100),
             "fx_sig": med(tm, pre + "sigma_rho_err_rms" if pre else "sigma_rho_err_rms"),
             "fx_vs": med(tm, pre + "varsigma_xi_err_rms" if pre else "varsigma_xi_err_rms"),
@@ -218,7 +227,7 @@ def table_line(row, s) -> str:
             f"{fmt(s['fx_mot_sat'])} |")
 
 
-HEADER = ("| claim | configuration | landed | touchdown error (cm) | tracking RMS 10-30 s (cm) | "
+HEADER = ("| claim | configuration | landed | touchdown error, landings on the rover (cm) | tracking RMS 10-30 s (cm) | "
           "sigma_rho err RMS (m/s^2) | varsigma_xi err RMS (rad/s^2) | est. at bound (% ticks) | "
           "motors at limit (% ticks) |\n|---|---|---|---|---|---|---|---|---|")
 
@@ -253,6 +262,25 @@ SHORT = {"**the paper as written**: its law (Table 2), approach and step rule":
 KEEP = {"a": ("**the paper as written**: its law (Table 2), approach and step rule",
               "our controller, shaped rule (default)"),
         "b": ("our controller, no measurement noise",), "g": ("experiment_like, our controller",)}
+
+
+def fig1_alone(out: Path) -> Path:
+    """Fig. 1 in the paper's setup: the rotational subsystem alone (lockstep/
+    rotational.py), with and without the rotor model at each tau_m; prints its table."""
+    print("\nFig. 1, rotational subsystem alone (no translation, no disturbance, "
+          f"bound {FIG1_BOUND:g} rad/s^2, 0-10 s):\n| tau_m (s) | observer | "
+          "est. at bound (% ticks) | ... of the last 5 s | roll/pitch/yaw RMS 1-10 s (deg) |"
+          "\n|---|---|---|---|---|")
+    runs = []
+    for t in (0.059, 0.10, 0.15):
+        for m in (True, False):
+            r = simulate_rotational(load("fig1_rotational", None, None, tau(t) + [
+                f"gains.observer.actuator_model={str(m).lower()}"]))
+            runs.append((t, m, r))
+            print(f"| {t} | {'rotor model' if m else 'w_hat = w_des'} | "
+                  f"{100 * r.at_bound_fraction():.1f} | {100 * r.at_bound_fraction(5.0):.1f} | "
+                  f"{r.attitude_rms_deg(1.0):.2f} |", flush=True)
+    return paper_figs.fig1_rotational_only(runs, out / "fig1_rotational_only.png")
 
 
 def fig9(guidance_all, out: Path) -> Path:
@@ -299,6 +327,8 @@ def main(argv=None) -> int:
     figs = {}
     for claim in dict.fromkeys(r["claim"] for r in results):
         figs[claim] = [str(p) for p in claim_figures(claim, results, out)]
+    if not only or "c" in only:
+        figs["c"] = figs.get("c", []) + [str(fig1_alone(out))]
     if not only or "fig9" in only:
         figs["fig9"] = [str(fig9(args.guidance, out))]
     for r in results:

@@ -22,3 +22,17 @@ def test_reproduce_one_row_with_the_paper_guidance_writes_its_figures(tmp_path):
     for name in ("claim_a_rows.png", "fig2_landings.png"):
         png = (out / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
+
+
+def test_a_crash_is_no_touchdown_error():
+    """Any contact is a touchdown event; only the landings on the rover give the error."""
+    sys.path.insert(0, str(ROOT))
+    from bench.reproduce import fmt, summarize
+
+    def m(reason, err):
+        return {"exit_reason": reason, "t_request_s": 10.0, "touchdown_horizontal_error_m": err,
+                "t_touchdown_s": 13.0}
+    crashed = summarize([(m("crashed", 21.9),) * 2, (m("timeout", None),) * 2])
+    assert crashed["landed"] == 0 and fmt(crashed["td_cm"]) == "-"
+    mixed = summarize([(m("crashed", 0.02),) * 2, (m("landed_on_rover", 0.05),) * 2])
+    assert fmt(mixed["td_cm"]) == "5.0 [5.0-5.0]"
