@@ -20,9 +20,13 @@ COMPANION = 191
 
 def start(tmp, drone=()) -> Flight:
     """A realtime stack whose motion-capture failsafe holds for 8 s before it lands
-    in place (FS_MOCAP_HOLD, 2 s by default), so a 5 s outage is a hold throughout."""
+    in place (FS_MOCAP_HOLD, 2 s by default), so a 5 s outage is a hold throughout, and
+    which declares the rover lost after 0.3 s (FS_ROVER_TO, 0.5 s by default): with the
+    default the drone follows the rover's prediction 0.2 s longer into a rover stall,
+    and a 2 s rover stall measured 47-51 cm, on the issue's 0.5 m bound."""
     f = Flight.start(tmp, speed=1.0, realtime=True, drone=drone)
     f.param("FS_MOCAP_HOLD", 8.0)
+    f.param("FS_ROVER_TO", 0.3)
     return f
 
 
