@@ -65,6 +65,24 @@ def wait_for(pred, timeout: float, what: str):
 
 
 @contextlib.contextmanager
+def mavsdk_autopilot(port: int, sysid: int = 1, timeout: float = 15.0):
+    """(Mavsdk, System) for the autopilot ``sysid`` heard on udpin ``port``, destroyed on
+    the way out. Pick by system id: the rover (2) has an autopilot too, and is often
+    discovered first. The explicit destroy matters: a Mavsdk left to the interpreter's
+    exit while a failed test's traceback still holds its System aborts the whole run."""
+    from mavsdk import ComponentType, Configuration, Mavsdk
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        m.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = wait_for(lambda: next((s for s in m.get_systems() if s.has_autopilot()
+                                        and s.get_system_id() == sysid), None),
+                          timeout, f"MAVSDK's autopilot {sysid}")
+        yield m, system
+    finally:
+        m.destroy()
+
+
+@contextlib.contextmanager
 def gcs_system(tmp: Path, *extra: str, speed: str = "2"):
     """A system started with `gcs up` as a user starts it (its own port block), yielded
     as its session file; `gcs down` and the logs printed at the end."""

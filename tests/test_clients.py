@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from harness import free_port, running_stack, wait_for
+from harness import free_port, mavsdk_autopilot, running_stack, wait_for
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -60,15 +60,8 @@ def test_a_pymavlink_ground_station_counts_under_1_percent_lost(stack):
 
 
 def test_mavsdk_mission_raw_uploads_and_downloads_the_same_mission(stack):
-    from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    m = Mavsdk(cfg)
-    m.add_any_connection(f"udpin://127.0.0.1:{stack.ports['api']}")
-    try:
-        system = wait_for(lambda: next((s for s in m.get_systems()
-                                     if s.has_autopilot() and s.get_system_id() == 1), None),
-                       15, "the drone's autopilot")
+    with mavsdk_autopilot(stack.ports["api"]) as (_m, system):
         mission = MissionRaw(system)
         lat, lon = 473977420, 85455940          # the origin in 1e-7 degrees
         frame = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
@@ -84,8 +77,6 @@ def test_mavsdk_mission_raw_uploads_and_downloads_the_same_mission(stack):
             assert abs(b.x - a.x) <= 1 and abs(b.y - a.y) <= 1      # 1e-7 deg of rounding
             assert abs(b.z - a.z) < 1e-3 and abs(b.param1 - a.param1) < 1e-6
         mission.clear_mission()
-    finally:
-        m.destroy()
 
 
 class MavProxy:
@@ -158,3 +149,19 @@ def test_mavproxy_arms_takes_off_and_lands(stack, tmp_path):
         assert abs(lp.z) < 0.1
     finally:
         mp.close()
+
+
+def test_the_rover_refuses_a_mission_at_once_instead_of_a_timeout(stack):
+    """MAVSDK pointed at the rover (it has an autopilot component too): its mission
+    upload gets MAV_MISSION_UNSUPPORTED back at once, and a download an empty plan."""
+    from mavsdk.plugins.mission_raw import MissionItem, MissionRaw, MissionRawError
+    with mavsdk_autopilot(stack.ports["api"], sysid=2) as (_m, rover):
+        mission = MissionRaw(rover)
+        frame = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        item = MissionItem(0, frame, mavutil.mavlink.MAV_CMD_NAV_WAYPOINT, 1, 1, 0, 0, 0,
+                           float("nan"), 473977420, 85455940, 0.0, 0)
+        t0 = time.monotonic()
+        with pytest.raises(MissionRawError) as e:
+            mission.upload_mission([item])
+        assert "TIMEOUT" not in str(e.value) and time.monotonic() - t0 < 2.0, str(e.value)
+        assert mission.download_mission() == []

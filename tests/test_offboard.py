@@ -9,7 +9,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as MAV
 
-from harness import Gcs, running_stack
+from harness import Gcs, mavsdk_autopilot, running_stack
 
 pytestmark = pytest.mark.processes
 
@@ -117,26 +117,10 @@ def test_pymavlink_velocity_setpoints_fly_and_the_loss_failsafe_holds(g):
     assert still is not None
 
 
-def _mavsdk(stack):
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    m = Mavsdk(cfg)
-    m.add_any_connection(f"udpin://127.0.0.1:{stack.ports['api']}")
-    t_end = time.monotonic() + 15
-    while time.monotonic() < t_end:
-        system = next((s for s in m.get_systems()
-                       if s.has_autopilot() and s.get_system_id() == 1), None)
-        if system is not None:
-            return m, system
-        time.sleep(0.05)
-    raise AssertionError("MAVSDK did not find the drone")
-
-
 def test_mavsdk_offboard_flies_a_square(stack, g):
     from mavsdk.plugins.offboard import Offboard, PositionGlobalYaw, PositionNedYaw
     from mavsdk.plugins.telemetry import Telemetry
-    m, system = _mavsdk(stack)
-    try:
+    with mavsdk_autopilot(stack.ports["api"]) as (_m, system):
         off, tel = Offboard(system), Telemetry(system)
 
         def at(n, e, tol, timeout):
@@ -179,5 +163,3 @@ def test_mavsdk_offboard_flies_a_square(stack, g):
             time.sleep(0.05)
         assert tel.flight_mode().name == "HOLD"
         at(n0 + 0.5, e0 + 0.5, 0.05, 5)
-    finally:
-        del m

@@ -13,7 +13,7 @@ import time
 import pytest
 
 from gcs.plan import read_plan
-from harness import gcs_system, run_gcs as gcs
+from harness import gcs_system, mavsdk_autopilot, run_gcs as gcs
 
 from conftest import ROOT
 
@@ -125,37 +125,31 @@ def test_mavsdk_reads_our_plans_and_uploads_a_fence_we_download(system, tmp_path
     """A second implementation of both formats: MAVSDK's QGroundControl plan importer
     reads what `gcs mission download` and `gcs fence download` write, and its Geofence
     plugin uploads a fence over MISSION_TYPE_FENCE that gcs downloads."""
-    from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.geofence import Circle, FenceType, Geofence, GeofenceData, Point, Polygon
     from mavsdk.plugins.mission_raw import MissionRaw
 
     ports = json.loads(system.read_text())["ports"]
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    m.add_any_connection(f"udpin://127.0.0.1:{ports['api']}")
-    t_end = time.monotonic() + 20
-    while not (vehicle := next((s for s in m.get_systems() if s.has_autopilot()), None)):
-        assert time.monotonic() < t_end, "MAVSDK found no autopilot"
-        time.sleep(0.1)
-    raw = MissionRaw(vehicle)
-    ok(gcs(system, "mission", "upload", str(PLAN)))
-    back = tmp_path / "back.plan"
-    ok(gcs(system, "mission", "download", str(back)))
-    imp = raw.import_qgroundcontrol_mission_from_string(back.read_text())
-    assert [it.command for it in imp.mission_items] == [22, 16, 16, 21]
-    assert [it.command for it in imp.geofence_items] == [5001] * 4 + [5004]
-    home = (47.397742, 8.545594)
-    square = [Point(home[0] + dn * 2e-5, home[1] + de * 3e-5) for dn, de in
-              ((-1, -1), (-1, 1), (1, 1), (1, -1))]
-    Geofence(vehicle).upload_geofence(GeofenceData(
-        [Polygon(square, FenceType.INCLUSION)],
-        [Circle(Point(home[0] + 1e-5, home[1]), 0.8, FenceType.EXCLUSION)]))
-    f = tmp_path / "fence.plan"
-    out = ok(gcs(system, "fence", "download", str(f)))
-    assert "1 polygon(s), 1 circle(s)" in out
-    imp = raw.import_qgroundcontrol_mission_from_string(f.read_text())
-    assert [it.command for it in imp.geofence_items] == [5001] * 4 + [5004]
-    for it, p in zip(imp.geofence_items, square):
-        assert abs(it.x - round(p.latitude_deg * 1e7)) <= 1
-        assert abs(it.y - round(p.longitude_deg * 1e7)) <= 1
-    ok(gcs(system, "fence", "clear"))
-    ok(gcs(system, "mission", "clear"))
+    with mavsdk_autopilot(ports["api"]) as (_m, vehicle):
+        raw = MissionRaw(vehicle)
+        ok(gcs(system, "mission", "upload", str(PLAN)))
+        back = tmp_path / "back.plan"
+        ok(gcs(system, "mission", "download", str(back)))
+        imp = raw.import_qgroundcontrol_mission_from_string(back.read_text())
+        assert [it.command for it in imp.mission_items] == [22, 16, 16, 21]
+        assert [it.command for it in imp.geofence_items] == [5001] * 4 + [5004]
+        home = (47.397742, 8.545594)
+        square = [Point(home[0] + dn * 2e-5, home[1] + de * 3e-5) for dn, de in
+                  ((-1, -1), (-1, 1), (1, 1), (1, -1))]
+        Geofence(vehicle).upload_geofence(GeofenceData(
+            [Polygon(square, FenceType.INCLUSION)],
+            [Circle(Point(home[0] + 1e-5, home[1]), 0.8, FenceType.EXCLUSION)]))
+        f = tmp_path / "fence.plan"
+        out = ok(gcs(system, "fence", "download", str(f)))
+        assert "1 polygon(s), 1 circle(s)" in out
+        imp = raw.import_qgroundcontrol_mission_from_string(f.read_text())
+        assert [it.command for it in imp.geofence_items] == [5001] * 4 + [5004]
+        for it, p in zip(imp.geofence_items, square):
+            assert abs(it.x - round(p.latitude_deg * 1e7)) <= 1
+            assert abs(it.y - round(p.longitude_deg * 1e7)) <= 1
+        ok(gcs(system, "fence", "clear"))
+        ok(gcs(system, "mission", "clear"))

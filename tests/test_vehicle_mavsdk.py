@@ -5,9 +5,9 @@ import time
 
 import pytest
 
-from harness import running_stack, wait_for
+from harness import mavsdk_autopilot, running_stack, wait_for
 
-from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+import mavsdk  # noqa: E402,F401  (installed: the module is skipped otherwise)
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
@@ -21,19 +21,8 @@ def stack(tmp_path):
         yield st
 
 
-def _connect(stack):
-    cfg = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    m = Mavsdk(cfg)
-    m.add_any_connection(f"udpin://127.0.0.1:{stack.ports['api']}")
-    system = wait_for(lambda: next((s for s in m.get_systems()
-                                    if s.has_autopilot() and s.get_system_id() == 1), None),
-                      15, "the drone's autopilot")
-    return m, system
-
-
 def test_mavsdk_flies_the_vehicle(stack):
-    m, system = _connect(stack)
-    try:
+    with mavsdk_autopilot(stack.ports["api"]) as (_m, system):
         tel, act, par = Telemetry(system), Action(system), Param(system)
         assert system.get_system_id() == 1
         wait_for(lambda: tel.health_all_ok(), 15, "health_all_ok")
@@ -72,5 +61,3 @@ def test_mavsdk_flies_the_vehicle(stack):
         wait_for(lambda: not tel.in_air(), 15, "on the ground")
         wait_for(lambda: not tel.armed(), 5, "disarmed after landing")
         assert abs(tel.position().relative_altitude_m) < 0.1
-    finally:
-        m.destroy()

@@ -34,6 +34,8 @@ CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 spe
 PATH_CODES = {code: name for name, code in CODES.items() if code != EXTERNAL}
 
 
+MISSION_REQUESTS = ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL")
+
 def path_params(name: str, speed: float, size: float, platform_z: float, half: float,
                 heading_deg: float = 0.0):
     """A scripted path by name with a mean speed (m/s) and a size (m)."""
@@ -270,8 +272,23 @@ class RoverVehicle:
             elif typ in ("COMMAND_LONG", "COMMAND_INT"):
                 if msg.target_system in (0, self.cfg.system_id):
                     self._command(msg, link, addr)
+            elif typ in MISSION_REQUESTS and msg.target_system == self.cfg.system_id:
+                self._mission(msg, link, addr)
         except Exception as e:
             self.say(f"rejected {msg.get_type()}: {e}"[:150])
+
+    def _mission(self, msg, link, addr) -> None:
+        """The rover drives its scenario path and keeps no plan: a download finds an
+        empty one, and an upload or a clear is refused at once (MAV_MISSION_UNSUPPORTED)
+        rather than left to the client's timeout."""
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        mt = getattr(msg, "mission_type", 0)
+        if msg.get_type() == "MISSION_REQUEST_LIST":
+            link.send(M.MAVLink_mission_count_message(*src, 0, mt), addr)
+            return
+        link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_UNSUPPORTED, mt), addr)
+        self.say("rover: no mission or fence plans (it drives its path; see gcs rover)",
+                 "warning")
 
     def _command(self, msg, link, addr) -> None:
         res = M.MAV_RESULT_UNSUPPORTED
