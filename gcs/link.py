@@ -68,15 +68,19 @@ class VehicleTimer:
     process, far faster at --speed max. A bound in wall time only catches a vehicle
     whose time stopped for STALLED_S."""
 
-    def __init__(self, g: "GcsLink", sysid: int, seconds: float):
-        self.g, self.sysid, self.seconds = g, sysid, seconds
-        self.t0 = g.vehicle_s(sysid)
+    def __init__(self, g: "GcsLink", sysid: int, seconds: float, fresh: bool = False):
+        """``fresh``: count from the first message heard after now, not from the last
+        one heard (a reader that left its socket unread: what is queued is seconds old,
+        and past a full buffer the vehicle's time then jumps)."""
+        self.g, self.sysid, self.seconds, self.fresh = g, sysid, seconds, fresh
         self.wall0 = time.monotonic()
+        self.t0 = None if fresh else g.vehicle_s(sysid)
 
     def elapsed(self) -> float:
-        now = self.g.vehicle_s(self.sysid)
-        if now is None:
+        heard = self.g.vehicle_ms.get(self.sysid)
+        if heard is None or (self.fresh and self.t0 is None and heard[1] <= self.wall0):
             return 0.0
+        now = heard[0] / 1000.0
         if self.t0 is None:
             self.t0 = now
         return now - self.t0

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcs.link import VehicleTimer
 from harness import Gcs, Stack
 from pymavlink.dialects.v20 import common as MAV
 from sitl_vehicle.codecs import decode_truth
@@ -167,17 +168,34 @@ class Flight:
     # -------------------------------------------------------------- time and state
     def fly(self, vehicle_s: float) -> None:
         """Keep the link going (heartbeats, reading) for this much vehicle time."""
-        t_end = time.monotonic() + vehicle_s / self.speed
-        while time.monotonic() < t_end:
-            self.g.pump(0.02)
+        self.until(lambda: False, vehicle_s)
 
     def until(self, pred, vehicle_s: float) -> bool:
-        t_end = time.monotonic() + vehicle_s / self.speed
-        while time.monotonic() < t_end:
+        """pred() true within ``vehicle_s`` of the vehicle's own time (its time_boot_ms),
+        which in the lockstep runs as fast as the machine lets it: on a loaded machine
+        the wait stretches with it (30 s of vehicle time once ran out after 15 s of wall
+        time, 2 s of vehicle time into a blind landing). A vehicle whose time stopped
+        ends it after VehicleTimer's wall bound. Counted from the first message after
+        the backlog: timed from a reading seconds old (the socket left unread through
+        a stall of ours, past its buffer), the wait ended at once."""
+        self.g.drain(0.05)
+        expired = VehicleTimer(self.g, self.st.drone_id, vehicle_s, fresh=True).expired
+        while not expired():
             self.g.pump(0.02)
             if pred():
                 return True
         return False
+
+    def wait_msg(self, pred, vehicle_s: float, types=("LOCAL_POSITION_NED",)):
+        """The drone's first message of ``types`` for which pred() is true within
+        ``vehicle_s`` of vehicle time, else None."""
+        self.g.drain(0.05)
+        expired = VehicleTimer(self.g, self.st.drone_id, vehicle_s, fresh=True).expired
+        while not expired():
+            m = self.g.recv(list(types), 0.1, self.st.drone_id, cond=pred)
+            if m is not None:
+                return m
+        return None
 
     def mode(self) -> str:
         from gcs.link import mode_name
@@ -217,7 +235,7 @@ class Flight:
                       MAV.MAV_SYS_STATUS_PREARM_CHECK, 20, types=("SYS_STATUS",)), g.texts
         assert g.command(400, 1) == MAV.MAV_RESULT_ACCEPTED, g.texts
         assert g.command(22, 0, 0, 0, NAN, NAN, NAN, HOME_ALT + alt) == MAV.MAV_RESULT_ACCEPTED
-        assert g.wait(lambda m: abs(m.z + alt) < 0.05 and abs(m.vz) < 0.05, 40 / self.speed)
+        assert self.wait_msg(lambda m: abs(m.z + alt) < 0.05 and abs(m.vz) < 0.05, 40.0)
         assert self.until(lambda: self.mode() == "AUTO.LOITER", 5.0), g.texts
 
     def follow(self, height=1.0, settle_s=6.0) -> None:
@@ -257,7 +275,9 @@ class Flight:
         pid = next(p for p in self.st.procs if p.name == name).popen.pid
         os.kill(pid, signal.SIGSTOP)
         try:
-            time.sleep(wall_s)
+            t_end = time.monotonic() + wall_s
+            while time.monotonic() < t_end:    # the ground station goes on (heartbeats)
+                self.g.pump(0.02)
         finally:
             os.kill(pid, signal.SIGCONT)
 

@@ -99,3 +99,21 @@ def test_scenario_params_are_checked_by_name(tmp_path):
     sc = load_scenario(bad)
     with pytest.raises(ConfigError, match="params.NO_SUCH"):
         make_params(sc)
+
+
+def test_blind_landing_cuts_the_motors_at_the_impact():
+    """Motion capture lost for good in hover: the drone lands blind where it was, and
+    the touchdown (the IMU's impact) is its landing at once. Waiting for it to read as
+    stopped instead left the motors fighting the ground; the contact peaked the
+    observer and the drone bounced about for 13 s, 1.7 m from where it was."""
+    sc = load_scenario(SCENARIOS / "hover.toml", [
+        'mocap.dropouts=[{t_s = 3.0, duration_s = "permanent"}]',
+        "sim.duration_s=20.0", "mission.hover_s=20.0"])
+    for seed in (1, 2):
+        r = run(sc, seed)
+        assert r.metrics["exit_reason"] == "landed_on_ground", r.metrics
+        t_touch = next(t for t, e in r.events if e.startswith("touchdown"))
+        t_landed = next(t for t, e in r.events if e == "landed")
+        assert t_landed - t_touch <= 0.02, r.events
+        xy = r.series[:, 1:3]                               # x0, x1: the truth's north, east
+        assert np.nanmax(np.abs(xy)) < 0.1, "drifted while blind"

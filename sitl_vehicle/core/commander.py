@@ -42,6 +42,9 @@ class Inputs:
     # motion-capture samples, as PX4's precland uses the target's measured position);
     # None: use the estimates
     rover_dist_meas_m: float | None = None
+    # the IMU felt the impact of a touchdown this tick (an upward deceleration no
+    # flight command asks for; IMPACT_MPS2)
+    impact: bool = False
 
 
 @dataclass(slots=True)
@@ -350,10 +353,17 @@ class Commander(Failsafes):
         asked to go lower than it is and not moving, for 0.5 s. Without motion capture
         the first does not apply: a dead-reckoned height is centimetres off, and the
         motors cut 5 cm up drop the drone at 1 m/s (measured); the second, like PX4's
-        land detector, needs only that the vehicle stopped while asked to go lower."""
+        land detector, needs only that the vehicle stopped while asked to go lower, or
+        the IMU's impact of the touchdown."""
         blind = inp.mocap_age_s > self.settings.mocap_timeout_s
         if not blind and target_z_rel > inp.rel_z_m and inp.rel_z_m > -0.03 and \
                 abs(inp.rel_vz_mps) < 1.0:
+            return True
+        if blind and inp.impact and target_z_rel > inp.rel_z_m:
+            # Blind, the touchdown is the IMU's impact. Waiting for "stopped" instead
+            # left the motors fighting the ground: the contact's jolt peaks the
+            # high-gain observer, and the drone bounced off and flew 1.7 m around for
+            # 13 s before it read as stopped (measured, real processes).
             return True
         if target_z_rel > inp.rel_z_m + 0.1 and abs(inp.rel_vz_mps) < 0.15:
             if self.t_still is None:

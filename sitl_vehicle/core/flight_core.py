@@ -40,6 +40,10 @@ from sitl_vehicle.params import ParamStore
 # EHGO_EV_DELAY and LATE_MARGIN_S if that is more: with 150 ms known and 150 the limit,
 # a sample one tick late was stale, half were dropped and the drone crashed (measured).
 LATE_ENTER_S, LATE_LEAVE_S, LATE_MAX_S, LATE_MARGIN_S = 0.025, 0.015, 0.15, 0.05
+# An upward acceleration past this (NED z, m/s^2) in one tick is a touchdown's impact:
+# a descent stops within a tick on contact (0.1 m/s in 10 ms is 10 m/s^2), while the
+# reference filter asks at most MPC_ACC_UP_MAX-like 2 m/s^2 and the IMU's noise is 0.05.
+IMPACT_MPS2 = 5.0
 
 
 @dataclass(frozen=True)
@@ -341,7 +345,8 @@ class FlightCore:
             observer_ok=resid < 0.05 and math.isfinite(resid),
             gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
             rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
-            offset_z_m=float(self.off[2]), rover_dist_meas_m=d_meas)
+            offset_z_m=float(self.off[2]), rover_dist_meas_m=d_meas,
+            impact=bool(self.acc_meas[2] < -IMPACT_MPS2))
         return self.inputs
 
     def _control(self, gd, yc: np.ndarray, late: bool) -> np.ndarray:
