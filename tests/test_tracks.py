@@ -25,6 +25,30 @@ def test_offset_is_the_least_delayed_sample_and_delay_shifts_it():
     assert tr2.last.t_s == pytest.approx(0.95)
 
 
+
+def test_a_late_first_sample_moves_with_the_warm_up_mapping():
+    """The first sample 50 ms late, the next 41 ms: mapped on the first offset they sat
+    1 ms apart for 10 ms of motion (a tenfold velocity; at a process start the jump gate
+    then refused 20 rover samples '1e11 m from the stream'). Moved with the mapping, they
+    stay 10 ms apart."""
+    tr = SampledTrack(horizon_s=0.025)
+    tr.add(1.00, 1.050, np.array([0.00, 0.0, 0.0]))        # 1 m/s north
+    tr.add(1.01, 1.051, np.array([0.01, 0.0, 0.0]))
+    assert tr.offset == pytest.approx(0.041)
+    np.testing.assert_allclose(tr.at(1.061), [0.02, 0, 0], atol=1e-9)
+
+
+def test_a_sender_clock_jump_starts_a_new_time_base():
+    """A sender whose clock jumped 1 s ahead (a realtime rover after a SIGSTOP): the
+    samples of the old time base go, and the stream goes on from the new one."""
+    tr = SampledTrack(horizon_s=0.025)
+    for i in range(6):
+        tr.add(1.0 + 0.01 * i, 1.1 + 0.01 * i, np.array([0.01 * i, 0.0, 0.0]))
+    tr.add(2.06, 1.16, np.array([0.7, 0.0, 0.0]))           # d -0.9: learned anew
+    assert tr.offset == pytest.approx(-0.9)
+    assert tr.last.t_s == pytest.approx(1.16)
+    np.testing.assert_allclose(tr.at(1.17), [0.7, 0, 0])   # one sample: held, no chord
+
 def test_interpolates_extrapolates_within_the_horizon_then_gap():
     tr = SampledTrack(horizon_s=0.025)
     for i in range(3):

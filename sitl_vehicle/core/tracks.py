@@ -50,6 +50,23 @@ class SampledTrack:
         self._t: list[float] = []
         self._p: list[list[float]] = []
 
+    def _relearn(self, d: float) -> None:
+        """A new time base (the first sample, a sender whose clock jumped): the samples
+        kept were mapped on the old one and cannot be placed on it, so they go, and the
+        stream restarts as after a gap. Kept, the first new sample could land a
+        microsecond from the last old one, and the extrapolation through the two put the
+        stream 1e11 m away (the jump gate then refused 20 samples, at every start)."""
+        self.offset, self.n = d, 0
+        self._t, self._p = [], []
+
+    def _remap(self, d: float) -> None:
+        """The warm-up's new least offset: the samples kept move with the mapping, so
+        the stream stays one time base (mapped on the old offset, the first samples
+        of a late start sat milliseconds from the next ones)."""
+        shift = d - self.offset
+        self.offset = d
+        self._t = [t + shift for t in self._t]
+
     def shift_offset(self, delta_s: float) -> None:
         """Our clock paused (a stall) while the sender's ran on: move the mapping by
         the pause, so new samples continue the old ones without a step."""
@@ -97,7 +114,8 @@ class SampledTrack:
         if run is None or abs(d - run[0]) >= self.STEADY_S:
             self._old = (d, t_rx_s)
         elif d - self.offset > self.RESTART_S and t_rx_s - run[1] >= self.RELEARN_S:
-            self.offset, self.n, self._old = d, 0, None
+            self._relearn(d)
+            self._old = None
             self.arrival_age_s = self.delay_s
             return True
         return False
@@ -111,11 +129,14 @@ class SampledTrack:
                     (d - self.offset > self.RESTART_S and self.max_age_s == math.inf):
                 # the first sample, or a restarted sender (ahead of us; or behind, for a
                 # track that does not judge ages, admit): learn anew
-                self.offset, self.n = d, 0
+                self._relearn(d)
             elif d < self.offset:
                 # A step in the offset is a step in the resampled position, which the
                 # high-gain observer turns into a jerk: after the warm-up, slew it.
-                self.offset = d if self.n < self.WARMUP else max(d, self.offset - self.SLEW_S)
+                if self.n < self.WARMUP:
+                    self._remap(d)
+                else:
+                    self.offset = max(d, self.offset - self.SLEW_S)
             self.n += 1
             t_v = t_capture_s + self.offset - self.delay_s
             # how late samples arrive past their mapped time (a latency that grew after
