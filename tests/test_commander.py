@@ -786,6 +786,21 @@ def test_mission_land_on_the_rover_without_a_rover_aborts_and_holds():
     assert s.c.hold_ned.tolist() == [0.0, 0.0, -1.5]
 
 
+
+def test_mission_land_on_the_rover_is_refused_past_the_landing_latency():
+    """The check of the command (EHGO_EV_DELAY above 80 ms) holds for a mission's land
+    item too: it holds where it is and says why, instead of descending onto the rover."""
+    s = _mission_sim([MissionItem(0, MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, -1.5)),
+                      MissionItem(1, MAV_CMD_NAV_LAND, None, param2=2)], EHGO_EV_DELAY=100.0)
+    s.rover = np.array([0.0, 0.0, -0.3])
+    s.p[2] = -1.5
+    s.tick(2)
+    assert s.c.mode is M.AUTO_LOITER
+    ev = s.events()
+    assert ev[-1].startswith("mode AUTO.LOITER: mission: landing on the rover refused: "
+                             "motion capture 100 ms late"), ev
+    assert s.tick().target.tolist() == [0.0, 0.0, -1.5]
+
 def test_mission_restarts_from_the_first_item_once_complete():
     s = _mission_sim([MissionItem(0, MAV_CMD_NAV_TAKEOFF, (0.0, 0.0, -1.5))])
     s.p[2] = -1.5

@@ -199,18 +199,9 @@ class Commander(Failsafes):
         if mode is FlightMode.AUTO_TAKEOFF:
             return self.cmd_takeoff(inp, None)
         if mode in (FlightMode.AUTO_FOLLOW_TARGET, FlightMode.AUTO_PRECLAND):
-            if inp.rover_age_s > self.settings.rover_timeout_s:
-                return MavResult.TEMPORARILY_REJECTED, \
-                    f"{mode.px4_name} refused: no rover position (LANDING_TARGET)"
-            if not self.armed or not self.in_air:
-                return MavResult.TEMPORARILY_REJECTED, f"{mode.px4_name} refused: not flying"
-            if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
-                return MavResult.TEMPORARILY_REJECTED, \
-                    f"{mode.px4_name} refused: the rover estimate is not settled"
-            late_ms = 1e3 * self.settings.mocap_delay_s
-            if mode is FlightMode.AUTO_PRECLAND and late_ms > LAND_MAX_LATENCY_MS:
-                return MavResult.DENIED, f"{mode.px4_name} refused: motion capture {late_ms:.0f}" \
-                    f" ms late (EHGO_EV_DELAY); a landing holds up to {LAND_MAX_LATENCY_MS} ms"
+            problem = self._rover_problem(inp, mode)
+            if problem is not None:
+                return problem[0], f"{mode.px4_name} refused: {problem[1]}"
         if mode is FlightMode.AUTO_MISSION:
             if not self.mission:
                 return MavResult.DENIED, "mission refused: no mission uploaded"
@@ -225,6 +216,25 @@ class Commander(Failsafes):
             return MavResult.ACCEPTED, f"mode {mode.px4_name}"
         self._enter(inp, mode)
         return MavResult.ACCEPTED, f"mode {mode.px4_name}"
+
+    def _rover_problem(self, inp: Inputs, mode: FlightMode) -> tuple[MavResult, str] | None:
+        """Why FOLLOW_TARGET or a landing on the rover cannot start now (the answer and
+        the reason), or None."""
+        if inp.rover_age_s > self.settings.rover_timeout_s:
+            return MavResult.TEMPORARILY_REJECTED, "no rover position (LANDING_TARGET)"
+        if not self.armed or not self.in_air:
+            return MavResult.TEMPORARILY_REJECTED, "not flying"
+        if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
+            return MavResult.TEMPORARILY_REJECTED, "the rover estimate is not settled"
+        late = self._landing_latency_problem() if mode is FlightMode.AUTO_PRECLAND else None
+        return None if late is None else (MavResult.DENIED, late)
+
+    def _landing_latency_problem(self) -> str | None:
+        late_ms = 1e3 * self.settings.mocap_delay_s
+        if late_ms > LAND_MAX_LATENCY_MS:
+            return f"motion capture {late_ms:.0f} ms late (EHGO_EV_DELAY); a landing holds" \
+                f" up to {LAND_MAX_LATENCY_MS} ms"
+        return None
 
     def _enter(self, inp: Inputs, mode: FlightMode, why: str = "",
                hold: np.ndarray | None = None) -> None:
@@ -480,10 +490,13 @@ class Commander(Failsafes):
             elif it.command == MAV_CMD_NAV_LAND:
                 if int(it.param2) == 2:
                     self.mission_reached.append(self.mission_seq)
+                    late = self._landing_latency_problem()
+                    if late is not None:      # as the command is refused: hold, say why
+                        self._enter(inp, FlightMode.AUTO_LOITER,
+                                    f"mission: landing on the rover refused: {late}")
+                        return self._hold(self.hold_ned, vxy, vz)
                     self._enter(inp, FlightMode.AUTO_PRECLAND, "mission: land on the rover")
                     return self._precland(inp, vxy, vz)
-                if it.p_ned is not None:
-                    self.hold_ned = np.array([it.p_ned[0], it.p_ned[1], inp.p_ned[2]])
                 self.mission_reached.append(self.mission_seq)
                 self._enter(inp, FlightMode.AUTO_LAND, "mission: land")
                 self.hold_ned[0:2] = (it.p_ned[0:2] if it.p_ned is not None
