@@ -57,7 +57,7 @@ def test_drone_mocap_dropouts_in_hover(flight):
     """Item 1, the drone in hover: 50 ms and 200 ms gaps are flown on the observer's
     prediction, 1 s trips the failsafe (hold), and a permanent loss lands in place
     after FS_MOCAP_HOLD, dead-reckoned on the IMU, below the gear's 1 m/s."""
-    f = flight(speed=2.0)
+    f = flight(speed=4.0)
     f.takeoff(1.5)
     for dur, bound in ((0.05, 0.03), (0.2, 0.05), (1.0, 0.2)):
         f.fly(1.0)

@@ -144,9 +144,21 @@ def test_mavsdk_offboard_flies_a_square(stack, g):
         while tel.flight_mode().name != "OFFBOARD" and time.monotonic() < t_end:
             time.sleep(0.05)
         assert tel.flight_mode().name == "OFFBOARD"
-        for dn, de in ((1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.0, 0.0)):
-            off.set_position_ned(PositionNedYaw(n0 + dn, e0 + de, -ALT, 0.0))
+        def facing(yaw_deg, timeout):
+            t_end = time.monotonic() + timeout
+            while time.monotonic() < t_end:
+                g.pump(0.02)
+                y = tel.attitude_euler().yaw_deg
+                if abs(math.remainder(y - yaw_deg, 360.0)) < 2.0:
+                    return
+            raise AssertionError(f"heading {y:.1f} deg, asked {yaw_deg}")
+        # each side flown facing along it (the heading turns at 45 deg/s)
+        for dn, de, yaw in ((1.0, 0.0, 0.0), (1.0, 1.0, 90.0), (0.0, 1.0, 180.0),
+                            (0.0, 0.0, -90.0)):
+            off.set_position_ned(PositionNedYaw(n0 + dn, e0 + de, -ALT, yaw))
             at(n0 + dn, e0 + de, 0.03, 30 / SPEED)
+            facing(yaw, 30 / SPEED)
+            at(n0 + dn, e0 + de, 0.03, 5)           # still there, facing the next side
             assert tel.flight_mode().name == "OFFBOARD"
         # MAVSDK's set_position_global (SET_POSITION_TARGET_GLOBAL_INT, above home)
         from sitl_vehicle.config import load_drone_sitl
@@ -157,6 +169,7 @@ def test_mavsdk_offboard_flies_a_square(stack, g):
         off.set_position_global(PositionGlobalYaw(lat, lon, ALT, 0.0,
                                                   PositionGlobalYaw.AltitudeType.REL_HOME))
         at(n0 + 0.5, e0 + 0.5, 0.03, 30 / SPEED)
+        facing(0.0, 30 / SPEED)
         off.stop()                          # back to HOLD
         t_end = time.monotonic() + 5
         while tel.flight_mode().name != "HOLD" and time.monotonic() < t_end:

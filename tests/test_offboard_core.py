@@ -10,7 +10,8 @@ from pymavlink.dialects.v20 import common as MAV
 from sitl_vehicle.config import load_scenario
 from sitl_vehicle.core.guidance import offset_filter_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors
-from sitl_vehicle.core.offboard import (OffboardState, Setpoint, offboard_reference,
+from sitl_vehicle.core.offboard import (YAW_RATE_MAX, OffboardState, Setpoint,
+                                        offboard_reference, yaw_reference_step,
                                         tracking_filter_step)
 from sitl_vehicle.lockstep.sim import Lockstep
 from sitl_vehicle.mavlink.decode import Refused, decode_setpoint
@@ -105,12 +106,22 @@ def test_stream_check_before_the_switch():
     assert not ob.lost(5.3, 1.0) and ob.lost(5.31, 1.0)
 
 
-def test_yaw_setpoints_are_reported_not_flown_rate_limited():
-    ob = OffboardState()
-    assert ob.receive(Setpoint(p=(0, 0, -1), yaw=0.01), 0.0) is None
-    assert "yaw setpoint not flown" in ob.receive(Setpoint(p=(0, 0, -1), yaw=1.0), 0.0)
-    assert ob.receive(Setpoint(p=(0, 0, -1), yaw=1.0), 1.0) is None
-    assert ob.receive(Setpoint(p=(0, 0, -1), yaw_rate=0.5), 5.0) is not None
+def test_yaw_reference_turns_the_short_way_within_the_rate_then_settles():
+    st = np.array([math.radians(170.0), 0.0])
+    rates = []
+    for _ in range(600):                               # 6 s at 100 Hz
+        yaw_reference_step(st, math.radians(-170.0), NAN, 0.01)
+        rates.append(st[1])
+    assert max(rates) <= YAW_RATE_MAX + 1e-12          # +20 deg across +-180, not -340
+    assert min(rates) > -1e-3
+    assert abs(math.remainder(st[0] - math.radians(-170.0), 2 * math.pi)) < 1e-3
+    st = np.array([0.0, 0.0])
+    for _ in range(300):
+        yaw_reference_step(st, NAN, math.radians(90.0), 0.01)   # a rate: capped
+    assert st[1] == pytest.approx(YAW_RATE_MAX, abs=1e-3)
+    for _ in range(300):
+        yaw_reference_step(st, NAN, NAN, 0.01)        # neither: the heading is held
+    assert abs(st[1]) < 1e-3
 
 
 # ====================================================================== the reference
@@ -267,6 +278,39 @@ def test_flight_core_flies_offboard_velocity_and_position_setpoints():
     run(1.5)                                            # the stream stops: hold
     assert core.cmdr.mode is M.AUTO_LOITER
     assert any("offboard setpoints lost" in t for _, t in core.take_events())
+
+
+def test_flight_core_flies_an_offboard_heading_and_holds_its_position():
+    """A yaw setpoint of 90 deg (MAVSDK's PositionNedYaw), then -135 deg across +-180:
+    the drone turns at MPC_YAWRAUTO_MAX and holds its position meanwhile; out of
+    OFFBOARD it turns back to the paper's psi_r = 0."""
+    sc = load_scenario(ROOT / "configs" / "scenarios" / "hover.toml",
+                       ["sim.duration_s=60.0"])
+    ls = Lockstep(sc, 1)
+    core, k, worst = ls.core, 0, 0.0
+
+    def run(seconds, sp=None):
+        nonlocal k, worst
+        for _ in range(round(seconds * 100)):
+            if sp is not None and k % 5 == 0:
+                core.offboard_setpoint(sp)
+            ls.world.advance(ls.step(k, k * ls.dt), k * ls.dt)
+            worst = max(worst, float(np.abs(ls.world.x[0:3] - [0.0, 0.0, -1.5]).max()))
+            k += 1
+    run(2.0)
+    run(0.1, Setpoint(p=(0.0, 0.0, -1.5), yaw=math.radians(90.0)))
+    assert core.command("set_mode", M.OFFBOARD) == (MavResult.ACCEPTED, "mode OFFBOARD")
+    run(5.0, Setpoint(p=(0.0, 0.0, -1.5), yaw=math.radians(90.0)))
+    yaw = ls.world.x[8]
+    assert yaw == pytest.approx(math.radians(90.0), abs=math.radians(1.0))
+    run(6.0, Setpoint(p=(0.0, 0.0, -1.5), yaw=math.radians(-135.0)))
+    assert abs(math.remainder(ls.world.x[8] - math.radians(-135.0), 2 * math.pi)) < \
+        math.radians(1.0)
+    assert worst < 0.03, worst                          # the position held through the turns
+    assert not any("not flown" in t for _, t in core.take_events())
+    assert core.command("set_mode", M.AUTO_LOITER)[0] is MavResult.ACCEPTED
+    run(6.0)
+    assert abs(ls.world.x[8]) < math.radians(1.0) and worst < 0.03
 
 
 # ====================================================================== reposition, global

@@ -26,7 +26,10 @@ from sitl_vehicle.core.geometry import (allocation_matrix, euler_rate_drift, mv,
 # memory vector: previous samples and the input at the start of the current interval
 MEM_P, MEM_YC, MEM_URHO, MEM_YXI, MEM_UXI, MEM_F, MEM_DEFICIT, MEM_VTARGET = (
     0, 3, 6, 9, 12, 15, 18, 19)
-N_MEM = 20
+# the heading reference psi_r and its rate (set by the caller before each tick; 0: the
+# paper's psi_r = 0)
+MEM_PSI, MEM_PSI_DOT = 20, 21
+N_MEM = 22
 # diagnostics vector written by each tick
 D_THETA_R, D_THETA_R_DOT, D_VFD, D_UT, D_E1, D_TAU, D_NSAT, D_WHAT, D_URHO1 = (
     0, 3, 6, 7, 10, 13, 16, 17, 23)
@@ -123,7 +126,8 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
     update_translational_rover(chi, phi_t, q0_t, q1_t, w0, w1)
     chis = saturate(chi, sat)
     tc = np.empty(13)
-    translational_control(chis, offset, thrust, eul_meas, sc, tc)
+    translational_control(chis, offset, thrust, eul_meas, sc, tc, mem[MEM_PSI],
+                          mem[MEM_PSI_DOT])
     # block 2: its measurement is theta1 - theta_r with the new theta_r
     r0 = np.empty((2, 3))
     r1 = np.empty((2, 3))

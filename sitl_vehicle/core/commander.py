@@ -57,6 +57,10 @@ class Guidance:
     hold_on_prediction: bool = False   # motion capture lost: run the observer open loop
     v_ff: np.ndarray | None = None     # offboard: the target's velocity and acceleration,
     a_ff: np.ndarray | None = None     # fed forward (offboard.tracking_filter_step)
+    # the heading: a yaw target (rad, NED) or, with yaw NaN, a yaw rate (rad/s; NaN
+    # too: hold the heading). Every mode but OFFBOARD flies the paper's psi_r = 0.
+    yaw: float = 0.0
+    yaw_rate: float = math.nan
 
 
 @dataclass
@@ -352,7 +356,11 @@ class Commander(Failsafes):
             self.landed = LandedState.TAKEOFF
         if self.landed is LandedState.TAKEOFF and inp.p_ned[2] < -0.3:
             self.landed = LandedState.IN_AIR
-        return Guidance(RefSource.ANCHOR, target, vmax, Motors.FLY, v_ff=v_ff, a_ff=a_ff)
+        sp = ob.sp
+        yaw = sp.yaw if sp is not None else math.nan
+        rate = sp.yaw_rate if sp is not None else math.nan
+        return Guidance(RefSource.ANCHOR, target, vmax, Motors.FLY, v_ff=v_ff, a_ff=a_ff,
+                        yaw=yaw, yaw_rate=rate)
 
     def _hold(self, p, vxy, vz) -> Guidance:
         return Guidance(RefSource.ANCHOR, np.asarray(p, float).copy(), np.array([vxy, vxy, vz]),

@@ -23,9 +23,16 @@ N_SC = 17
 
 @njit(cache=True)
 def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
-                          eul: np.ndarray, sc: np.ndarray, out: np.ndarray) -> None:
+                          eul: np.ndarray, sc: np.ndarray, out: np.ndarray,
+                          psi_r: float = 0.0, psi_dot: float = 0.0) -> None:
     """Attitude references, their rates and the collective thrust, eqs. (23), (25),
     (26), (34) with the error bound (51).
+
+    (23) and (25) are written for psi_r = 0. For a heading reference ``psi_r`` (rate
+    ``psi_dot``) u_t and its rate are taken in the heading's frame first, u' = Rz(-psi_r)
+    u_t, du'/dt = Rz(-psi_r) du_t/dt + psi_dot [u'_y, -u'_x, 0]: with r3 of (11),
+    Rz(-psi) r3(phi, theta, psi) = r3(phi, theta, 0), so (23) and (25) hold on u'. At
+    psi_r = 0 the rotation is the identity and the numbers are the paper's.
 
     ``chis``: saturated estimate (30,). ``offset`` (12,): the controller-side
     reference offset o, do/dt, d2o/dt2, d3o/dt3 (NED), so that the tracked reference
@@ -53,21 +60,27 @@ def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
         u[2] = -0.2 * g
         ud[2] = 0.0
     ux, uy, uz = u[0], u[1], u[2]
+    ud0, ud1 = ud[0], ud[1]
+    if psi_r != 0.0 or psi_dot != 0.0:               # into the heading's frame
+        c, s_ = math.cos(psi_r), math.sin(psi_r)
+        ux, uy = c * u[0] + s_ * u[1], -s_ * u[0] + c * u[1]
+        ud0 = c * ud[0] + s_ * ud[1] + psi_dot * uy
+        ud1 = -s_ * ud[0] + c * ud[1] - psi_dot * ux
     sxz = ux * ux + uz * uz
     phi_r = math.atan(uy / math.sqrt(sxz))           # sign fixed (PAPER_NOTES 1)
     theta_r = math.atan(ux / uz)
-    phi_dot = (ud[1] * sxz - uy * (ux * ud[0] + uz * ud[2])) / (
+    phi_dot = (ud1 * sxz - uy * (ux * ud0 + uz * ud[2])) / (
         math.sqrt(sxz) * (sxz + uy * uy))              # (25), sign flipped with (23)
-    theta_dot = (ud[0] * uz - ux * ud[2]) / sxz
+    theta_dot = (ud0 * uz - ux * ud[2]) / sxz
     tilt = sc[SC_TILT]
     if abs(phi_r) > tilt:
         phi_r, phi_dot = math.copysign(tilt, phi_r), 0.0
     if abs(theta_r) > tilt:
         theta_r, theta_dot = math.copysign(tilt, theta_r), 0.0
-    out[0], out[1], out[2] = phi_r, theta_r, 0.0
-    out[3], out[4], out[5] = phi_dot, theta_dot, 0.0
+    out[0], out[1], out[2] = phi_r, theta_r, psi_r
+    out[3], out[4], out[5] = phi_dot, theta_dot, psi_dot
     out[6] = -m * uz / (math.cos(phi_r) * math.cos(theta_r))
-    out[7], out[8], out[9] = ux, uy, uz
+    out[7], out[8], out[9] = u[0], u[1], uz
 
 
 @njit(cache=True)

@@ -22,14 +22,15 @@ from typing import Callable
 import numpy as np
 
 from sitl_vehicle.config import VehicleParams
-from sitl_vehicle.core.autopilot import D_URHO1, MEM_P, MEM_URHO, MEM_YC, Autopilot, make_model
+from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_PSI, MEM_PSI_DOT, MEM_URHO, MEM_YC,
+                                         Autopilot, make_model)
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import reference_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
-from sitl_vehicle.core.offboard import Setpoint, tracking_filter_step
+from sitl_vehicle.core.offboard import Setpoint, tracking_filter_step, yaw_reference_step
 from sitl_vehicle.core.rover_track import RoverTrack
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack, StaleRun
 from sitl_vehicle.params import ParamStore
@@ -72,6 +73,7 @@ class FlightCore:
         self.rover_est = self.rover.est
         self.cmdr = Commander(params.settings(), params.guidance())
         self.off = np.zeros(12)
+        self.yaw_ref = np.zeros(2)      # the heading reference psi_r and its rate
         self.source = RefSource.ANCHOR
         self.mocap, self.rover_meas = SampledTrack(), SampledTrack()
         self._set_delay()
@@ -362,6 +364,8 @@ class FlightCore:
                                      g.max_accel_mps2, g.bandwidth_radps, self.dt)
             else:
                 reference_step(self.off, gd.target, gd.vmax, g, self.dt)
+            yaw_reference_step(self.yaw_ref, gd.yaw, gd.yaw_rate, self.dt)
+            self.ap.mem[MEM_PSI], self.ap.mem[MEM_PSI_DOT] = self.yaw_ref
             u0 = self.ap.mem[MEM_URHO:MEM_URHO + 3].copy()
             w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off, predict=late).copy()
             self.fusion.record(self.k, u0, self.ap.diag[D_URHO1:D_URHO1 + 3])
@@ -376,6 +380,7 @@ class FlightCore:
                       c_init=None if anchor else self.rover_est.c.copy(), w_init=w0)
         self.off[:] = 0.0
         self.off[0:3] = self.ap.chi[RHO1:RHO1 + 3]
+        self.yaw_ref[:] = (float(self.eul_meas[2]), 0.0)    # the heading it stands at
         self.ap_started = False
         return np.full(6, w0)
 

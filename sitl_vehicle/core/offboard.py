@@ -15,8 +15,11 @@ feedforward terms of u_t (23) and its rate (26). ``tracking_filter_step`` is the
 offset filter with the setpoint's velocity and acceleration fed forward; the existing
 speed (REF_VXY_MAX, REF_VZ_MAX) and acceleration (REF_ACC_MAX) limits bound it.
 
-Yaw is held: the controller flies psi_r = 0 (the paper's (23)-(25) are written for
-it), so a yaw or yaw-rate setpoint other than that is reported and not flown.
+The heading: a yaw setpoint is flown through ``yaw_reference_step`` (a second-order
+filter within PX4's MPC_YAWRAUTO_MAX of 45 deg/s), a yaw rate without a yaw as that
+rate, neither as a held heading; the controller takes psi_r in (23)-(25) by rotating
+u_t into the heading's frame (controller.translational_control). Every other mode
+flies psi_r = 0, as the paper does, and turns back to it at the same rate.
 """
 from __future__ import annotations
 
@@ -31,7 +34,9 @@ from sitl_vehicle.core.modes import FlightMode
 STREAM_MIN_HZ = 2.0          # PX4: a stream of setpoints at 2 Hz or more before the switch
 STREAM_WINDOW_S = 1.0        # ... over this last second
 WARN_EVERY_S = 5.0           # a repeated warning about the stream, at most this often
-YAW_TOLERANCE_RAD = math.radians(2.0)
+YAW_RATE_MAX = math.radians(45.0)   # PX4's MPC_YAWRAUTO_MAX
+YAW_ACC_MAX = math.radians(90.0)
+YAW_OMEGA = 3.0                      # rad/s: the heading filter's bandwidth
 NAN3 = (math.nan, math.nan, math.nan)
 
 
@@ -73,6 +78,24 @@ def tracking_filter_step(state: np.ndarray, target: np.ndarray, v_ff: np.ndarray
             state[i] += h * state[3 + i]
 
 
+def yaw_reference_step(state: np.ndarray, yaw: float, yaw_rate: float, dt: float) -> None:
+    """Advance the heading reference ``state`` = [psi_r, dpsi_r/dt] (rad, rad/s) in place
+    toward ``yaw`` (the shorter way round), or at ``yaw_rate`` when yaw is NaN, or to a
+    stop when both are: rate within YAW_RATE_MAX, its change within YAW_ACC_MAX, so that
+    psi_r and its rate, which (25) and the rotational block take, are continuous."""
+    if math.isfinite(yaw):
+        err = math.remainder(yaw - state[0], 2.0 * math.pi)
+        r_des = YAW_OMEGA / 3.0 * err
+    elif math.isfinite(yaw_rate):
+        r_des = yaw_rate
+    else:
+        r_des = 0.0
+    r_des = min(max(r_des, -YAW_RATE_MAX), YAW_RATE_MAX)
+    acc = min(max(YAW_OMEGA * (r_des - state[1]), -YAW_ACC_MAX), YAW_ACC_MAX)
+    state[1] += acc * dt
+    state[0] = math.remainder(state[0] + state[1] * dt, 2.0 * math.pi)
+
+
 @dataclass
 class OffboardState:
     """The setpoint stream as the vehicle heard it, and the integrators of the
@@ -94,12 +117,6 @@ class OffboardState:
         self.times.append(t_s)
         while self.times and self.times[0] < t_s - 2.0 * STREAM_WINDOW_S:
             self.times.pop(0)
-        yaw_off = math.isfinite(sp.yaw) and abs(math.remainder(sp.yaw, 2 * math.pi)) > \
-            YAW_TOLERANCE_RAD
-        rate_off = math.isfinite(sp.yaw_rate) and abs(sp.yaw_rate) > YAW_TOLERANCE_RAD
-        if yaw_off or rate_off:
-            return self.warn("yaw", t_s, "offboard: yaw setpoint not flown (the heading is "
-                             "held at 0: the EHGO controller flies psi_r = 0)")
         return None
 
     def warn(self, kind: str, t_s: float, text: str) -> str | None:
