@@ -30,7 +30,8 @@ from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import reference_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
-from sitl_vehicle.core.offboard import Setpoint, tracking_filter_step, yaw_reference_step
+from sitl_vehicle.core.offboard import (YAW_SNAP_RAD, Setpoint, tracking_filter_step,
+                                        yaw_reference_step)
 from sitl_vehicle.core.rover_track import RoverTrack
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack, StaleRun
 from sitl_vehicle.params import ParamStore
@@ -380,7 +381,10 @@ class FlightCore:
                       c_init=None if anchor else self.rover_est.c.copy(), w_init=w0)
         self.off[:] = 0.0
         self.off[0:3] = self.ap.chi[RHO1:RHO1 + 3]
-        self.yaw_ref[:] = (float(self.eul_meas[2]), 0.0)    # the heading it stands at
+        # the heading it stands at; near 0 (within the attitude estimate's noise and
+        # bias) the paper's psi_r = 0 exactly
+        yaw = float(self.eul_meas[2])
+        self.yaw_ref[:] = (yaw if abs(yaw) > YAW_SNAP_RAD else 0.0, 0.0)
         self.ap_started = False
         return np.full(6, w0)
 

@@ -37,6 +37,8 @@ WARN_EVERY_S = 5.0           # a repeated warning about the stream, at most this
 YAW_RATE_MAX = math.radians(45.0)   # PX4's MPC_YAWRAUTO_MAX
 YAW_ACC_MAX = math.radians(90.0)
 YAW_OMEGA = 3.0                      # rad/s: the heading filter's bandwidth
+YAW_SNAP_RAD = math.radians(5.0)     # a heading this near the target (or 0) is it
+YAW_DONE_RAD, YAW_DONE_RATE = 1e-5, 1e-4   # the filter has arrived: exactly on target
 NAN3 = (math.nan, math.nan, math.nan)
 
 
@@ -85,6 +87,9 @@ def yaw_reference_step(state: np.ndarray, yaw: float, yaw_rate: float, dt: float
     psi_r and its rate, which (25) and the rotational block take, are continuous."""
     if math.isfinite(yaw):
         err = math.remainder(yaw - state[0], 2.0 * math.pi)
+        if abs(err) < YAW_DONE_RAD and abs(state[1]) < YAW_DONE_RATE:
+            state[0], state[1] = yaw, 0.0     # arrived: exactly (psi_r = 0 is the paper's)
+            return
         r_des = YAW_OMEGA / 3.0 * err
     elif math.isfinite(yaw_rate):
         r_des = yaw_rate
