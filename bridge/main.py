@@ -279,7 +279,14 @@ class Bridge:
         now = self.clock()           # the relay's clock: vehicle time in lockstep
         out = {"t_s": self.now(), "undecodable_requests": self.undecodable_requests,
                "bad_mavlink": self.bad_mavlink, "stalls": self.stalls}
+        f, clock_now = self.follower, now
         for body, s in self.relay.stats.items():
+            now = clock_now
+            if f is not None and f.t_s is not None and s.last_rx_mono <= f.t_s + 1.0:
+                # stamped in vehicle time, and the lockstep has ended (the stop line):
+                # ages against its last tick, not against the monotonic clock (the stop
+                # line read "rate_hz 0, age_s 10019")
+                now = f.t_s
             recent = [t for t in s.rx_times if now - t <= 1.0]
             s.rx_times = recent
             gaps = np.diff(recent) if len(recent) > 2 else np.array([0.0])
