@@ -282,7 +282,8 @@ class Bridge:
         f, clock_now = self.follower, now
         for body, s in self.relay.stats.items():
             now = clock_now
-            if f is not None and f.t_s is not None and s.last_rx_mono <= f.t_s + 1.0:
+            if f is not None and f.t_s is not None and \
+                    abs(s.last_rx_mono - f.t_s) < abs(s.last_rx_mono - time.monotonic()):
                 # stamped in vehicle time, and the lockstep has ended (the stop line):
                 # ages against its last tick, not against the monotonic clock (the stop
                 # line read "rate_hz 0, age_s 10019")

@@ -488,6 +488,23 @@ def test_blind_land_detector_needs_the_vehicle_stopped():
     assert t.c.landed is LandedState.ON_GROUND
 
 
+
+def test_blind_touchdown_is_the_impact_near_the_surface_only():
+    """Blind and asked lower, the IMU's impact is the touchdown within IMPACT_NEAR_M of
+    the surface (by the dead-reckoned height); a jolt higher up (a gust) is not."""
+    import dataclasses
+    for height, landed in ((1.0, False), (0.1, True)):
+        s = airborne(Sim())
+        s.c.cmd_land(s.now(), on_rover=False)
+        s.tick()
+        s.mocap = False
+        s.p[2], s.v[2] = -height, 0.3
+        s.tick(21)                                      # past FS_MOCAP_TO: blind
+        assert s.c.landed is LandedState.LANDING
+        s.k += 1
+        s.c.tick(dataclasses.replace(s.now(), impact=True))
+        assert (s.c.landed is LandedState.ON_GROUND) is landed, height
+
 # ====================================================================== failsafes
 def test_motion_capture_lost_holds_on_the_prediction_then_lands():
     s = following(Sim())
@@ -799,6 +816,7 @@ def test_mission_land_on_the_rover_is_refused_past_the_landing_latency():
     ev = s.events()
     assert ev[-1].startswith("mode AUTO.LOITER: mission: landing on the rover refused: "
                              "motion capture 100 ms late"), ev
+    assert s.c.mission_reached == [0]                  # the refused item is not reached
     assert s.tick().target.tolist() == [0.0, 0.0, -1.5]
 
 def test_mission_restarts_from_the_first_item_once_complete():

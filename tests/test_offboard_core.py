@@ -325,3 +325,19 @@ def test_reposition_to_a_global_altitude_below_home_is_refused_with_the_amsl_rea
     assert isinstance(r, Refused) and r.result is MavResult.DENIED
     assert r.text == (f"reposition refused: altitude {origin.alt_m - 1.0:.2f} m AMSL is at or "
                       f"below the ground (home {origin.alt_m:.2f} m AMSL)")
+
+
+def test_a_drone_that_stands_at_a_heading_holds_it_without_a_kick():
+    """Started at 60 deg (as after landing from an OFFBOARD heading): the heading
+    reference starts there, not at 0, and the rotational block's error with it; then
+    it turns back to the paper's psi_r = 0 at 45 deg/s, holding its position."""
+    sc = load_scenario(ROOT / "configs" / "scenarios" / "hover.toml",
+                       ["sim.duration_s=10.0", "initial.euler_deg=[0.0, 0.0, 60.0]"])
+    ls = Lockstep(sc, 1)
+    worst, rate = 0.0, 0.0
+    for k in range(800):
+        ls.world.advance(ls.step(k, k * ls.dt), k * ls.dt)
+        worst = max(worst, float(np.abs(ls.world.x[0:3] - [0.0, 0.0, -1.5]).max()))
+        rate = max(rate, abs(float(ls.world.x[11])))          # the body yaw rate r
+    assert abs(ls.world.x[8]) < math.radians(1.0)
+    assert worst < 0.03 and rate < math.radians(60.0), (worst, math.degrees(rate))

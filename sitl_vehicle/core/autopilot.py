@@ -236,6 +236,12 @@ class Autopilot:
         self.chi = rebase(self.chi, c_new)
         self.mem[MEM_YC:MEM_YC + 3] = yc_prev
 
+    def set_yaw_error(self, xi_psi: float) -> None:
+        """The rotational block's yaw error and its last yaw measurement (theta1 -
+        theta_r of block 2), after a reset, for a heading reference other than 0."""
+        self.chi[XI1 + 2] = xi_psi
+        self.mem[MEM_YXI + 2] = xi_psi
+
     def reseat(self, delta: np.ndarray) -> None:
         """Move the position estimate by ``delta`` (and the first-order hold's last
         sample with it): after a measurement gap, so the next innovation is a normal

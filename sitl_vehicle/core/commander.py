@@ -80,6 +80,9 @@ MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 21, 22
 # 100 ms a descent was taken for a touchdown (fell 3.9 m/s), 125-150 ms never settle
 # (lockstep, random rover 0.5-1 m/s, measured); up to 75 ms it lands.
 LAND_MAX_LATENCY_MS = 80
+# the blind touchdown's impact counts this near the surface by the dead-reckoned height
+# (centimetres off): a jolt higher up (a gust) is no touchdown
+IMPACT_NEAR_M = 0.5
 MISSION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL,
                     MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF}
 
@@ -377,7 +380,7 @@ class Commander(Failsafes):
         if not blind and target_z_rel > inp.rel_z_m and inp.rel_z_m > -0.03 and \
                 abs(inp.rel_vz_mps) < 1.0:
             return True
-        if blind and inp.impact and target_z_rel > inp.rel_z_m:
+        if blind and inp.impact and target_z_rel > inp.rel_z_m and inp.rel_z_m > -IMPACT_NEAR_M:
             # Blind, the touchdown is the IMU's impact. Waiting for "stopped" instead
             # left the motors fighting the ground: the contact's jolt peaks the
             # high-gain observer, and the drone bounced off and flew 1.7 m around for
@@ -497,12 +500,12 @@ class Commander(Failsafes):
                     self.hold_ned = inp.p_ned.copy()
             elif it.command == MAV_CMD_NAV_LAND:
                 if int(it.param2) == 2:
-                    self.mission_reached.append(self.mission_seq)
                     late = self._landing_latency_problem()
                     if late is not None:      # as the command is refused: hold, say why
                         self._enter(inp, FlightMode.AUTO_LOITER,
                                     f"mission: landing on the rover refused: {late}")
                         return self._hold(self.hold_ned, vxy, vz)
+                    self.mission_reached.append(self.mission_seq)
                     self._enter(inp, FlightMode.AUTO_PRECLAND, "mission: land on the rover")
                     return self._precland(inp, vxy, vz)
                 self.mission_reached.append(self.mission_seq)

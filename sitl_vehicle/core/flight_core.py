@@ -27,7 +27,7 @@ from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_PSI, MEM_PSI_DOT, M
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
-from sitl_vehicle.core.geometry import hypot_xy, norm
+from sitl_vehicle.core.geometry import hypot_xy, norm, wrap_pi
 from sitl_vehicle.core.guidance import reference_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
 from sitl_vehicle.core.offboard import (YAW_SNAP_RAD, Setpoint, tracking_filter_step,
@@ -281,6 +281,17 @@ class FlightCore:
         self.k += 1
         return w_des
 
+    def _seat_heading(self) -> None:
+        """After a reset of the autopilot: the heading reference at the heading it has
+        (near 0, within the attitude estimate's noise and bias, the paper's psi_r = 0
+        exactly), and the reset's yaw error against it (the reset took theta_r = 0: else
+        the first flying tick stepped by the whole heading, and the yaw-rate estimate
+        swung to -49 rad/s at 1.5 rad)."""
+        yaw = float(self.eul_meas[2])
+        self.yaw_ref[:] = (yaw if abs(yaw) > YAW_SNAP_RAD else 0.0, 0.0)
+        if self.yaw_ref[0] != 0.0:
+            self.ap.set_yaw_error(wrap_pi(yaw - self.yaw_ref[0]))
+
     def _start_airborne(self) -> None:
         """A scenario that starts in the air: the estimate from the first measurements,
         the rotors at hover speed, holding where it is."""
@@ -288,6 +299,7 @@ class FlightCore:
         p = self.mocap.at(0.0)
         p = self.p_meas if p is None else p
         self.ap.reset(p, self.eul_meas, np.zeros(3), rotors_spinning=True)
+        self._seat_heading()
         self.ap_started = True
 
     def _drone_measurement(self, t: float, mocap_age: float, rover_age: float) -> bool:
@@ -381,10 +393,7 @@ class FlightCore:
                       c_init=None if anchor else self.rover_est.c.copy(), w_init=w0)
         self.off[:] = 0.0
         self.off[0:3] = self.ap.chi[RHO1:RHO1 + 3]
-        # the heading it stands at; near 0 (within the attitude estimate's noise and
-        # bias) the paper's psi_r = 0 exactly
-        yaw = float(self.eul_meas[2])
-        self.yaw_ref[:] = (yaw if abs(yaw) > YAW_SNAP_RAD else 0.0, 0.0)
+        self._seat_heading()
         self.ap_started = False
         return np.full(6, w0)
 

@@ -88,7 +88,7 @@ def yaw_reference_step(state: np.ndarray, yaw: float, yaw_rate: float, dt: float
     if math.isfinite(yaw):
         err = math.remainder(yaw - state[0], 2.0 * math.pi)
         if abs(err) < YAW_DONE_RAD and abs(state[1]) < YAW_DONE_RATE:
-            state[0], state[1] = yaw, 0.0     # arrived: exactly (psi_r = 0 is the paper's)
+            state[0], state[1] = math.remainder(yaw, 2.0 * math.pi), 0.0   # arrived: exactly
             return
         r_des = YAW_OMEGA / 3.0 * err
     elif math.isfinite(yaw_rate):
