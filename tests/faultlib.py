@@ -50,11 +50,17 @@ REPORT: list[Row] = []
 
 class TruthWatch:
     """Both bodies' truth from zenoh, stamped with the wall clock on arrival (the two
-    processes have their own vehicle clocks; arrival pairs them within a few ms)."""
+    processes have their own vehicle clocks; arrival pairs them within a few ms), and
+    with their own time. ``lockstep``: the two clocks step together (the rover's is
+    the drone's plus a constant), and ``relative`` pairs on them: after a pause the
+    two streams resume in bursts, and paired by arrival a drone 0.06 cm from the rover
+    read 8 cm off."""
 
-    def __init__(self, zs, ns: str):
+    def __init__(self, zs, ns: str, lockstep: bool = False):
         self.lock = threading.Lock()
+        self.lockstep = lockstep
         self.data = {"drone": [], "rover": []}
+        self.t_us = {"drone": [], "rover": []}
         self.subs = [zs.declare_subscriber(f"{ns}/truth/{b}/state", self._cb(b))
                      for b in ("drone", "rover")]
 
@@ -66,6 +72,7 @@ class TruthWatch:
                 return
             with self.lock:
                 self.data[body].append((time.monotonic(), *s.p_ned_m, *s.v_ned_mps))
+                self.t_us[body].append(s.t_us)
         return f
 
     def arr(self, body: str, t0: float = -math.inf, t1: float = math.inf) -> np.ndarray:
@@ -88,12 +95,34 @@ class TruthWatch:
         return float(np.max(np.hypot(d[:, 0], d[:, 1]))), float(np.max(np.abs(d[:, 2])))
 
     def relative(self, t0: float, t1: float) -> np.ndarray:
-        """Drone minus rover (N, 3), paired by arrival time."""
+        """Drone minus rover (N, 3) for the drone's samples that arrived in [t0, t1],
+        paired by arrival time, or in the lockstep by the bodies' own times."""
+        if self.lockstep:
+            rel = self._relative_lockstep(t0, t1)
+            if rel is not None:
+                return rel
         d, r = self.arr("drone", t0, t1), self.arr("rover", t0 - 0.1, t1 + 0.1)
         if len(d) == 0 or len(r) < 2:
             return np.zeros((0, 3))
         rp = np.column_stack([np.interp(d[:, 0], r[:, 0], r[:, i]) for i in (1, 2, 3)])
         return d[:, 1:4] - rp
+
+    def _relative_lockstep(self, t0: float, t1: float) -> np.ndarray | None:
+        """None where the rover's clock did not run straight on (then: by arrival)."""
+        with self.lock:
+            d = np.array(self.data["drone"], float).reshape(-1, 7)
+            r = np.array(self.data["rover"], float).reshape(-1, 7)
+            td = np.array(self.t_us["drone"], float) / 1e6
+            tr = np.array(self.t_us["rover"], float) / 1e6
+        if len(d) == 0 or len(r) < 2 or np.any(np.diff(tr) <= 0):
+            return None
+        # the rover's clock minus the drone's: constant in the lockstep; the median of
+        # the arrival pairs, which a burst after a pause does not move
+        offset = float(np.median(np.interp(d[:, 0], r[:, 0], tr) - td))
+        sel = (d[:, 0] >= t0) & (d[:, 0] <= t1)
+        t_rover = td[sel] + offset
+        rp = np.column_stack([np.interp(t_rover, tr, r[:, i]) for i in (1, 2, 3)])
+        return d[sel, 1:4] - rp
 
     def tracking_rms(self, t0: float, t1: float) -> float:
         rel = self.relative(t0, t1)
@@ -132,7 +161,7 @@ class Flight:
     def __post_init__(self):
         self.g = Gcs(self.st)
         self.zs = self.st.zenoh()
-        self.truth = TruthWatch(self.zs, self.st.ns)
+        self.truth = TruthWatch(self.zs, self.st.ns, lockstep=not self.st.realtime)
         self.states: list[dict] = []
         self._sub = self.zs.declare_subscriber(
             f"{self.st.ns}/landing/state",
