@@ -46,7 +46,7 @@ SPECS: list[ParamSpec] = [
     ParamSpec("EHGO_LATE_FUSE", INT, 0, 1, "1: late motion capture fused at its own time, "
               "estimate predicted to now; 0: extrapolated and fed as current"),
     ParamSpec("EHGO_EV_DELAY", FLOAT, 0.0, 150.0, "motion-capture latency known a priori (ms, "
-              "as EKF2_EV_DELAY), on top of what is measured"),
+              "as EKF2_EV_DELAY): the fallback for a source whose clock is not ours"),
     ParamSpec("EHGO_TAU_M", FLOAT, 1e-3, 1.0, "observer's ESC time constant (s)"),
     ParamSpec("CTL_BETA1", FLOAT, 1e-3, 1e3, "rotational gain beta1"),
     ParamSpec("CTL_BETA2", FLOAT, 1e-3, 1e3, "rotational gain beta2"),
@@ -104,6 +104,11 @@ SPECS: list[ParamSpec] = [
     ParamSpec("COM_OF_LOSS_T", FLOAT, 0.0, 60.0, "offboard setpoints lost after this (s)"),
     ParamSpec("COM_OBL_RC_ACT", INT, 0, 7, "on offboard loss (PX4 values): 0 position hold, "
               "3 return, 4 land, 5 hold (1, 2, 6, 7 not supported here)"),
+    # appended, so that the indices of the older ones (PARAM_VALUE.param_index) stay
+    ParamSpec("EHGO_EV_SYNC", INT, 0, 1, "1: capture stamps within 0.5 s of our clock are "
+              "taken as our clock and the latency measured; 0: EHGO_EV_DELAY only"),
+    ParamSpec("EHGO_EPS_AUTO", INT, 0, 1, "1: epsilon scheduled on the measured motion-capture "
+              "noise, EHGO_EPS_* its floor (core/adapt.py); 0: EHGO_EPS_* as they are"),
 ]
 # COM_OBL_RC_ACT (PX4's numbers) <-> the action's name
 OBL_ACTIONS = {0: "hold", 3: "rtl", 4: "land", 5: "hold"}
@@ -151,6 +156,8 @@ class ParamStore:
             "SYS_FAILURE_EN": int(st.failure_injection),
             "EHGO_LATE_FUSE": int(st.late_fusion),
             "EHGO_EV_DELAY": 1000.0 * st.mocap_delay_s,
+            "EHGO_EV_SYNC": int(st.mocap_clock_sync),
+            "EHGO_EPS_AUTO": int(gains.eps_schedule),
             "GF_ACTION": FS_ACTION_NAMES.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
@@ -232,6 +239,7 @@ class ParamStore:
             eps_rover=v["EHGO_EPS_C"], actuator_model=bool(v["EHGO_ACT_MDL"]),
             observer_motor_tau_s=v["EHGO_TAU_M"], lag_compensation_tau_s=v["CTL_LAG_TAU"],
             thrust_deficit_filter_s=v["CTL_DEFICIT_T"],
+            eps_schedule=bool(v["EHGO_EPS_AUTO"]),
             saturation=SaturationBounds(v["SAT_RHO1"], v["SAT_RHO2"], v["SAT_SIGRHO"],
                                         v["SAT_XI1"], v["SAT_XI2"], v["SAT_VARSIG"],
                                         v["SAT_PC1"], v["SAT_PC2"], v["SAT_PC3"],
@@ -263,6 +271,7 @@ class ParamStore:
             failure_injection=bool(v["SYS_FAILURE_EN"]),
             late_fusion=bool(v["EHGO_LATE_FUSE"]),
             mocap_delay_s=v["EHGO_EV_DELAY"] / 1000.0,
+            mocap_clock_sync=bool(v["EHGO_EV_SYNC"]),
             offboard_loss_s=v["COM_OF_LOSS_T"],
             offboard_loss_action=OBL_ACTIONS[int(v["COM_OBL_RC_ACT"])])
 

@@ -37,11 +37,34 @@ def test_same_seed_same_numbers(sec5):
 
 
 def test_hover_holds_within_a_centimetre_without_disturbances():
+    # the default gains schedule epsilon on the measured noise: an airborne start flies
+    # its first 0.3 s at the prior's (1 mm, eps 0.07) before the noise is measured, and
+    # that start moves it 1.2 cm; the paper's fixed epsilon holds within 1 cm
     sc = load_scenario(SCENARIOS / "hover.toml")
     m = run(sc, 1).metrics
     assert m["exit_reason"] == "completed" and m["success"]
-    assert m["hover_max_error_m"] < 0.01
+    assert m["hover_max_error_m"] < 0.015
     assert m["tracking_rms_m"] < 0.01
+    m = run(load_scenario(SCENARIOS / "hover.toml", ["gains.observer.eps_schedule=false"]), 1).metrics
+    assert m["hover_max_error_m"] < 0.01
+
+
+@pytest.mark.parametrize("noise_m", [3e-4, 1e-3])
+def test_hover_holds_at_a_lab_motion_captures_noise_by_default(noise_m):
+    # issue 'Robust by default': within 5 cm at every noise up to 1 mm
+    sc = load_scenario(SCENARIOS / "hover.toml", [f"mocap.position_std_m={noise_m}"])
+    m = run(sc, 2).metrics
+    assert m["exit_reason"] == "completed", m["exit_reason"]
+    assert m["hover_max_error_m"] < 0.05
+
+
+def test_a_hover_that_leaves_its_hold_point_has_failed():
+    # the paper's fixed epsilon at 1 mm: a flyaway, reported as such, never 'completed'
+    sc = load_scenario(SCENARIOS / "hover.toml", ["mocap.position_std_m=1e-3",
+                                                   "gains.observer.eps_schedule=false"])
+    m = run(sc, 1).metrics
+    assert m["hover_max_error_m"] > 0.5
+    assert m["exit_reason"] == "left_hold" and not m["success"]
 
 
 def test_experiment_like_lands_within_two_centimetres():

@@ -111,6 +111,9 @@ class GainParams:
     saturation: SaturationBounds
     lag_compensation_tau_s: float
     thrust_deficit_filter_s: float
+    # epsilon scheduled on the measured motion-capture noise (core/adapt.py), the
+    # eps_* above its floor; false: the eps_* flown as they are (the paper's observer)
+    eps_schedule: bool = False
 
 
 def _hurwitz(coeffs: tuple[float, ...]) -> bool:
@@ -140,6 +143,7 @@ def _gains(t: _Table) -> GainParams:
         saturation=sat,
         lag_compensation_tau_s=ac.num("lag_compensation_tau_s", 0.0, 1.0),
         thrust_deficit_filter_s=ac.num("thrust_deficit_filter_s", 0.0, 100.0),
+        eps_schedule=ob.boolean("eps_schedule", False),
     )
     for tab in (r, tr, ob, sa, ac):
         tab.done()

@@ -41,6 +41,7 @@ class VehicleSettings:
     failure_injection: bool = False       # MAV_CMD_INJECT_FAILURE accepted
     late_fusion: bool = True              # late motion capture fused at its own time
     mocap_delay_s: float = 0.0            # the motion capture's own latency, known a priori
+    mocap_clock_sync: bool = True         # capture stamps on our clock: latency measured
     offboard_loss_s: float = 1.0          # COM_OF_LOSS_T: offboard setpoints lost after this
     offboard_loss_action: str = "hold"    # COM_OBL_RC_ACT: then hold, land or rtl
 
@@ -170,7 +171,8 @@ def _settings(fs: _Table, fl: _Table) -> VehicleSettings:
         gcs_except_mission=fs.boolean("gcs_except_mission", False),
         failure_injection=fs.boolean("failure_injection", False),
         late_fusion=fs.boolean("late_fusion", True),
-        mocap_delay_s=fs.num("mocap_delay_ms", 0.0, 150.0) / 1000.0)
+        mocap_delay_s=fs.num("mocap_delay_ms", 0.0, 150.0) / 1000.0,
+        mocap_clock_sync=fs.boolean("mocap_clock_sync", True))
     fs.done(), fl.done()
     for i in range(3):
         if settings.fence_min_ned_m[i] >= settings.fence_max_ned_m[i]:

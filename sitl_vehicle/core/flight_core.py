@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from sitl_vehicle.config import VehicleParams
+from sitl_vehicle.core.adapt import AdaptiveObserver, NoiseMeter
 from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_PSI, MEM_PSI_DOT, MEM_URHO, MEM_YC,
                                          Autopilot, make_model)
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
@@ -58,7 +59,7 @@ class CoreSetup:
     airborne: bool = False        # start armed and hovering in AUTO.LOITER
 
 
-class FlightCore:
+class FlightCore(AdaptiveObserver):
     def __init__(self, setup: CoreSetup, params: ParamStore):
         self.setup = setup
         self.vehicle = setup.vehicle
@@ -68,7 +69,9 @@ class FlightCore:
                 params.set(name, value)
         self._params_version = params.version
         self.dt = 1.0 / setup.control_hz
-        self.model = make_model(self.vehicle, params.gains())
+        self.noise = {"drone": NoiseMeter(), "rover": NoiseMeter()}
+        self.eps_sched: EpsSchedule | None = None
+        self.model = self._make_model()
         self.ap = Autopilot(self.model)
         self.rover = RoverTrack(self.model.mats, self.dt)
         self.rover_est = self.rover.est
@@ -157,7 +160,8 @@ class FlightCore:
                 self._gated("motion capture", self.mocap, self.mocap_gate, p, t_capture_s,
                             t_rx_s, self.ap.p_hat) == "reject":
             return "reject"
-        self.mocap.add(t_capture_s, t_rx_s, p)
+        if self.mocap.add(t_capture_s, t_rx_s, p) and self.eps_sched is not None:
+            self.noise["drone"].add(self.mocap.last_t, p)
         return "ok"
 
     def rover_in(self, p: np.ndarray, t_capture_s: float | None, t_rx_s: float) -> str:
@@ -179,7 +183,8 @@ class FlightCore:
             return "reject"
         if verdict == "reopen":      # restart the rover estimate from them
             self.rover.restart_on_next()
-        self.rover_meas.add(t_capture_s, t_rx_s, p)
+        if self.rover_meas.add(t_capture_s, t_rx_s, p) and self.eps_sched is not None:
+            self.noise["rover"].add(self.rover_meas.last_t, p)
         return "ok"
 
     def command(self, name: str, *args) -> tuple[MavResult, str]:
@@ -228,7 +233,7 @@ class FlightCore:
 
     def apply_params(self) -> None:
         self._params_version = self.params.version
-        self.model = make_model(self.vehicle, self.params.gains())
+        self.model = self._make_model()
         self.ap.set_model(self.model)
         self.rover_est.mats = self.model.mats
         self.cmdr.settings = self.params.settings()
@@ -236,7 +241,13 @@ class FlightCore:
         self._set_delay()
 
     def _set_delay(self) -> None:
-        d = self.mocap.delay_s = self.rover_meas.delay_s = self.cmdr.settings.mocap_delay_s
+        st = self.cmdr.settings
+        self.mocap.sync = st.mocap_clock_sync
+        d = self.mocap.delay_s = st.mocap_delay_s
+        # the rover is seen by the same motion capture: its samples are as late as the
+        # drone's, measured where the drone's stream is on our clock
+        self.rover_meas.delay_s = self.mocap.latency_s
+        d = max(d, self.mocap.latency_s)
         # older on arrival than the fusion can use: dropped, counted (tracks.admit)
         self.late_max_s = self.mocap.max_age_s = self.rover_meas.max_age_s = \
             max(LATE_MAX_S, d + LATE_MARGIN_S)
@@ -258,6 +269,10 @@ class FlightCore:
         self.eul_meas, self.acc_meas = np.asarray(eul_meas, float), np.asarray(acc_meas, float)
         if self._airborne_pending:
             self._start_airborne()
+        if self.eps_sched is not None:
+            self._schedule_eps()
+        if self.rover_meas.delay_s != self.mocap.latency_s:
+            self._set_delay()
         # nothing in a tick adds to the tracks: their ages are taken once
         mocap_age, rover_age = self.mocap.age(t), self.rover_meas.age(t)
         late = self._drone_measurement(t, mocap_age, rover_age)
@@ -570,3 +585,4 @@ class FlightCore:
                         f"samples ({jump:.2f} m off): estimate restarted on it")
             track.clear()
         return verdict
+

@@ -26,17 +26,27 @@ class SampledTrack:
     loop may run late, after a stall, and then be behind its newest samples), or
     extrapolated from the last two at most ``horizon_s`` ahead; past that it is a gap
     (None), which the caller bridges with the observer's prediction. A held or
-    stretched sample would be read as a jerk by the high-gain observer."""
+    stretched sample would be read as a jerk by the high-gain observer.
+
+    With ``sync`` (EHGO_EV_SYNC) a stream whose first receive-minus-capture offset lies
+    within [-SYNC_TOL_S, SYNC_MAX_S] is stamped on our own clock (the vehicle's world,
+    or a sender synced by TIMESYNC as PX4 does): its samples are placed at their
+    capture times, and the least offset seen is the latency, measured (``latency_s``),
+    so EHGO_EV_DELAY is only the fallback of a stream on another clock."""
 
     WARMUP = 100          # samples during which the offset is the plain minimum
     SLEW_S = 1e-5         # afterwards it moves at most this much per sample
     RESTART_S = 0.5       # a step of the receive-minus-capture offset this large: the
     RELEARN_S = 0.5       # sender restarted (or its clock paused), once its samples have
     STEADY_S = 0.05       # kept the step (within STEADY_S) for RELEARN_S of receive time
+    SYNC_TOL_S, SYNC_MAX_S = 0.002, 0.5
 
     def __init__(self, horizon_s: float = 0.025, keep: int = 64):
         self.horizon_s = horizon_s
         self.delay_s = 0.0            # latency known a priori (EHGO_EV_DELAY)
+        self.sync = False             # stamps near our clock are taken as our clock
+        self.synced = False           # ... and this stream's are (its offset is 0)
+        self.measured_s = 0.0         # the least receive-minus-capture seen, when synced
         self.offset: float | None = None
         self.lag = 0.0
         self.n = 0
@@ -56,8 +66,18 @@ class SampledTrack:
         stream restarts as after a gap. Kept, the first new sample could land a
         microsecond from the last old one, and the extrapolation through the two put the
         stream 1e11 m away (the jump gate then refused 20 samples, at every start)."""
-        self.offset, self.n = d, 0
+        self.synced = self.sync and -self.SYNC_TOL_S <= d <= self.SYNC_MAX_S
+        self.offset, self.n = (0.0, 0) if self.synced else (d, 0)
+        self.measured_s = max(d, 0.0)
         self._t, self._p = [], []
+
+    @property
+    def latency_s(self) -> float:
+        """The stream's latency: measured on a synced stream, else EHGO_EV_DELAY."""
+        return self.measured_s if self.synced else self.delay_s
+
+    def _delay(self) -> float:
+        return 0.0 if self.synced else self.delay_s
 
     def _remap(self, d: float) -> None:
         """The warm-up's new least offset: the samples kept move with the mapping, so
@@ -106,7 +126,7 @@ class SampledTrack:
         if self.offset is None or d - self.offset < -self.RESTART_S:
             self._old = None                 # the first sample, or a clock that jumped
             return True                      # ahead: add() learns anew
-        self.arrival_age_s = age = d - self.offset + self.delay_s
+        self.arrival_age_s = age = d - self.offset + self._delay()
         if age <= self.max_age_s:
             self._old = None
             return True
@@ -116,11 +136,12 @@ class SampledTrack:
         elif d - self.offset > self.RESTART_S and t_rx_s - run[1] >= self.RELEARN_S:
             self._relearn(d)
             self._old = None
-            self.arrival_age_s = self.delay_s
+            self.arrival_age_s = self._delay()
             return True
         return False
 
-    def add(self, t_capture_s: float | None, t_rx_s: float, p: np.ndarray) -> None:
+    def add(self, t_capture_s: float | None, t_rx_s: float, p: np.ndarray) -> bool:
+        """Take a sample; False when it was out of order or repeated (not kept)."""
         if t_capture_s is None:
             t_v = t_rx_s
         else:
@@ -130,6 +151,10 @@ class SampledTrack:
                 # the first sample, or a restarted sender (ahead of us; or behind, for a
                 # track that does not judge ages, admit): learn anew
                 self._relearn(d)
+            elif self.synced:
+                if d < self.measured_s:      # the latency measured: the least seen
+                    self.measured_s = max(0.0, d if self.n < self.WARMUP else
+                                          max(d, self.measured_s - self.SLEW_S))
             elif d < self.offset:
                 # A step in the offset is a step in the resampled position, which the
                 # high-gain observer turns into a jerk: after the warm-up, slew it.
@@ -138,26 +163,27 @@ class SampledTrack:
                 else:
                     self.offset = max(d, self.offset - self.SLEW_S)
             self.n += 1
-            t_v = t_capture_s + self.offset - self.delay_s
+            t_v = t_capture_s + self.offset - self._delay()
             # how late samples arrive past their mapped time (a latency that grew after
             # the offset was learned): the extrapolation horizon stretches by it
             # (slowly, and clipped: the burst of late samples after a stall is not latency)
             lag = min(max(t_rx_s - t_v, 0.0), 0.1)
             self.lag += 0.02 * (lag - self.lag)
         if self._t and t_v <= self._t[-1]:
-            return                       # out of order or repeated
+            return False                 # out of order or repeated
         if len(self._t) >= 2 * self.keep:
             old = len(self._t) - self.keep + 1      # keep the newest keep - 1, then add
             del self._t[:old], self._p[:old]
         self._t.append(float(t_v))
         self._p.append(np.asarray(p, float).tolist())
+        return True
 
     def expected(self, t_capture_s: float | None, t_rx_s: float) -> np.ndarray | None:
         """Where the stream's own last samples put a sample captured at t_capture_s
         (None without a recent basis): the reference of the jump gate."""
         if t_capture_s is None or self.offset is None:
             return self.at(t_rx_s)
-        return self.at(t_capture_s + self.offset - self.delay_s)
+        return self.at(t_capture_s + self.offset - self._delay())
 
     def clear(self) -> None:
         """Forget the samples (not the clock mapping): the stream jumped for good."""

@@ -69,6 +69,10 @@ def _varsigma_loop(xs, th_r_dot, th_r_ddot, th_r_dot_hat, sig_xi, dtau, inertia)
     return out
 
 
+# a hover that leaves its hold point by more than this has failed (exit 'left_hold')
+HOVER_HOLD_MAX_M = 0.5
+
+
 def compute_metrics(sc, seed, series, cs, exit_reason, t_request, land, event_tick,
                     dt, model) -> dict:
     """The metrics of a run (the windows are in the module docstring); the estimation
@@ -90,6 +94,10 @@ def compute_metrics(sc, seed, series, cs, exit_reason, t_request, land, event_ti
     else:
         m.update(_hover_tracking_metrics(series, sc.initial_position_ned_m, end_flight, dt))
         k_est0, k_est1 = int(round(1.0 / dt)), end_flight
+        if exit_reason is ExitReason.COMPLETED and \
+                (m["hover_max_error_m"] or 0.0) > HOVER_HOLD_MAX_M:
+            # flown to the end, but not held: a flyaway is a failed hover
+            m["success"], m["exit_reason"] = False, ExitReason.LEFT_HOLD.value
     est, sig_err, vs_err = _estimation_metrics(series, k_est0, k_est1, dt, model.inertia)
     m.update(est)
     m.update(_actuator_metrics(series, end_flight, sc.vehicle))

@@ -21,6 +21,7 @@ class ExitReason(Enum):
     DIVERGED = "diverged"
     TIMEOUT = "timeout"
     COMPLETED = "completed"   # a hover scenario that flew its whole duration
+    LEFT_HOLD = "left_hold"   # ... but left its hold point by more than HOVER_HOLD_MAX_M
 
 
 EVENT_EXIT = {TouchdownEvent.LANDED_ON_ROVER: ExitReason.LANDED_ON_ROVER,

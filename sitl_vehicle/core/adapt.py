@@ -1,0 +1,182 @@
+"""The observer that configures itself: motion-capture noise measured from the samples,
+and the per-block epsilon of the EHGO (29)-(31) scheduled on it.
+
+Why epsilon, and why this law. The EHGO's gains are H_j = alpha_j / eps^j (30b-c):
+white measurement noise of standard deviation sigma reaches the j-th estimate of a
+block scaled by 1/eps^(j-1), so the highest estimate, the lumped disturbance
+(sigma_rho, and through theta_r the rotational block's varsigma_xi, docs/paper_notes.md
+P4), carries noise ~ sigma / eps^4 once it has passed the rotational block. The
+paper's conclusion names the remedy for when noise becomes a problem: a slower
+observer, or one whose gain changes ([12] Ahrens and Khalil's switched-gain observer,
+Automatica 45(4), 2009; [40] Astolfi et al.'s low-power observer; [41] Khalil's cascade).
+We keep the paper's observer and schedule its epsilon on the noise measured in flight,
+so that sigma / eps^4 stays where a sweep found the flight good:
+
+    eps_t(sigma) = clip(EPS_REF_T * (sigma / SIGMA_REF_M)^(1/4), eps_floor_t, EPS_MAX)
+    eps_r(sigma) = clip(R_RATIO * eps_t(sigma), eps_floor_r, EPS_MAX)
+    eps_c(sigma_rover) as eps_t, on the rover's own noise
+
+The reference point EPS_REF_T = 0.07 at SIGMA_REF_M = 1 mm and the ratio R_RATIO = 0.6
+come from the tuning sweep (bench/eps_schedule.py, seeds 101-102, random_rover at 1
+and 2 m/s): at each noise of 10 um - 3 mm the eps_t it gives is the best of the grid
+within one grid step. Below about 20 um the law reaches the floor: the gains file's
+own epsilon (Table 2's 0.02), so a clean motion capture flies the paper's observer.
+
+The noise is measured on the samples themselves, not on the observer's innovation
+(which the observer's own gain shapes): the third difference of positions sampled at
+a steady rate, d3 = y_k - 3 y_(k-1) + 3 y_(k-2) - y_(k-3), is the noise's
+(variance 20 sigma^2) plus jerk * h^3 of the motion (5e-5 m at 50 m/s^3, below the
+floor's noise); its median absolute value over a window, / (0.6745 sqrt 20), is
+sigma, robust to a glitch or a lost sample. Pure: samples in, numbers out.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from sitl_vehicle.core.autopilot import make_model
+
+SIGMA_REF_M, EPS_REF_T, R_RATIO, EPS_MAX = 1e-3, 0.07, 0.6, 0.1
+# the noise assumed before it is measured: a lab's worst (a fast observer on a noisy
+# motion capture diverges within a second; a slow one on a clean one only lags)
+SIGMA_PRIOR_M = 1e-3
+MAD_TO_SIGMA = 1.0 / (0.6745 * math.sqrt(20.0))
+
+
+class NoiseMeter:
+    """The noise of one motion-capture stream (module docstring). ``add`` takes each
+    accepted sample (its time on the vehicle's clock and position); ``sigma_m`` is the
+    noise of the last ``window`` steady third differences (None before ``min_n``)."""
+
+    def __init__(self, window: int = 200, min_n: int = 20, every: int = 10):
+        self.window, self.min_n, self.every = window, min_n, every
+        self._t: list[float] = []
+        self._p: list[np.ndarray] = []
+        self._d = np.zeros((window, 3))
+        self.n = 0                     # third differences taken
+        self.sigma_m: float | None = None
+
+    def add(self, t_s: float, p: np.ndarray) -> None:
+        self._t.append(t_s)
+        self._p.append(np.asarray(p, float))
+        if len(self._t) > 4:
+            del self._t[0], self._p[0]
+        if len(self._t) < 4:
+            return
+        t = self._t
+        h = (t[3] - t[0]) / 3.0
+        if h <= 0.0 or max(abs(t[1] - t[0] - h), abs(t[2] - t[1] - h),
+                           abs(t[3] - t[2] - h)) > 0.2 * h:
+            return                     # not steady (a lost sample): no difference
+        p = self._p
+        self._d[self.n % self.window] = p[3] - 3.0 * p[2] + 3.0 * p[1] - p[0]
+        self.n += 1
+        if self.n >= self.min_n and self.n % self.every == 0:
+            d = self._d[:min(self.n, self.window)]
+            self.sigma_m = float(np.median(np.abs(d))) * MAD_TO_SIGMA
+
+    def reset(self) -> None:
+        """A gap or a new time base: the next differences start afresh (kept sigma)."""
+        self._t, self._p = [], []
+
+
+def eps_for_noise(sigma_m: float, floor: float, ratio: float = 1.0) -> float:
+    """The scheduled epsilon of a block for noise ``sigma_m`` (module docstring)."""
+    eps = ratio * EPS_REF_T * (max(sigma_m, 1e-9) / SIGMA_REF_M) ** 0.25
+    return min(max(eps, floor), max(EPS_MAX, floor))
+
+
+class EpsSchedule:
+    """The three epsilons flown, from the measured noise of drone and rover.
+
+    ``update`` returns the new (eps_t, eps_r, eps_c) when they should change, else
+    None. A larger epsilon (more noise measured) is taken at once; a smaller one only
+    when it is 20 % smaller and has been asked for ``settle`` calls (ticks) in a row,
+    and then in steps of at most STEP_DOWN, so a moment of quiet samples never makes
+    the observer faster than its noise allows."""
+
+    STEP_DOWN = 4.0
+
+    def __init__(self, floors: tuple[float, float, float], settle: int = 25):
+        self.floors = floors
+        self.settle = settle
+        self.current = self.target(None, None)
+        self._lower = 0
+
+    def target(self, sigma_drone: float | None, sigma_rover: float | None
+               ) -> tuple[float, float, float]:
+        ft, fr, fc = self.floors
+        sd = SIGMA_PRIOR_M if sigma_drone is None else sigma_drone
+        sr = sd if sigma_rover is None else sigma_rover
+        return (eps_for_noise(sd, ft), eps_for_noise(sd, fr, R_RATIO),
+                eps_for_noise(sr, fc))
+
+    def update(self, sigma_drone: float | None, sigma_rover: float | None
+               ) -> tuple[float, float, float] | None:
+        want = self.target(sigma_drone, sigma_rover)
+        cur = self.current
+        up = any(w > c * 1.05 for w, c in zip(want, cur))
+        down = all(w <= c for w, c in zip(want, cur)) and \
+            any(w < c / 1.2 for w, c in zip(want, cur))
+        if up:
+            # never lower one block while raising another within the same step
+            self.current = tuple(max(w, c) if w < c else w for w, c in zip(want, cur))
+            self._lower = 0
+            return self.current
+        if down:
+            self._lower += 1
+            if self._lower >= self.settle:
+                # in steps of at most STEP_DOWN: one step from a slow observer to a
+                # fast one moved a hover by 1.3 cm (measured), the steps by a tenth
+                self._lower = 0
+                self.current = tuple(max(w, c / self.STEP_DOWN) for w, c in zip(want, cur))
+                return self.current
+        else:
+            self._lower = 0
+        return None
+
+
+class AdaptiveObserver:
+    """The flight core's part of it (a mixin of flight_core.FlightCore): the model
+    built with the scheduled epsilons, and their change as the noise is measured."""
+
+    def _make_model(self):
+        """The autopilot's model from the parameters, with the scheduled epsilons when
+        EHGO_EPS_AUTO (core/adapt.py: the EHGO_EPS_* are then their floors)."""
+        g = self.params.gains()
+        if not g.eps_schedule:
+            self.eps_sched = None
+            return make_model(self.vehicle, g)
+        floors = (g.eps_translational, g.eps_rotational, g.eps_rover)
+        if self.eps_sched is None or self.eps_sched.floors != floors:
+            self.eps_sched = EpsSchedule(floors)
+            self.eps_sched.update(self.noise["drone"].sigma_m, self.noise["rover"].sigma_m)
+        e = self.eps_sched.current
+        return make_model(self.vehicle, replace(g, eps_translational=e[0],
+                                                eps_rotational=e[1], eps_rover=e[2]))
+
+    def _schedule_eps(self) -> None:
+        """The epsilons follow the measured noise (adapt.EpsSchedule); a change takes
+        new matrices from the next tick on, the estimate kept (Autopilot.set_model)."""
+        sd, sr = self.noise["drone"].sigma_m, self.noise["rover"].sigma_m
+        if self.eps_sched.update(sd, sr) is None:
+            return
+        self.model = self._make_model()
+        self.ap.set_model(self.model)
+        self.rover_est.mats = self.model.mats
+        e = self.eps_sched.current
+        self._event("info", f"observer epsilon {e[0]:.3f} / {e[1]:.3f} / {e[2]:.3f} "
+                    f"(translational / rotational / rover) for motion-capture noise "
+                    f"{_mm(sd)} (drone), {_mm(sr)} (rover)")
+
+    def mocap_latency_s(self) -> float:
+        """The drone's motion-capture latency: measured on a synced stream (tracks.
+        SampledTrack), else EHGO_EV_DELAY."""
+        return self.mocap.latency_s
+
+
+
+def _mm(sigma_m: float | None) -> str:
+    return "not yet measured" if sigma_m is None else f"{1e3 * sigma_m:.3f} mm"
