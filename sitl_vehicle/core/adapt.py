@@ -39,6 +39,7 @@ import numpy as np
 from sitl_vehicle.core.autopilot import make_model
 
 SIGMA_REF_M, EPS_REF_T, R_RATIO, EPS_MAX = 1e-3, 0.07, 0.6, 0.1
+SLOW_FACTOR = 1.4         # the loop monitor's slow-down (AdaptiveObserver._slow_observer)
 # the noise assumed before it is measured: a lab's worst (a fast observer on a noisy
 # motion capture diverges within a second; a slow one on a clean one only lags)
 SIGMA_PRIOR_M = 1e-3
@@ -170,6 +171,19 @@ class AdaptiveObserver:
         self._event("info", f"observer epsilon {e[0]:.3f} / {e[1]:.3f} / {e[2]:.3f} "
                     f"(translational / rotational / rover) for motion-capture noise "
                     f"{_mm(sd)} (drone), {_mm(sr)} (rover)")
+
+    def _slow_observer(self) -> None:
+        """The loop monitor saw the loop leaving its envelope: with the schedule on,
+        every epsilon up by SLOW_FACTOR at once (a slower observer passes less noise
+        and peaks less), falling back with the measured noise as before."""
+        if self.eps_sched is None:
+            return
+        self.eps_sched.current = tuple(min(EPS_MAX, e * SLOW_FACTOR)
+                                       for e in self.eps_sched.current)
+        self.eps_sched._lower = -10 * self.eps_sched.settle     # stays up ~10 settles
+        self.model = self._make_model()
+        self.ap.set_model(self.model)
+        self.rover_est.mats = self.model.mats
 
     def mocap_latency_s(self) -> float:
         """The drone's motion-capture latency: measured on a synced stream (tracks.

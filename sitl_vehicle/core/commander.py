@@ -45,6 +45,10 @@ class Inputs:
     # the IMU felt the impact of a touchdown this tick (an upward deceleration no
     # flight command asks for; IMPACT_MPS2)
     impact: bool = False
+    # the motion-capture latency (measured, or EHGO_EV_DELAY) and why the rover's
+    # motion is outside what a landing can follow (core/envelope.py), or None
+    latency_s: float = 0.0
+    envelope: str | None = None
 
 
 @dataclass(slots=True)
@@ -233,13 +237,17 @@ class Commander(Failsafes):
             return MavResult.TEMPORARILY_REJECTED, "not flying"
         if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
             return MavResult.TEMPORARILY_REJECTED, "the rover estimate is not settled"
-        late = self._landing_latency_problem() if mode is FlightMode.AUTO_PRECLAND else None
+        if inp.envelope is not None:
+            return MavResult.DENIED, inp.envelope
+        late = self._landing_latency_problem(inp) if mode is FlightMode.AUTO_PRECLAND else None
         return None if late is None else (MavResult.DENIED, late)
 
-    def _landing_latency_problem(self) -> str | None:
-        late_ms = 1e3 * self.settings.mocap_delay_s
+    def _landing_latency_problem(self, inp: Inputs) -> str | None:
+        told = self.settings.mocap_delay_s >= inp.latency_s
+        late_ms = 1e3 * max(inp.latency_s, self.settings.mocap_delay_s)
         if late_ms > LAND_MAX_LATENCY_MS:
-            return f"motion capture {late_ms:.0f} ms late (EHGO_EV_DELAY); a landing holds" \
+            return f"motion capture {late_ms:.0f} ms late " \
+                f"({'EHGO_EV_DELAY' if told else 'measured'}); a landing holds" \
                 f" up to {LAND_MAX_LATENCY_MS} ms"
         return None
 
@@ -500,7 +508,7 @@ class Commander(Failsafes):
                     self.hold_ned = inp.p_ned.copy()
             elif it.command == MAV_CMD_NAV_LAND:
                 if int(it.param2) == 2:
-                    late = self._landing_latency_problem()
+                    late = inp.envelope or self._landing_latency_problem(inp)
                     if late is not None:      # as the command is refused: hold, say why
                         self._enter(inp, FlightMode.AUTO_LOITER,
                                     f"mission: landing on the rover refused: {late}")

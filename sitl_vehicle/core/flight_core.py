@@ -27,6 +27,7 @@ from sitl_vehicle.core.autopilot import (D_URHO1, MEM_P, MEM_PSI, MEM_PSI_DOT, M
                                          Autopilot, make_model)
 from sitl_vehicle.core.commander import Commander, Inputs, MissionItem
 from sitl_vehicle.core.ehgo import PC1, PC2, RHO1, RHO2
+from sitl_vehicle.core.envelope import EnvelopeWatch, LoopMonitor, RoverMotion
 from sitl_vehicle.core.fusion import BLOCK13, DelayedFusion
 from sitl_vehicle.core.geometry import hypot_xy, norm, wrap_pi
 from sitl_vehicle.core.guidance import reference_step
@@ -59,7 +60,7 @@ class CoreSetup:
     airborne: bool = False        # start armed and hovering in AUTO.LOITER
 
 
-class FlightCore(AdaptiveObserver):
+class FlightCore(AdaptiveObserver, EnvelopeWatch):
     def __init__(self, setup: CoreSetup, params: ParamStore):
         self.setup = setup
         self.vehicle = setup.vehicle
@@ -70,6 +71,7 @@ class FlightCore(AdaptiveObserver):
         self._params_version = params.version
         self.dt = 1.0 / setup.control_hz
         self.noise = {"drone": NoiseMeter(), "rover": NoiseMeter()}
+        self.monitor, self.rover_motion = LoopMonitor(self.dt), RoverMotion(self.dt)
         self.eps_sched: EpsSchedule | None = None
         self.model = self._make_model()
         self.ap = Autopilot(self.model)
@@ -285,6 +287,8 @@ class FlightCore(AdaptiveObserver):
         self._switch_source(gd.source, r_meas)
         yc = r_meas if self.source is RefSource.ROVER and r_meas is not None else np.zeros(3)
         w_des = self._control(gd, yc, late)
+        if gd.motors is Motors.FLY:
+            self._watch_envelope(inp, w_des)
         self.r_meas = np.full(3, np.nan) if r_meas is None else np.asarray(r_meas, float)
         if late:
             self.fusion.active = True
@@ -376,7 +380,8 @@ class FlightCore(AdaptiveObserver):
             gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
             rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
             offset_z_m=float(self.off[2]), rover_dist_meas_m=d_meas,
-            impact=bool(self.acc_meas[2] < -IMPACT_MPS2))
+            impact=bool(self.acc_meas[2] < -IMPACT_MPS2),
+            latency_s=self.mocap.latency_s, envelope=self._rover_envelope(rc))
         return self.inputs
 
     def _control(self, gd, yc: np.ndarray, late: bool) -> np.ndarray:

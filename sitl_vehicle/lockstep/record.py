@@ -20,6 +20,7 @@ class ExitReason(Enum):
     CRASHED = "crashed"
     DIVERGED = "diverged"
     TIMEOUT = "timeout"
+    REFUSED = "landing_refused"   # the vehicle refused the landing all along, and held
     COMPLETED = "completed"   # a hover scenario that flew its whole duration
     LEFT_HOLD = "left_hold"   # ... but left its hold point by more than HOVER_HOLD_MAX_M
 

@@ -115,6 +115,7 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     dist = np.empty(7)
     exit_reason = ExitReason.COMPLETED if not landing_wanted else ExitReason.TIMEOUT
     last_progress, k_end = -1, n_ticks
+    refusal = ""
     for k in range(n_ticks):
         t = k * dt
         if landing_wanted and t_request is None and t >= sc.hover_s - 1e-9 and \
@@ -122,6 +123,9 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
             res, text = core.command("land", True)
             if res is MavResult.ACCEPTED:
                 t_request = t
+            elif text != refusal:
+                refusal = text
+                events.append((t, f"landing refused: {text}"))
         w_des = ls.step(k, t)
         for _, text in core.take_events():
             events.append((t, text))
@@ -153,6 +157,9 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
         if progress is not None and int(t) != last_progress:
             last_progress = int(t)
             progress(t)
+    if landing_wanted and t_request is None and exit_reason is ExitReason.TIMEOUT:
+        exit_reason = ExitReason.REFUSED     # outside the envelope: held, as it should
+        events.append((t, f"landing refused to the end: {refusal}"))
     if core.recorder is not None:
         core.recorder.close()
     series = series[:k_end]
