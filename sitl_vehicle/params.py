@@ -109,6 +109,8 @@ SPECS: list[ParamSpec] = [
               "taken as our clock and the latency measured; 0: EHGO_EV_DELAY only"),
     ParamSpec("EHGO_EPS_AUTO", INT, 0, 1, "1: epsilon scheduled on the measured motion-capture "
               "noise, EHGO_EPS_* its floor (core/adapt.py); 0: EHGO_EPS_* as they are"),
+    ParamSpec("COM_ENVELOPE", INT, 0, 1, "1: the safety envelope (core/envelope.py): a landing "
+              "that takes the loop out of it holds, a rover too fast to follow is refused"),
 ]
 # COM_OBL_RC_ACT (PX4's numbers) <-> the action's name
 OBL_ACTIONS = {0: "hold", 3: "rtl", 4: "land", 5: "hold"}
@@ -158,6 +160,7 @@ class ParamStore:
             "EHGO_EV_DELAY": 1000.0 * st.mocap_delay_s,
             "EHGO_EV_SYNC": int(st.mocap_clock_sync),
             "EHGO_EPS_AUTO": int(gains.eps_schedule),
+            "COM_ENVELOPE": int(gains.envelope),
             "GF_ACTION": FS_ACTION_NAMES.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
@@ -239,7 +242,7 @@ class ParamStore:
             eps_rover=v["EHGO_EPS_C"], actuator_model=bool(v["EHGO_ACT_MDL"]),
             observer_motor_tau_s=v["EHGO_TAU_M"], lag_compensation_tau_s=v["CTL_LAG_TAU"],
             thrust_deficit_filter_s=v["CTL_DEFICIT_T"],
-            eps_schedule=bool(v["EHGO_EPS_AUTO"]),
+            eps_schedule=bool(v["EHGO_EPS_AUTO"]), envelope=bool(v["COM_ENVELOPE"]),
             saturation=SaturationBounds(v["SAT_RHO1"], v["SAT_RHO2"], v["SAT_SIGRHO"],
                                         v["SAT_XI1"], v["SAT_XI2"], v["SAT_VARSIG"],
                                         v["SAT_PC1"], v["SAT_PC2"], v["SAT_PC3"],

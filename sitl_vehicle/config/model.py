@@ -114,6 +114,9 @@ class GainParams:
     # epsilon scheduled on the measured motion-capture noise (core/adapt.py), the
     # eps_* above its floor; false: the eps_* flown as they are (the paper's observer)
     eps_schedule: bool = False
+    # the safety envelope (core/envelope.py): the loop monitor and the rover-motion
+    # refusal; false (a file without [envelope]): the paper's law with nothing around it
+    envelope: bool = False
 
 
 def _hurwitz(coeffs: tuple[float, ...]) -> bool:
@@ -124,6 +127,7 @@ def _hurwitz(coeffs: tuple[float, ...]) -> bool:
 def _gains(t: _Table) -> GainParams:
     r, tr, ob, sa, ac = (t.table(k) for k in
                          ("rotational", "translational", "observer", "saturation", "actuator"))
+    en = t.optional_table("envelope")
     sat = SaturationBounds(**{k: sa.num(k, 0.0, 1e4, lo_open=True) for k in (
         "rho1_m", "rho2_mps", "sigma_rho_mps2", "xi1_rad", "xi2_radps",
         "varsigma_xi_radps2", "pc1_m", "pc2_mps", "pc3_mps2", "sigma_pc_mps3")})
@@ -144,8 +148,9 @@ def _gains(t: _Table) -> GainParams:
         lag_compensation_tau_s=ac.num("lag_compensation_tau_s", 0.0, 1.0),
         thrust_deficit_filter_s=ac.num("thrust_deficit_filter_s", 0.0, 100.0),
         eps_schedule=ob.boolean("eps_schedule", False),
+        envelope=en.boolean("enabled", False) if en is not None else False,
     )
-    for tab in (r, tr, ob, sa, ac):
+    for tab in (r, tr, ob, sa, ac) + ((en,) if en is not None else ()):
         tab.done()
     t.done()
     if not _hurwitz(g.alpha3):

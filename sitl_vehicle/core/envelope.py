@@ -24,12 +24,15 @@ from sitl_vehicle.core.modes import FlightMode
 # the loop is leaving its envelope when, over a WINDOW_S moving average, the motors
 # sit at a limit more than MOTOR_FRAC of the ticks, or the tilt stays past its bound
 # plus TILT_MARGIN for TILT_HOLD_S, or estimates sit at their (32) bounds for SAT_HOLD_S
-WINDOW_S, MOTOR_FRAC = 0.5, 0.5
+WINDOW_S, MOTOR_FRAC = 0.5, 0.8
 TILT_MARGIN_DEG, TILT_HOLD_S = 15.0, 0.15
 SAT_HOLD_S = 0.2
 # a rover whose RMS horizontal acceleration (over ~ROVER_TAU_S) is past this share of
 # g tan(tilt limit) is not followed (the drone must match it and still correct)
 ROVER_ACC_SHARE, ROVER_TAU_S = 0.4, 3.0
+# ... or whose RMS speed times the measured latency is past this: envelope.toml landed
+# within 4.4 cm up to 4 cm of it (2 m/s at 20 ms), 10-20 cm off at 10 cm (2 m/s at 50 ms)
+LAG_MAX_M = 0.05
 
 
 class LoopMonitor:
@@ -73,25 +76,37 @@ class LoopMonitor:
 
 
 class RoverMotion:
-    """The RMS horizontal acceleration of the rover estimate, over about ROVER_TAU_S."""
+    """The RMS horizontal speed and acceleration of the rover estimate, over about
+    ROVER_TAU_S, against what a landing can follow."""
 
     def __init__(self, dt_s: float):
         self.dt = dt_s
+        self.vel2 = 0.0
         self.acc2 = 0.0
 
-    def update(self, acc_ned: np.ndarray | None) -> None:
-        if acc_ned is None:
+    def update(self, c: np.ndarray | None) -> None:
+        """``c``: the rover estimate (4, 3: p, v, a, jerk), or None."""
+        if c is None:
             return
-        a2 = float(acc_ned[0] ** 2 + acc_ned[1] ** 2)
-        self.acc2 += self.dt / ROVER_TAU_S * (min(a2, 1e4) - self.acc2)
+        k = self.dt / ROVER_TAU_S
+        v2 = float(c[1, 0] ** 2 + c[1, 1] ** 2)
+        a2 = float(c[2, 0] ** 2 + c[2, 1] ** 2)
+        self.vel2 += k * (min(v2, 1e4) - self.vel2)
+        self.acc2 += k * (min(a2, 1e4) - self.acc2)
 
-    def too_fast(self, tilt_max_deg: float, g: float = 9.81) -> str | None:
-        """Why the rover cannot be followed (its acceleration against the tilt limit)."""
+    def too_fast(self, tilt_max_deg: float, latency_s: float, g: float = 9.81) -> str | None:
+        """Why the rover cannot be followed: its acceleration against the tilt limit, or
+        how far it moves within the motion capture's latency (LAG_MAX_M)."""
         limit = ROVER_ACC_SHARE * g * math.tan(math.radians(tilt_max_deg))
         rms = math.sqrt(self.acc2)
         if rms > limit:
             return (f"the rover accelerates at {rms:.1f} m/s^2 RMS; following it within the "
                     f"{tilt_max_deg:.0f} deg tilt limit holds up to {limit:.1f}")
+        lag = math.sqrt(self.vel2) * latency_s
+        if lag > LAG_MAX_M:
+            return (f"the rover moves {100 * lag:.1f} cm within the motion capture's "
+                    f"{1e3 * latency_s:.0f} ms latency; a landing holds up to "
+                    f"{100 * LAG_MAX_M:.0f} cm")
         return None
 
 
@@ -100,13 +115,18 @@ class EnvelopeWatch:
     against the envelope for the Commander's checks, and the loop monitor's action."""
 
     def _rover_envelope(self, rc) -> str | None:
-        self.rover_motion.update(None if rc is None else rc[2])
-        return self.rover_motion.too_fast(self.params.values["CTL_TILT_MAX"])
+        if not self.params.values["COM_ENVELOPE"]:
+            return None
+        self.rover_motion.update(rc)
+        return self.rover_motion.too_fast(self.params.values["CTL_TILT_MAX"],
+                                          self.mocap.latency_s)
 
     def _watch_envelope(self, inp, w_des: np.ndarray) -> None:
         """The loop monitor (core/envelope.py): a landing or a follow that takes the loop
         out of its envelope is left for a hold at the stopping point, with the reason;
         with the epsilon schedule on, the observer is slowed down too."""
+        if not self.params.values["COM_ENVELOPE"]:
+            return
         v = self.vehicle
         at_limit = bool(np.any(w_des >= v.motor_speed_max_radps - 1e-6) or
                         np.any(w_des <= v.motor_speed_min_radps + 1e-6))

@@ -248,7 +248,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         d = self.mocap.delay_s = st.mocap_delay_s
         # the rover is seen by the same motion capture: its samples are as late as the
         # drone's, measured where the drone's stream is on our clock
-        self.rover_meas.delay_s = self.mocap.latency_s
+        self.rover_meas.set_delay(self.mocap.latency_s)
         d = max(d, self.mocap.latency_s)
         # older on arrival than the fusion can use: dropped, counted (tracks.admit)
         self.late_max_s = self.mocap.max_age_s = self.rover_meas.max_age_s = \

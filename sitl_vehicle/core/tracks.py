@@ -87,6 +87,16 @@ class SampledTrack:
         self.offset = d
         self._t = [t + shift for t in self._t]
 
+    def set_delay(self, delay_s: float) -> None:
+        """A new latency for the mapping (EHGO_EV_DELAY, or the latency measured on
+        another stream of the same motion capture): the kept samples move with it, so
+        the stream stays one time base (else old and new samples sit the change apart,
+        and the extrapolation through two of them put the rover 1e13 m off)."""
+        if not self.synced and delay_s != self.delay_s:
+            shift = self.delay_s - delay_s
+            self._t = [t + shift for t in self._t]
+        self.delay_s = delay_s
+
     def shift_offset(self, delta_s: float) -> None:
         """Our clock paused (a stall) while the sender's ran on: move the mapping by
         the pause, so new samples continue the old ones without a step."""

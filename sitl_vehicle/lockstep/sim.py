@@ -27,7 +27,7 @@ from sitl_vehicle.config import Scenario
 from sitl_vehicle.core.flight_core import FlightCore
 from sitl_vehicle.recording import Recorder
 from sitl_vehicle.core.guidance import LandingPhase
-from sitl_vehicle.core.modes import MavResult
+from sitl_vehicle.core.modes import FlightMode, MavResult
 from sitl_vehicle.lockstep.metrics import compute_metrics
 from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
                                           SimResult, cols)
@@ -38,6 +38,7 @@ from sitl_vehicle.world.setup import core_setup, make_params, world_from_scenari
 from sitl_vehicle.world.world import DroneWorld
 
 POST_TOUCHDOWN_S = 1.0   # keep simulating this long after touchdown (riding the rover)
+RETRY_S = 1.0            # a refused or aborted landing on the rover is asked again after this
 
 
 class Lockstep:
@@ -115,14 +116,17 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     dist = np.empty(7)
     exit_reason = ExitReason.COMPLETED if not landing_wanted else ExitReason.TIMEOUT
     last_progress, k_end = -1, n_ticks
-    refusal = ""
+    refusal, t_retry = "", 0.0
     for k in range(n_ticks):
         t = k * dt
-        if landing_wanted and t_request is None and t >= sc.hover_s - 1e-9 and \
-                core.inputs is not None:
+        if landing_wanted and t >= max(sc.hover_s - 1e-9, t_retry) and event_tick is None \
+                and core.inputs is not None and core.cmdr.mode is not FlightMode.AUTO_PRECLAND:
+            # asked at hover_s, and again each RETRY_S while refused or aborted (as a
+            # ground station would: the vehicle says when it cannot, and holds)
             res, text = core.command("land", True)
+            t_retry = t + RETRY_S
             if res is MavResult.ACCEPTED:
-                t_request = t
+                t_request = t if t_request is None else t_request
             elif text != refusal:
                 refusal = text
                 events.append((t, f"landing refused: {text}"))
