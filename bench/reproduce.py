@@ -33,6 +33,7 @@ from sitl_vehicle.lockstep.sim import run  # noqa: E402
 PAPER = "configs/gains/paper.toml"
 PG = "configs/guidance_paper.toml"
 FOLLOW = "guidance.landing.rule=follow"
+FIXED_EPS = ["gains.observer.eps_schedule=false", "gains.envelope.enabled=false"]  # as before
 FIG1_BOUND = 3.0          # SAT_VARSIG of configs/scenarios/fig1_rotational.toml
 NOISE_1MM = ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3",
              "attitude_estimate.noise_std_deg=0.5"]
@@ -95,18 +96,21 @@ ROWS = [
     ("e", "our controller, eps 0.05", "paper_sec5", None, None, eps(0.05)),
     ("e", "paper's law, eps 0.01", "paper_sec5", PAPER, PG, eps(0.01)),
     ("e", "paper's law, eps 0.05", "paper_sec5", PAPER, PG, eps(0.05)),
-    ("f", "position noise 10 um, attitude 0.1 deg", "paper_sec5", None, None,
-     ["attitude_estimate.noise_std_deg=0.1"]),
-    ("f", "position noise 100 um, attitude 0.2 deg", "paper_sec5", None, None,
-     ["mocap.position_std_m=1e-4", "rover.mocap.position_std_m=1e-4"]),
-    ("f", "position noise 1 mm, attitude 0.2 deg", "paper_sec5", None, None,
-     ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3"]),
+] + [("f", f"{label}, {how}", "paper_sec5", None, None, ov + extra)
+      for label, ov in (
+          ("position noise 10 um, attitude 0.1 deg", ["attitude_estimate.noise_std_deg=0.1"]),
+          ("position noise 100 um, attitude 0.2 deg",
+           ["mocap.position_std_m=1e-4", "rover.mocap.position_std_m=1e-4"]),
+          ("position noise 1 mm, attitude 0.2 deg",
+           ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3"]),
+          ("1 mm / 0.5 deg", NOISE_1MM))
+      for how, extra in (("the paper's observer (eps 0.02 fixed, no envelope)", FIXED_EPS),
+                         ("eps scheduled on the measured noise (default)", []))] + [
     ("f", "position noise 10 um, attitude 0.5 deg", "paper_sec5", None, None,
      ["attitude_estimate.noise_std_deg=0.5"]),
     ("f", "position noise 10 um, attitude 1 deg", "paper_sec5", None, None,
      ["attitude_estimate.noise_std_deg=1.0"]),
-    ("f", "1 mm / 0.5 deg, eps 0.02 everywhere", "paper_sec5", None, None, NOISE_1MM),
-    ("f", "1 mm / 0.5 deg, eps 0.07 / 0.04 / 0.07 (realistic_mocap)", "realistic_mocap",
+    ("f", "1 mm / 0.5 deg, eps 0.07 / 0.04 / 0.07 fixed (realistic_mocap)", "realistic_mocap",
      None, None, []),
     ("g", "experiment_like, our controller", "experiment_like", None, None, []),
     ("g", "experiment_like, the paper as written", "experiment_like", PAPER, PG, []),

@@ -16,11 +16,13 @@ TILT = math.radians(45.0)
 
 def test_the_monitor_sees_motors_held_at_a_limit_and_then_keeps_quiet():
     m = LoopMonitor(0.01, cooldown_s=1.0)
-    level = np.zeros(3)
-    whys = [m.update(level, TILT, True, 0) for _ in range(100)]
+    assert all(m.update(np.zeros(3), TILT, True, 0) is None for _ in range(100))  # level
+    tilted = np.array([math.radians(50.0), 0.0, 0.0])
+    whys = [m.update(tilted, TILT, True, 0) for _ in range(100)]
     fired = [i for i, w in enumerate(whys) if w]
     assert len(fired) == 1 and "motors at a limit" in whys[fired[0]]
-    assert all(m.update(level, TILT, True, 0) is None for _ in range(50))   # cooldown
+    # held there, it is said again once per cooldown, not every tick
+    assert sum(m.update(tilted, TILT, True, 0) is not None for _ in range(300)) == 3
 
 
 def test_the_monitor_ignores_a_short_saturation_and_a_brief_tilt():
@@ -35,7 +37,9 @@ def test_the_monitor_sees_the_tilt_leave_its_bound_and_estimates_at_their_bounds
     whys = [m.update(np.array([math.radians(65.0), 0.0, 0.0]), TILT, False, 0) for _ in range(20)]
     assert any(w and "tilt 65 deg" in w for w in whys)
     m = LoopMonitor(0.01)
-    whys = [m.update(np.zeros(3), TILT, False, 3) for _ in range(30)]
+    assert all(m.update(np.zeros(3), TILT, False, 3) is None for _ in range(100))  # level
+    whys = [m.update(np.array([0.0, math.radians(50.0), 0.0]), TILT, False, 3)
+            for _ in range(30)]
     assert any(w and "3 estimates at their (32) bounds" in w for w in whys)
 
 
@@ -49,10 +53,10 @@ def test_a_rover_the_tilt_limit_cannot_follow_is_refused_and_a_slow_one_is_not()
     rm = RoverMotion(0.01)
     for _ in range(1000):
         rm.update(_rover(1.0, 2.0))
-    assert rm.too_fast(45.0, 0.0) is None
+    assert rm.too_fast(45.0) is None
     for _ in range(1000):
         rm.update(_rover(1.0, 8.0))
-    why = rm.too_fast(45.0, 0.0)
+    why = rm.too_fast(45.0)
     assert why and "accelerates at" in why and "45 deg tilt limit" in why
 
 
@@ -60,8 +64,9 @@ def test_a_rover_that_moves_too_far_within_the_latency_is_refused():
     rm = RoverMotion(0.01)
     for _ in range(1000):
         rm.update(_rover(2.0, 0.0))
-    assert rm.too_fast(45.0, 0.02) is None                      # 4 cm in 20 ms
-    why = rm.too_fast(45.0, 0.05)                               # 10 cm in 50 ms
+    assert rm.too_far_to_land(0.02) is None                     # 4 cm in 20 ms
+    assert rm.too_fast(45.0) is None                            # following it is fine
+    why = rm.too_far_to_land(0.05)                              # 10 cm in 50 ms
     assert why and "within the motion capture's 50 ms latency" in why
     assert 2.0 * 0.05 > LAG_MAX_M > 2.0 * 0.02
 

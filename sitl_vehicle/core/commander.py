@@ -48,7 +48,8 @@ class Inputs:
     # the motion-capture latency (measured, or EHGO_EV_DELAY) and why the rover's
     # motion is outside what a landing can follow (core/envelope.py), or None
     latency_s: float = 0.0
-    envelope: str | None = None
+    envelope: str | None = None            # ... of following it
+    landing_envelope: str | None = None    # ... of landing on it
 
 
 @dataclass(slots=True)
@@ -237,8 +238,9 @@ class Commander(Failsafes):
             return MavResult.TEMPORARILY_REJECTED, "not flying"
         if inp.rover_v_ned is not None and norm(inp.rover_v_ned) > 5.0:
             return MavResult.TEMPORARILY_REJECTED, "the rover estimate is not settled"
-        if inp.envelope is not None:
-            return MavResult.DENIED, inp.envelope
+        why = inp.landing_envelope if mode is FlightMode.AUTO_PRECLAND else inp.envelope
+        if why is not None:
+            return MavResult.DENIED, why
         late = self._landing_latency_problem(inp) if mode is FlightMode.AUTO_PRECLAND else None
         return None if late is None else (MavResult.DENIED, late)
 
@@ -508,7 +510,7 @@ class Commander(Failsafes):
                     self.hold_ned = inp.p_ned.copy()
             elif it.command == MAV_CMD_NAV_LAND:
                 if int(it.param2) == 2:
-                    late = inp.envelope or self._landing_latency_problem(inp)
+                    late = inp.landing_envelope or self._landing_latency_problem(inp)
                     if late is not None:      # as the command is refused: hold, say why
                         self._enter(inp, FlightMode.AUTO_LOITER,
                                     f"mission: landing on the rover refused: {late}")

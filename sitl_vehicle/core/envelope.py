@@ -22,8 +22,12 @@ from sitl_vehicle.core.controller import SC_TILT
 from sitl_vehicle.core.modes import FlightMode
 
 # the loop is leaving its envelope when, over a WINDOW_S moving average, the motors
-# sit at a limit more than MOTOR_FRAC of the ticks, or the tilt stays past its bound
+# sit at a limit more than MOTOR_FRAC of the ticks with the tilt past its bound (either
+# alone is a hard manoeuvre: a reacquisition after a blind hold saturates the motors
+# half the time for half a second, and lands), or the tilt stays past its bound
 # plus TILT_MARGIN for TILT_HOLD_S, or estimates sit at their (32) bounds for SAT_HOLD_S
+# with the tilt past its bound (alone, the rover estimate's restart after a gap puts the
+# jerk estimate at its bound for a moment, and the flight goes on well)
 WINDOW_S, MOTOR_FRAC = 0.5, 0.8
 TILT_MARGIN_DEG, TILT_HOLD_S = 15.0, 0.15
 SAT_HOLD_S = 0.2
@@ -62,12 +66,13 @@ class LoopMonitor:
             self.quiet_s -= dt
             return None
         why = None
-        if self.motor_avg > MOTOR_FRAC:
-            why = f"motors at a limit {100 * self.motor_avg:.0f} % of the last {WINDOW_S} s"
+        if self.motor_avg > MOTOR_FRAC and tilt > tilt_max_rad:
+            why = f"motors at a limit {100 * self.motor_avg:.0f} % of the last {WINDOW_S} s, " \
+                f"tilt {math.degrees(tilt):.0f} deg"
         elif self.t_tilt >= TILT_HOLD_S:
             why = f"tilt {math.degrees(tilt):.0f} deg, past the {math.degrees(tilt_max_rad):.0f}" \
                 " deg limit"
-        elif self.t_sat >= SAT_HOLD_S:
+        elif self.t_sat >= SAT_HOLD_S and tilt > tilt_max_rad:
             why = f"{n_saturated} estimates at their (32) bounds"
         if why is not None:
             self.quiet_s = self.cooldown_s
@@ -94,14 +99,18 @@ class RoverMotion:
         self.vel2 += k * (min(v2, 1e4) - self.vel2)
         self.acc2 += k * (min(a2, 1e4) - self.acc2)
 
-    def too_fast(self, tilt_max_deg: float, latency_s: float, g: float = 9.81) -> str | None:
-        """Why the rover cannot be followed: its acceleration against the tilt limit, or
-        how far it moves within the motion capture's latency (LAG_MAX_M)."""
+    def too_fast(self, tilt_max_deg: float, g: float = 9.81) -> str | None:
+        """Why the rover cannot be followed: its acceleration against the tilt limit."""
         limit = ROVER_ACC_SHARE * g * math.tan(math.radians(tilt_max_deg))
         rms = math.sqrt(self.acc2)
         if rms > limit:
             return (f"the rover accelerates at {rms:.1f} m/s^2 RMS; following it within the "
                     f"{tilt_max_deg:.0f} deg tilt limit holds up to {limit:.1f}")
+        return None
+
+    def too_far_to_land(self, latency_s: float) -> str | None:
+        """Why a landing on the rover cannot start: how far it moves within the motion
+        capture's latency (LAG_MAX_M; following it is still allowed)."""
         lag = math.sqrt(self.vel2) * latency_s
         if lag > LAG_MAX_M:
             return (f"the rover moves {100 * lag:.1f} cm within the motion capture's "
@@ -114,12 +123,14 @@ class EnvelopeWatch:
     """The flight core's part (a mixin of flight_core.FlightCore): the rover's motion
     against the envelope for the Commander's checks, and the loop monitor's action."""
 
-    def _rover_envelope(self, rc) -> str | None:
+    def _rover_envelope(self, rc) -> tuple[str | None, str | None]:
+        """(why the rover cannot be followed, why it cannot be landed on), or None."""
         if not self.params.values["COM_ENVELOPE"]:
-            return None
-        self.rover_motion.update(rc)
-        return self.rover_motion.too_fast(self.params.values["CTL_TILT_MAX"],
-                                          self.mocap.latency_s)
+            return None, None
+        rm = self.rover_motion
+        rm.update(rc)
+        follow = rm.too_fast(self.params.values["CTL_TILT_MAX"])
+        return follow, follow or rm.too_far_to_land(self.mocap.latency_s)
 
     def _watch_envelope(self, inp, w_des: np.ndarray) -> None:
         """The loop monitor (core/envelope.py): a landing or a follow that takes the loop

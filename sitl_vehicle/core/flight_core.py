@@ -381,7 +381,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
             rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
             offset_z_m=float(self.off[2]), rover_dist_meas_m=d_meas,
             impact=bool(self.acc_meas[2] < -IMPACT_MPS2),
-            latency_s=self.mocap.latency_s, envelope=self._rover_envelope(rc))
+            latency_s=self.mocap.latency_s)
+        self.inputs.envelope, self.inputs.landing_envelope = self._rover_envelope(rc)
         return self.inputs
 
     def _control(self, gd, yc: np.ndarray, late: bool) -> np.ndarray:
