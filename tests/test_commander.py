@@ -477,6 +477,11 @@ def test_blind_land_detector_needs_the_vehicle_stopped():
     s.tick(50)
     assert s.c.landed is LandedState.LANDING
     s.v[2] = 0.0
+    # asked lower by the reference itself, not only by the target: the filtered offset
+    # still above the drone (a descent that has just begun) is not a touchdown
+    s.tick(70)
+    assert s.c.landed is LandedState.LANDING
+    s.offset_z = 0.3                                    # the reference at its target
     waited = s.until(lambda: s.c.landed is LandedState.ON_GROUND, 1.0)
     assert 0.5 <= waited <= 0.51
     # the same inputs with motion capture: a touchdown at once

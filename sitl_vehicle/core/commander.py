@@ -396,7 +396,13 @@ class Commander(Failsafes):
             # high-gain observer, and the drone bounced off and flew 1.7 m around for
             # 13 s before it read as stopped (measured, real processes).
             return True
-        if target_z_rel > inp.rel_z_m + 0.1 and abs(inp.rel_vz_mps) < 0.15:
+        # "asked lower" by the reference flown now (the filtered offset), not only by the
+        # target: at the start of a descent the target is already below while the
+        # reference is still ramping down to it, and a slow observer's vertical speed
+        # read under 0.15 m/s for 0.5 s: 'landed' 1 m up, the motors cut, a 4 m/s crash
+        # (3 mm noise, 50 ms latency, measured)
+        if min(target_z_rel, inp.offset_z_m) > inp.rel_z_m + 0.1 and \
+                abs(inp.rel_vz_mps) < 0.15:
             if self.t_still is None:
                 self.t_still = inp.t_s
             return inp.t_s - self.t_still >= 0.5

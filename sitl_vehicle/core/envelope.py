@@ -31,6 +31,10 @@ from sitl_vehicle.core.modes import FlightMode
 WINDOW_S, MOTOR_FRAC = 0.5, 0.8
 TILT_MARGIN_DEG, TILT_HOLD_S = 15.0, 0.15
 SAT_HOLD_S = 0.2
+# after the vehicle's own reseat of the estimate or restart of the rover estimate (a
+# gap's end, a glitch), the loop is not judged for this long: the reacquisition after a
+# 3.5 s blind hold tilts past 45 deg with 5 estimates at their bounds, and follows on
+GRACE_S = 2.0
 # a rover whose RMS horizontal acceleration (over ~ROVER_TAU_S) is past this share of
 # g tan(tilt limit) is not followed (the drone must match it and still correct)
 ROVER_ACC_SHARE, ROVER_TAU_S = 0.4, 3.0
@@ -53,6 +57,12 @@ class LoopMonitor:
 
     def reset(self) -> None:
         self.motor_avg = self.t_tilt = self.t_sat = 0.0
+
+    def grace(self, seconds: float) -> None:
+        """A transient the vehicle made itself (the estimate reseated after a gap, the
+        rover estimate restarted): not judged for ``seconds`` (it flies on, measured)."""
+        self.quiet_s = max(self.quiet_s, seconds)
+        self.reset()
 
     def update(self, eul: np.ndarray, tilt_max_rad: float, motors_at_limit: bool,
                n_saturated: int) -> str | None:
@@ -138,6 +148,11 @@ class EnvelopeWatch:
         with the epsilon schedule on, the observer is slowed down too."""
         if not self.params.values["COM_ENVELOPE"]:
             return
+        c = self.counts
+        restarts = c["reseats"] + c["rover_reacquired"] + c["rejected"]
+        if restarts != self._restarts_seen:
+            self._restarts_seen = restarts
+            self.monitor.grace(GRACE_S)
         v = self.vehicle
         at_limit = bool(np.any(w_des >= v.motor_speed_max_radps - 1e-6) or
                         np.any(w_des <= v.motor_speed_min_radps + 1e-6))

@@ -72,6 +72,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self.dt = 1.0 / setup.control_hz
         self.noise = {"drone": NoiseMeter(), "rover": NoiseMeter()}
         self.monitor, self.rover_motion = LoopMonitor(self.dt), RoverMotion(self.dt)
+        self._restarts_seen = 0
         self.eps_sched: EpsSchedule | None = None
         self.model = self._make_model()
         self.ap = Autopilot(self.model)
