@@ -56,6 +56,14 @@ def heatmap(plan: dict, rows: list[dict], path: Path) -> Path:
         xs, ys, rate, med, n = heat_grid(rows, x, y, facet)
         a, b = grid_axes[0, c], grid_axes[1, c]
         im1 = _panel(a, rate * 100, xs, ys, n, "RdYlGn", 0, 100, lambda v: f"{v:.0f}")
+        # a landing the vehicle refused (and held) is not a failed one: said in the cell
+        held = [dict(r, success=r.get("exit_reason") == "landing_refused") for r in rows]
+        refused = heat_grid(held, x, y, facet)[2]
+        for i in range(refused.shape[0]):
+            for j in range(refused.shape[1]):
+                if n[i, j] and refused[i, j] > 0:
+                    a.text(j, i - 0.3, f"{100 * refused[i, j]:.0f}% refused", ha="center",
+                           va="center", fontsize=6)
         im2 = _panel(b, med * 100, xs, ys, n, "viridis", 0, med_max, lambda v: f"{v:.1f}")
         if facet is not None:
             a.set_title(f"{facet[0]} = {_label(facet[1])}", fontsize=8)
