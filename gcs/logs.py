@@ -20,12 +20,14 @@ def runs(base: Path = Path("runs")) -> list[Path]:
     return sorted(found, key=lambda p: p.stat().st_mtime)
 
 
-def _pick(run: str | None) -> Path:
+def _pick(run: str | None, base: Path = Path("runs")) -> Path:
+    """RUN as given (a path), else by its name under runs/ (``20261218-084649``, as the
+    figures and ``gcs log list`` name it); default the newest run."""
     if run:
-        p = Path(run)
-        if not p.exists():
-            raise CliError(f"no run folder {run}")
-        return p
+        for p in (Path(run), base / run):
+            if p.is_dir():
+                return p
+        raise CliError(f"no run folder {run} (nor {base / run}); 'gcs log list' shows them")
     all_runs = runs()
     if not all_runs:
         raise CliError("no run folders with tlogs under runs/")
@@ -61,8 +63,8 @@ def cmd_log(args) -> int:
         return EXIT_OK
     run = _pick(args.run)
     if args.action == "export":
-        n = 0
         for tl in sorted(run.glob("*.tlog")):
+            n = 0
             out_dir = run / f"{tl.stem}_csv"
             out_dir.mkdir(exist_ok=True)
             for typ, msgs in read_tlog(tl).items():
@@ -74,7 +76,7 @@ def cmd_log(args) -> int:
                         w.writerow([f"{m._timestamp:.6f}", m.get_srcSystem(),
                                     m.get_srcComponent(), *[_plain(getattr(m, k)) for k in fields]])
                 n += 1
-            say(f"exported {tl.name} -> {out_dir}/ ({n} message types so far)")
+            say(f"exported {tl.name} -> {out_dir}/ ({n} message type{'s' if n != 1 else ''})")
         return EXIT_OK
     files = plot_run(run)
     for f in files:
