@@ -9,7 +9,7 @@ import time
 
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
 
-from .common import EXIT_OK, CliError, Progress, say
+from .common import EXIT_OK, BadInput, CliError, Progress, say
 from .link import M, VehicleTimer, armed, mode_name, result_name
 from .params import get_one, value_of
 from .session import with_link
@@ -116,7 +116,7 @@ def check_takeoff_height(g, sysid, z0: float, alt: float) -> None:
     would leave the geofence: above TAKEOFF_MAX_M, or above its ceiling GF_Z_MIN (NED,
     read with PARAM_REQUEST_READ)."""
     if alt > TAKEOFF_MAX_M:
-        raise CliError(f"takeoff to {alt:g} m refused before arming: the vehicle takes off "
+        raise BadInput(f"takeoff to {alt:g} m refused before arming: the vehicle takes off "
                        f"to at most {TAKEOFF_MAX_M:g} m")
     try:
         ceiling_z = float(value_of(get_one(g, sysid, "GF_Z_MIN")))
@@ -264,6 +264,9 @@ SUBCOMMANDS = {
 
 def cmd_simple(args) -> int:
     """The one-shot flight subcommands (``SUBCOMMANDS``) on the running session."""
+    if args.command == "takeoff" and args.alt > TAKEOFF_MAX_M:    # bad input: exit 2
+        check_takeoff_height(None, None, 0.0, args.alt)              # before any link
+
     def run(session, g, sysid):
         if args.command not in SUBCOMMANDS:
             raise CliError(f"unknown command {args.command}")

@@ -19,9 +19,13 @@
 Global options (before or after the subcommand): --session FILE, --sysid N,
 --instance K, --connect URL. `gcs CMD --help` says more, with an example.
 
-Exit codes: 0 done; 1 refused or failed (the vehicle's reason is printed); 2 bad input
-(the command line, or a value gcs can judge bad itself); 130 Ctrl-C; 141 stdout closed
-(`gcs watch | head`).
+Exit codes: 0 done (`gcs down` with nothing running too: nothing is left running);
+1 refused or failed: by the vehicle (its reason is printed: a parameter out of its range,
+a takeoff above its geofence) or the system's state (no system running); 2 bad input,
+judged by gcs alone before anything is sent: the command line, a file (missing or
+malformed: mission, plan, fence, parameters), a value out of a fixed bound (takeoff
+above 100 m); 130 Ctrl-C; 141 stdout closed (`gcs watch | head`). With --json stdout
+ends in one JSON object, errors too ({"error": ..., "exit_code": ...}).
 """
 from __future__ import annotations
 
@@ -33,7 +37,7 @@ import textwrap
 
 from .actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
 from .common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
-                     CliError)
+                     CliError, JsonOut)
 from .demo import cmd_demo
 from .fence import cmd_fence
 from .logs import cmd_log
@@ -46,6 +50,16 @@ from .status import cmd_status
 from .supervisor import close_zenoh
 
 FORMATTER = argparse.RawDescriptionHelpFormatter
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse's parser (subcommands get the same class), remembering its error for
+    the JSON line of --json."""
+    last_error: str | None = None
+
+    def error(self, message):
+        Parser.last_error = f"{self.prog}: error: {message}"
+        super().error(message)
 
 
 # ---------------------------------------------------------------------- value types
@@ -109,7 +123,7 @@ def global_options(suppress: bool) -> argparse.ArgumentParser:
     subcommand wins and one not given there leaves the top-level value alone."""
     def d(v):
         return argparse.SUPPRESS if suppress else v
-    p = argparse.ArgumentParser(add_help=False)
+    p = Parser(add_help=False)
     g = p.add_argument_group("global options (before or after the subcommand)")
     g.add_argument("--session", default=d(None), metavar="FILE",
                    help="session file of 'gcs up' (default runs/.gcs/session.json, "
@@ -137,8 +151,8 @@ def command(sub, name: str, help: str, example: str, description: str | None = N
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="gcs", description=__doc__, formatter_class=FORMATTER,
-                                 parents=[global_options(suppress=False)])
+    ap = Parser(prog="gcs", description=__doc__, formatter_class=FORMATTER,
+                parents=[global_options(suppress=False)])
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND",
                          help="what to do (gcs COMMAND --help)")
     for add in (_add_session, _add_status, _add_flight, _add_mode_rate, _add_failure,
@@ -482,19 +496,35 @@ def _stdout_closed() -> int:
     return EXIT_PIPE
 
 
+def _json_end(error: str, code: int) -> None:
+    """--json's last line when the command did not write its own: the error."""
+    if not JsonOut.written:
+        JsonOut.final({"error": error, "exit_code": code})
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    JsonOut.written = False
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:
+        if e.code and "--json" in argv:
+            _json_end(Parser.last_error or "bad command line", e.code)
+        raise
+    want_json = getattr(args, "json", False)
     try:
         return args.func(args)
-    except BadInput as e:
-        print(f"gcs: {e}", file=sys.stderr, flush=True)
-        return EXIT_BAD_INPUT
     except CliError as e:
+        code = EXIT_BAD_INPUT if isinstance(e, BadInput) else EXIT_FAILED
         print(f"gcs: {e}", file=sys.stderr, flush=True)
-        return EXIT_FAILED
+        if want_json:
+            _json_end(str(e), code)
+        return code
     except BrokenPipeError:
         return _stdout_closed()
     except KeyboardInterrupt:
+        if want_json:
+            _json_end("interrupted", EXIT_INTERRUPTED)
         return EXIT_INTERRUPTED
     finally:
         close_zenoh()

@@ -3,6 +3,8 @@ prints (a plain line, or one progress line that updates in place on a terminal),
 its exit codes."""
 from __future__ import annotations
 
+import difflib
+import json
 import math
 import signal
 import sys
@@ -15,12 +17,30 @@ EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
 EXIT_PIPE = 128 + signal.SIGPIPE   # the reader of stdout went away (`gcs watch | head`)
 
 
+class JsonOut:
+    """--json: stdout ends in exactly one JSON object. A command that writes its final
+    object (its result, with any error in it) says so with ``final``; for any other
+    end, an error included, gcs.cli writes {"error": ..., "exit_code": ...}."""
+    written = False
+
+    @classmethod
+    def final(cls, obj: dict) -> None:
+        print(json.dumps(obj), flush=True)
+        cls.written = True
+
+
 class CliError(Exception):
     """A failure with a message a person can act on (exit 1)."""
 
 
 class BadInput(CliError):
     """A value gcs itself can judge bad before asking the vehicle (exit 2)."""
+
+
+def did_you_mean(name: str, known) -> str:
+    """'; did you mean X?' (or 'X or Y?') for the nearest of ``known``, else ''."""
+    near = difflib.get_close_matches(name, list(known), n=2, cutoff=0.8)
+    return f"; did you mean {' or '.join(near)}?" if near else ""
 
 
 def say(text: str) -> None:

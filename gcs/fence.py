@@ -19,7 +19,7 @@ from pathlib import Path
 
 from sitl_vehicle.mavlink.geodesy import local_to_global
 
-from .common import EXIT_OK, CliError, say
+from .common import EXIT_OK, BadInput, CliError, say
 from .mission_proto import FENCE, clear, download_rows, global_fence, home_of, \
     read_plan_file, upload_rows
 from .plan import FenceCircle, FencePolygon, Plan, fence_fields, fence_from_fields, write_plan
@@ -32,14 +32,14 @@ def _pairs(v, where: str, n: int | None = None) -> list:
             isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
             for x in p) for p in v)
     if not ok or (n is not None and len(v) < n):
-        raise CliError(f"{where}: expected {'at least %d ' % n if n else ''}[a, b] pairs")
+        raise BadInput(f"{where}: expected {'at least %d ' % n if n else ''}[a, b] pairs")
     return [tuple(map(float, p)) for p in v]
 
 
 def _points(t: dict, where: str, ned_key: str, deg_key: str, to_deg, single: bool) -> list:
     """A table's points, (lat, lon), from its NED key or its degrees key (one of them)."""
     if (ned_key in t) == (deg_key in t):
-        raise CliError(f"{where}: give one of '{ned_key}' or '{deg_key}'")
+        raise BadInput(f"{where}: give one of '{ned_key}' or '{deg_key}'")
     key = ned_key if ned_key in t else deg_key
     pts = _pairs([t[key]] if single else t[key], f"{where}: '{key}'", None if single else 3)
     return [tuple(to_deg(*p)) for p in pts] if key == ned_key else pts
@@ -52,28 +52,28 @@ def fence_from_toml(d: dict, path: str, to_deg) -> Plan:
              "circle": {"inclusion", "center_ned_m", "center_lat_lon_deg", "radius_m"}}
     for k in d:
         if k not in known:
-            raise CliError(f"{path}: unknown key '{k}' (known: polygon, circle)")
+            raise BadInput(f"{path}: unknown key '{k}' (known: polygon, circle)")
     polygons, circles = [], []
     for kind, out in (("polygon", polygons), ("circle", circles)):
         for i, t in enumerate(d.get(kind, []), 1):
             where = f"{path}: {kind} {i}"
             extra = set(t) - known[kind]
             if extra:
-                raise CliError(f"{where}: unknown key '{sorted(extra)[0]}'")
+                raise BadInput(f"{where}: unknown key '{sorted(extra)[0]}'")
             inc = t.get("inclusion", True)
             if not isinstance(inc, bool):
-                raise CliError(f"{where}: 'inclusion' must be true or false")
+                raise BadInput(f"{where}: 'inclusion' must be true or false")
             if kind == "polygon":
                 out.append(FencePolygon(inc, tuple(_points(t, where, "ned_m", "lat_lon_deg",
                                                            to_deg, False))))
                 continue
             r = t.get("radius_m")
             if not isinstance(r, (int, float)) or isinstance(r, bool) or not r > 0:
-                raise CliError(f"{where}: 'radius_m' must be a number above 0")
+                raise BadInput(f"{where}: 'radius_m' must be a number above 0")
             c = _points(t, where, "center_ned_m", "center_lat_lon_deg", to_deg, True)[0]
             out.append(FenceCircle(inc, c, float(r)))
     if not polygons and not circles:
-        raise CliError(f"{path}: no [[polygon]] or [[circle]]")
+        raise BadInput(f"{path}: no [[polygon]] or [[circle]]")
     return Plan(polygons=tuple(polygons), circles=tuple(circles))
 
 
@@ -81,14 +81,14 @@ def _load(g, sysid, path: str) -> Plan:
     if path.endswith(".plan"):
         plan = read_plan_file(path)
         if not plan.has_fence:
-            raise CliError(f"{path}: the plan has no geoFence polygons or circles")
+            raise BadInput(f"{path}: the plan has no geoFence polygons or circles")
         return plan
     try:
         d = tomllib.loads(Path(path).read_text())
     except FileNotFoundError:
-        raise CliError(f"{path}: file not found") from None
+        raise BadInput(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as e:
-        raise CliError(f"{path}: not valid TOML: {e}") from None
+        raise BadInput(f"{path}: not valid TOML: {e}") from None
     home = home_of(g, sysid)
     return fence_from_toml(d, path, lambda n, e: local_to_global(home, (n, e, 0.0))[0:2])
 

@@ -3,7 +3,6 @@ only when every check holds) and ``gcs mission upload FILE.toml`` (MAVLink missi
 items). File format in the README; examples under configs/missions/."""
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -13,7 +12,8 @@ from sitl_vehicle.core.modes import LandedState
 
 from .actions import (do_arm, do_takeoff, follow_rover, go_to, hold, land, land_on_rover,
                       return_to_launch)
-from .common import EXIT_FAILED, EXIT_OK, CliError, say
+from .common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadInput,
+                     CliError, JsonOut, say)
 from .link import M, VehicleTimer, armed, mode_name
 from .mission_check import check_mission
 from .mission_proto import (MISSION, download, pause, read_plan_file, start, upload_plan,
@@ -36,12 +36,12 @@ def load_mission(path: str) -> dict:
         with open(path, "rb") as f:
             m = tomllib.load(f)
     except FileNotFoundError:
-        raise CliError(f"{path}: file not found") from None
+        raise BadInput(f"{path}: file not found") from None
     except tomllib.TOMLDecodeError as e:
-        raise CliError(f"{path}: not valid TOML: {e}") from None
+        raise BadInput(f"{path}: not valid TOML: {e}") from None
     errs = check_mission(m, tuple(PATHS))
     if errs:
-        raise CliError(f"{path}: " + f"\n  {path}: ".join(errs))
+        raise BadInput(f"{path}: " + f"\n  {path}: ".join(errs))
     return m
 
 
@@ -109,13 +109,14 @@ def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
     watch = TruthWatch(session)
     t_wall, t_v0 = time.monotonic(), g.vehicle_s(sysid)
     result = {"passed": False, "checks": [], "touchdown_error_m": None}
+    rc = EXIT_INTERRUPTED             # unless the mission ends (Ctrl-C leaves it so)
     try:
         rc = run_mission(session, g, sysid, m, path, result["checks"])
         result["passed"] = rc == EXIT_OK
     except CliError as e:
         result["error"] = str(e)
         print(f"gcs: {e}", file=sys.stderr, flush=True)
-        rc = EXIT_FAILED
+        rc = EXIT_BAD_INPUT if isinstance(e, BadInput) else EXIT_FAILED
     finally:
         landed = any(c["name"] == "landed_on_rover_within_m" and c["ok"]
                      for c in result["checks"])
@@ -127,7 +128,8 @@ def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
             round(t_v1 - t_v0, 3)
         result["wall_time_s"] = round(time.monotonic() - t_wall, 3)
         watch.close()
-        print(json.dumps(result), flush=True)
+        result["exit_code"] = rc
+        JsonOut.final(result)
     return rc
 
 
@@ -215,7 +217,7 @@ def upload(g, sysid, m, path) -> int:
     """A mission TOML's [[item]]s as MISSION_ITEM_INT in the local NED frame."""
     items = m.get("item", [])
     if not items:
-        raise CliError(f"{path}: no [[item]] to upload")
+        raise BadInput(f"{path}: no [[item]] to upload")
     rows = []
     for it in items:
         x, y, z = it.get("ned_m", [0.0, 0.0, 0.0])

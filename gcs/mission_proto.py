@@ -13,7 +13,7 @@ from sitl_vehicle.config import Origin
 from sitl_vehicle.mavlink.geodesy import local_to_global
 
 from .actions import do_arm, report_result
-from .common import EXIT_OK, CliError, say
+from .common import EXIT_OK, BadInput, CliError, say
 from .link import AUTOPILOT, M, armed
 from .plan import (LOCAL_NED, Plan, PlanError, fence_fields, fence_from_fields, item_fields,
                    item_from_fields, read_plan, write_plan)
@@ -125,9 +125,9 @@ def read_plan_file(path: str) -> Plan:
     try:
         plan = read_plan(Path(path).read_text())
     except FileNotFoundError:
-        raise CliError(f"{path}: file not found") from None
+        raise BadInput(f"{path}: file not found") from None
     except PlanError as e:
-        raise CliError(f"{path}: {e}") from None
+        raise BadInput(f"{path}: {e}") from None
     for note in plan.notes:
         say(f"{path}: {note}")
     return plan
@@ -154,7 +154,7 @@ def pause(g, sysid) -> int:
 def upload_plan(g, sysid, plan: Plan, path: str) -> int:
     """A plan's mission, then its geofence when it has one."""
     if not plan.items:
-        raise CliError(f"{path}: the plan has no mission items")
+        raise BadInput(f"{path}: the plan has no mission items")
     upload_rows(g, sysid, [item_fields(it) for it in plan.items], MISSION)
     say(f"uploaded {len(plan.items)} mission items from {path}")
     if plan.has_fence:

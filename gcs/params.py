@@ -12,7 +12,7 @@ from pathlib import Path
 
 from sitl_vehicle.mavlink.px4 import pack_int_param, unpack_int_param
 
-from .common import EXIT_OK, BadInput, CliError, say
+from .common import EXIT_OK, BadInput, CliError, did_you_mean, say
 from .link import AUTOPILOT, M
 from .paramfile import ParamFileError, format_qgc, parse_param_file
 from .session import with_link
@@ -63,8 +63,20 @@ def get_one(g, sysid, name):
     if m is None:
         raise CliError(f"no answer for parameter {name}")
     if m.get_type() == "PARAM_ERROR":
-        raise CliError(f"the vehicle has no parameter {name}")
+        raise CliError(f"the vehicle has no parameter {name}{did_you_mean(name, names(g, sysid))}")
     return m
+
+
+def names(g, sysid) -> list[str]:
+    """The parameter names to suggest from: this vehicle's own table (sitl_vehicle/
+    params.py), or what a vehicle of another kind (--connect) lists."""
+    if not getattr(g, "foreign", False):
+        from sitl_vehicle.params import BY_NAME as OURS
+        return list(OURS)
+    try:
+        return list(fetch_all(g, sysid))
+    except CliError:
+        return []
 
 
 def _float32(v: float) -> float:
@@ -91,8 +103,10 @@ def set_one(g, sysid, name, text, cur=None):
     if m is None:
         raise CliError(f"no answer setting {name}")
     if m.get_type() == "PARAM_ERROR" or value_of(m) != want:
-        g.recv(["STATUSTEXT"], 0.5, sysid)
-        why = "; ".join(g.texts[n:]) or ("out of range" if m.get_type() == "PARAM_ERROR"
+        # the reason is a STATUSTEXT, often in chunks ("... out of range [0.2, 100]" is
+        # longer than one): wait for the whole line, not its first chunk
+        g.recv(["STATUSTEXT"], 1.0, sysid, cond=lambda _: len(g.texts) > n)
+        why = "; ".join(t.removeprefix("param set refused: ") for t in g.texts[n:]) or ("out of range" if m.get_type() == "PARAM_ERROR"
                                          else f"it stayed {value_of(m):g}")
         raise CliError(f"the vehicle refused {name} = {text}: {why}")
     return m
@@ -128,18 +142,20 @@ def _load(g, sysid, args) -> int:
     """Set what differs from the vehicle's values (the end is the same as setting
     all, in a fraction of the messages)."""
     vals = fetch_all(g, sysid)
-    changed = 0
+    changed = []
     for name, text, _ in args.rows:
         cur = vals.get(name.upper())
         if cur is None:
-            raise CliError(f"{args.file}: the vehicle has no parameter {name}")
+            raise CliError(f"{args.file}: the vehicle has no parameter {name}"
+                           f"{did_you_mean(name.upper(), vals)}")
         v = float(text)
         same = v == value_of(cur) if cur.param_type == M.MAV_PARAM_TYPE_INT32 else \
             _float32(v) == value_of(cur)
         if not same:
-            set_one(g, sysid, name, text, cur)
-            changed += 1
-    say(f"loaded {len(args.rows)} parameters from {args.file}: {changed} changed")
+            m = set_one(g, sysid, name, text, cur)
+            changed.append(f"{name.upper()} {value_of(cur):g} -> {value_of(m):g}")
+    say(f"loaded {len(args.rows)} parameters from {args.file}: {len(changed)} changed"
+        + "".join(f"\n  {c}" for c in changed))
     return EXIT_OK
 
 
@@ -153,7 +169,7 @@ def cmd_param(args) -> int:
         try:
             args.rows = parse_param_file(Path(args.file).read_text(), args.file)
         except FileNotFoundError:
-            raise CliError(f"{args.file}: file not found") from None
+            bad_input(f"{args.file}: file not found")
         except ParamFileError as e:
             bad_input(str(e))
 

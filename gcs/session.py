@@ -16,7 +16,7 @@ from pathlib import Path
 from sitl_vehicle.config import parse_key
 from sitl_vehicle.mavlink.links import setup_signing
 
-from .common import EXIT_BAD_INPUT, EXIT_OK, CliError, Progress, say
+from .common import EXIT_BAD_INPUT, EXIT_OK, BadInput, CliError, Progress, say
 from .link import GcsLink, M, link_id_for_client
 from .ports import check_free, parse_hostport, port_plan
 
@@ -33,9 +33,24 @@ def session_path(args) -> Path:
     return DEFAULT_SESSION if k == 0 else DEFAULT_SESSION.with_name(f"session-{k}.json")
 
 
-def load_session(path: Path) -> dict:
+def flags(args) -> str:
+    """The options that chose the system, as a hint repeats them: ' --session FILE',
+    ' --instance K' or nothing (instance 0)."""
+    if getattr(args, "session", None):
+        return f" --session {args.session}"
+    k = getattr(args, "instance", 0) or 0
+    return f" --instance {k}" if k else ""
+
+
+def gcs_hint(args, command: str) -> str:
+    """'gcs COMMAND' with the options in use: "'gcs up --instance 7'"."""
+    return f"'gcs {command}{flags(args)}'"
+
+
+def load_session(path: Path, args=None) -> dict:
     if not path.exists():
-        raise CliError(f"no running system (no {path}); start one with 'gcs up'")
+        raise CliError(f"no running system (no {path}); start one with "
+                       f"{gcs_hint(args, 'up')}")
     try:
         return json.loads(path.read_text())
     except (OSError, ValueError) as e:
@@ -74,9 +89,10 @@ def save_session(path: Path, session: dict) -> None:
 def cmd_up(args) -> int:
     sess_path = session_path(args)
     if sess_path.exists():
-        s = load_session(sess_path)
+        s = load_session(sess_path, args)
         if any(proc_alive(p) for p in s["procs"]):
-            raise CliError(f"a system is already running ({sess_path}); 'gcs down' first")
+            raise CliError(f"a system is already running ({sess_path}); "
+                           f"{gcs_hint(args, 'down')} first")
     if getattr(args, "realtime", False) and not math.isfinite(args.speed):
         raise CliError("--speed max needs the lockstep (drop --realtime)")
     session = start_system(args)
@@ -131,6 +147,7 @@ def start_system(args) -> dict:
     except ValueError as e:
         raise CliError(str(e)) from None
     check_free(ports, instance)
+    check_configs(args)
     run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     sec = None
@@ -163,6 +180,23 @@ def start_system(args) -> dict:
     except BaseException:
         _stop_started(procs)
         raise
+
+
+def check_configs(args) -> None:
+    """The processes' configs with the --set-drone/-rover/-bridge overrides, loaded here
+    first: a bad key (with the nearest names) is bad input, before anything starts."""
+    from sitl_vehicle.config import CONFIG_DIR, ConfigError, load_drone_sitl, load_rover_sitl
+    sitl = CONFIG_DIR / "sitl"
+    try:
+        load_drone_sitl(getattr(args, "drone_config", None) or sitl / "drone.toml",
+                        list(getattr(args, "set_drone", None) or []))
+        load_rover_sitl(getattr(args, "rover_config", None) or sitl / "rover.toml",
+                        list(getattr(args, "set_rover", None) or []))
+        if getattr(args, "set_bridge", None):
+            from bridge.main import load_bridge_config
+            load_bridge_config(sitl / "bridge.toml", list(args.set_bridge))
+    except ConfigError as e:
+        raise BadInput(str(e)) from None
 
 
 def link_argv(ports: dict, run_dir: Path, outs, key: str | None) -> list[str]:
@@ -296,7 +330,8 @@ def link_for(session: dict, quiet: bool = False):
     else:
         if "gcs_clients" in session.get("ports", {}) and not quiet:
             say("  the session's link process is not running: using udp "
-                f"{session['ports']['gcs']} directly (start it again with 'gcs link')")
+                f"{session['ports']['gcs']} directly (start it again with 'gcs link"
+                f"{session.get('flags', '')}')")
         url = f"udpin:127.0.0.1:{session['ports']['gcs']}"
     g = GcsLink(url=url, speed=speed_factor(session))
     if session.get("signing_key"):
@@ -326,8 +361,18 @@ def _wait_link(session: dict, timeout: float) -> None:
 
 
 def cmd_down(args) -> int:
+    """Stop the session's processes. With nothing running the end is already there:
+    exit 0, saying so (a session file whose processes are gone is removed)."""
     path = session_path(args)
-    s = load_session(path)
+    if not path.exists():
+        say(f"down: nothing running (no {path})")
+        return EXIT_OK
+    s = load_session(path, args)
+    if not any(proc_alive(p) for p in s["procs"]) and not link_alive(s):
+        path.unlink()
+        say(f"down: the system of {path} had already stopped; its session file is removed "
+            f"(logs in {s['run_dir']})")
+        return EXIT_OK
     if link_alive(s):                       # a link run again by hand ('gcs link') too
         pid = json.loads(Path(s["link_status"]).read_text())["pid"]
         if pid not in [p["pid"] for p in s["procs"]]:
@@ -368,12 +413,19 @@ def open_link(args) -> tuple[dict, GcsLink]:
     """The session and its link; with --connect, a session of what is heard there."""
     url = getattr(args, "connect", None)
     if not url:
-        session = load_session(session_path(args))
+        path = session_path(args)
+        session = load_session(path, args)
+        if session.get("procs") and not any(proc_alive(p) for p in session["procs"]):
+            raise CliError(f"the system of {path} is gone (none of its processes runs); "
+                           f"{gcs_hint(args, 'down')} clears it, {gcs_hint(args, 'up')} "
+                           "starts a new one")
+        session["flags"] = flags(args)          # for the hints; not saved
         return session, link_for(session)
     try:
         g = GcsLink(url=url)
     except ValueError as e:
         raise CliError(f"--connect: {e}") from None
+    g.foreign = True            # any vehicle: its parameters are what it lists
     return {"connect": url, "drone_id": None, "rover_id": None, "ports": {}, "speed": 1.0,
             "namespace": None}, g
 
@@ -406,7 +458,7 @@ def cmd_link(args) -> int:
     its own has stopped), or with --listen one of its own (for a PX4 SITL, say)."""
     from .router import Router, run_router
     try:
-        session = None if args.listen else load_session(session_path(args))
+        session = None if args.listen else load_session(session_path(args), args)
         if session is not None and link_alive(session):
             raise CliError(f"the session's link is running (pid "
                            f"{json.loads(Path(session['link_status']).read_text())['pid']})")

@@ -81,7 +81,7 @@ def test_bad_mission_file_and_commands_without_system(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text('[[step]]\ndo = "fly_to_moon"\n')
     r = gcs(tmp_path / "none.json", "mission", "run", str(bad))
-    assert r.returncode == 1 and "'do' must be one of" in r.stderr
+    assert r.returncode == 2 and "'do' must be one of" in r.stderr
     r = gcs(tmp_path / "none.json", "arm")
     assert r.returncode == 1 and "gcs up" in r.stderr and "Traceback" not in r.stderr
 

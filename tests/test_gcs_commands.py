@@ -79,9 +79,9 @@ def test_rate_changes_what_the_vehicle_sends(system):
 
 
 def test_takeoff_gcs_can_judge_is_refused_before_arming(system):
-    r = gcs(system, "takeoff", "--alt", "200")
-    assert r.returncode == 1 and "before arming" in r.stderr, r.stdout + r.stderr
-    r = gcs(system, "takeoff", "--alt", "45")
+    r = gcs(system, "takeoff", "--alt", "200")       # a fixed bound: bad input, exit 2
+    assert r.returncode == 2 and "before arming" in r.stderr, r.stdout + r.stderr
+    r = gcs(system, "takeoff", "--alt", "45")        # the vehicle's fence: refused, 1
     assert r.returncode == 1 and "above the geofence" in r.stderr, r.stdout + r.stderr
     assert status(system)["armed"] is False
 

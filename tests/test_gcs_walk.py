@@ -1,9 +1,18 @@
 """Issue 25's ground-station walk, the parts without processes: run names, export
 totals, hints that name the instance, suggestions, --json and exit codes."""
+import json
 import os
+import time
+from types import SimpleNamespace
+
+import pytest
 
 from gcs import cli
-from gcs.link import M
+from gcs.common import CliError
+from gcs.link import GcsLink, M
+from gcs.paramfile import parse_param_file
+from gcs.params import get_one, set_one
+from sitl_vehicle.mavlink.px4 import pack_int_param
 from sitl_vehicle.mavlink.links import Tlog
 
 
@@ -49,3 +58,209 @@ def test_mavproxy_leftovers_are_ignored():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     lines = open(os.path.join(root, ".gitignore")).read().split()
     assert {"mav.tlog", "mav.tlog.raw", "mav.parm"} <= set(lines)
+
+
+# ---------------------------------------------------------------------- item 3: hints
+def _session_of_the_dead(path, run_dir):
+    """A session file whose processes are gone (pid 2**22 + 1 is past pid_max)."""
+    path.write_text(json.dumps({"procs": [{"name": "vehicle", "pid": 2 ** 22 + 1,
+                                           "start": None, "log": "x"}],
+                                "run_dir": str(run_dir), "ports": {}}))
+
+
+def test_hints_name_the_instance_and_the_session(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    for argv in (["status"], ["arm"], ["watch", "--duration", "1"], ["param", "get", "X"]):
+        assert cli.main(["--instance", "7", *argv]) == 1
+        assert "start one with 'gcs up --instance 7'" in capsys.readouterr().err, argv
+    s = tmp_path / "s.json"
+    assert cli.main(["arm", "--session", str(s)]) == 1
+    assert f"'gcs up --session {s}'" in capsys.readouterr().err
+    (tmp_path / "runs" / ".gcs").mkdir(parents=True)
+    _session_of_the_dead(tmp_path / "runs" / ".gcs" / "session-7.json", tmp_path)
+    assert cli.main(["status", "--instance", "7"]) == 1
+    err = capsys.readouterr().err
+    assert "is gone" in err and "'gcs down --instance 7' clears it" in err, err
+
+
+def test_a_second_up_names_the_instance(tmp_path, monkeypatch, capsys):
+    from gcs import session as gs
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(gs, "proc_alive", lambda p: True)
+    (tmp_path / "runs" / ".gcs").mkdir(parents=True)
+    _session_of_the_dead(tmp_path / "runs" / ".gcs" / "session-7.json", tmp_path)
+    assert cli.main(["up", "--instance", "7"]) == 1
+    assert "'gcs down --instance 7' first" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("overrides, near", [
+    (["--set-drone", "mocap.latncy_ms=5"], "did you mean mocap.latency_ms?"),
+    (["--set-rover", "rover.max_sped_mps=1"], "did you mean rover.max_speed_mps?"),
+])
+def test_an_unknown_config_key_gets_the_nearest_names_before_anything_starts(
+        overrides, near, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["up", "--instance", "8", "--run-dir", str(tmp_path / "run"),
+                     *overrides]) == 2
+    err = capsys.readouterr().err
+    assert "unknown key" in err and near in err, err
+    assert not (tmp_path / "run").exists()              # nothing was started
+
+
+def test_config_files_and_set_suggest_the_nearest_key():
+    from sitl_vehicle.config import CONFIG_DIR, ConfigError, load_drone_sitl
+    with pytest.raises(ConfigError, match=r"did you mean mocap\.latency_ms\?"):
+        load_drone_sitl(CONFIG_DIR / "sitl" / "drone.toml", ["mocap.latncy_ms=5"])
+    with pytest.raises(ConfigError, match=r"unknown key 'zzz'$"):
+        load_drone_sitl(CONFIG_DIR / "sitl" / "drone.toml", ["zzz=5"])
+
+
+class QueueLink(GcsLink):
+    """A GcsLink whose vehicle is a queue of messages: each send of a kind queues the
+    scripted answer, read through GcsLink's own pump, _note and STATUSTEXT reassembly."""
+
+    def __init__(self, answers):
+        self.__dict__.update(texts=[], text_log=[], _chunks={}, vehicle_ms={}, last={},
+                             lockstep=False, clock_sysid=1, ticks=0, _last_hb=0.0,
+                             speed=1.0)
+        self.queue, self.answers, self.sent = [], answers, []
+        self.parser = M.MAVLink(None, srcSystem=1, srcComponent=1)
+        sender = self
+
+        class Mav:
+            def __getattr__(self, name):
+                def send(*a):
+                    sender.sent.append((name, a))
+                    for m in sender.answers.get((name, a[2] if len(a) > 2 else None), []):
+                        sender.queue.append(m)
+                return send
+        self.m = SimpleNamespace(mav=Mav())
+
+    def heartbeat(self):
+        self._last_hb = time.monotonic()
+
+    def pump(self, timeout=0.1):
+        if not self.queue:
+            time.sleep(min(timeout, 0.01))
+            return None
+        buf = self.queue.pop(0).pack(self.parser)
+        msg = M.MAVLink(None).parse_buffer(buf)[0]
+        self._note(msg)
+        return msg
+
+
+def _value(name, v, typ=M.MAV_PARAM_TYPE_REAL32):
+    return M.MAVLink_param_value_message(name.encode(), v, typ, 60, 0)
+
+
+def _error(name):
+    return M.MAVLink_param_error_message(255, 0, name.encode(), -1,
+                                         M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
+
+
+def test_a_refused_set_prints_the_vehicles_whole_reason():
+    """The reason is 63 characters: two STATUSTEXT chunks. Only the first was waited
+    for, so gcs printed 'out of range' without the range."""
+    from sitl_vehicle.mavlink.statustext import statustext_messages
+    reason = "param set refused: MIS_TAKEOFF_ALT: 1000.0 out of range [0.2, 100]"
+    g = QueueLink({("param_set_send", b"MIS_TAKEOFF_ALT"): [
+        _error("MIS_TAKEOFF_ALT"), *statustext_messages(reason, "warning", 4),
+        _value("MIS_TAKEOFF_ALT", 2.5)]})
+    with pytest.raises(CliError) as e:
+        set_one(g, 1, "MIS_TAKEOFF_ALT", "1000", cur=_value("MIS_TAKEOFF_ALT", 2.5))
+    assert str(e.value) == ("the vehicle refused MIS_TAKEOFF_ALT = 1000: MIS_TAKEOFF_ALT: "
+                            "1000.0 out of range [0.2, 100]")
+
+
+def test_an_unknown_parameter_gets_the_nearest_names():
+    g = QueueLink({("param_request_read_send", b"MIS_TAKEOF_ALT"): [
+        M.MAVLink_param_error_message(255, 0, b"MIS_TAKEOF_ALT", -1,
+                                      M.MAV_PARAM_ERROR_DOES_NOT_EXIST)]})
+    with pytest.raises(CliError, match=r"no parameter MIS_TAKEOF_ALT; did you mean "
+                                       r"MIS_TAKEOFF_ALT\?$"):
+        get_one(g, 1, "mis_takeof_alt")
+
+
+def test_param_load_says_which_parameters_changed(tmp_path, capsys):
+    from gcs import params as gp
+    f = tmp_path / "p.txt"
+    f.write_text("LND_DWELL\t0.7\nLND_RADIUS\t0.04\nGF_ACTION\t3\n")
+    now = {"LND_DWELL": _value("LND_DWELL", 0.2), "LND_RADIUS": _value("LND_RADIUS", 0.04),
+           "GF_ACTION": _value("GF_ACTION", pack_int_param(2), M.MAV_PARAM_TYPE_INT32)}
+    for m in now.values():
+        m.param_count = 3
+    g = QueueLink({("param_request_list_send", None): list(now.values()),
+                   ("param_set_send", b"LND_DWELL"): [_value("LND_DWELL", 0.7)],
+                   ("param_set_send", b"GF_ACTION"): [
+                       _value("GF_ACTION", pack_int_param(3), M.MAV_PARAM_TYPE_INT32)]})
+    args = SimpleNamespace(file=str(f), rows=parse_param_file(f.read_text(), str(f)))
+    assert gp._load(g, 1, args) == 0
+    out = capsys.readouterr().out
+    assert "3 parameters from" in out and ": 2 changed" in out
+    assert "\n  LND_DWELL 0.2 -> 0.7\n  GF_ACTION 2 -> 3\n" in out, out
+
+
+# ---------------------------------------------------------------------- item 4: --json, exits
+def _last_json(out: str) -> dict:
+    lines = [ln for ln in out.splitlines() if ln.strip()]
+    assert lines, "nothing on stdout"
+    objs = [ln for ln in lines if ln.startswith("{")]
+    assert len(objs) == 1 and lines[-1] == objs[0], out      # exactly one, and last
+    return json.loads(objs[0])
+
+
+@pytest.mark.parametrize("text, what", [('[[step]]\ndo = "fly_to_moon"\n', "'do' must be"),
+                                        ("[[step]\n", "not valid TOML"), (None, "not found")])
+def test_a_bad_mission_file_with_json_ends_in_one_json_object(text, what, tmp_path, capsys):
+    f = tmp_path / "bad.toml"
+    if text is not None:
+        f.write_text(text)
+    rc = cli.main(["--session", str(tmp_path / "none.json"), "mission", "run", str(f),
+                   "--json"])
+    out = _last_json(capsys.readouterr().out)
+    assert rc == 2 and out["exit_code"] == 2 and what in out["error"], out
+
+
+def test_json_errors_of_status_and_of_the_command_line(tmp_path, capsys):
+    assert cli.main(["--session", str(tmp_path / "none.json"), "status", "--json"]) == 1
+    out = _last_json(capsys.readouterr().out)
+    assert out["exit_code"] == 1 and "gcs up --session" in out["error"]
+    with pytest.raises(SystemExit) as e:
+        cli.main(["watch", "--json", "--duration", "-1"])
+    assert e.value.code == 2
+    out = _last_json(capsys.readouterr().out)
+    assert out["exit_code"] == 2 and "--duration" in out["error"]
+
+
+def test_a_missing_and_a_malformed_parameter_file_both_exit_2(tmp_path, capsys):
+    bad = tmp_path / "bad.params"
+    bad.write_text("1 1 LND_DWELL\n")
+    none = tmp_path / "none.json"
+    assert cli.main(["--session", str(none), "param", "load", str(bad)]) == 2
+    assert cli.main(["--session", str(none), "param", "load", str(tmp_path / "no")]) == 2
+    err = capsys.readouterr().err
+    assert "line 1" in err and "file not found" in err and "gcs up" not in err
+
+
+def test_a_takeoff_above_100_m_is_bad_input_before_any_link(tmp_path, capsys):
+    assert cli.main(["--session", str(tmp_path / "none.json"), "takeoff", "--alt", "500"]) == 2
+    err = capsys.readouterr().err
+    assert "at most 100 m" in err and "gcs up" not in err
+
+
+def test_down_with_nothing_running_is_done(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["down", "--instance", "7"]) == 0
+    assert "nothing running" in capsys.readouterr().out
+    (tmp_path / "runs" / ".gcs").mkdir(parents=True)
+    path = tmp_path / "runs" / ".gcs" / "session-7.json"
+    _session_of_the_dead(path, tmp_path)
+    assert cli.main(["down", "--instance", "7"]) == 0
+    assert "already stopped" in capsys.readouterr().out and not path.exists()
+
+
+def test_the_help_states_the_exit_codes():
+    text = cli.build_parser().format_help()
+    for words in ("0 done", "`gcs down` with nothing running",
+                  "1 refused or failed", "2 bad input", "missing or", "--json"):
+        assert words in " ".join(text.split()), words

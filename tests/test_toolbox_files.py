@@ -55,7 +55,7 @@ def test_every_problem_is_listed_before_anything_flies(tmp_path):
     r = subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(tmp_path / "no.json"),
                         "mission", "run", str(f)], cwd=ROOT, capture_output=True, text=True,
                        timeout=60)
-    assert r.returncode == 1 and "missing key 'value'" in r.stderr and "Traceback" not in r.stderr
+    assert r.returncode == 2 and "missing key 'value'" in r.stderr and "Traceback" not in r.stderr
     assert "gcs up" not in r.stderr                        # failed before looking for one
 
 

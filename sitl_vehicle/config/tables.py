@@ -108,7 +108,9 @@ class _Table:
     def done(self) -> None:
         extra = sorted(set(self.data) - self.seen)
         if extra:
-            raise ConfigError(f"{self.file}: unknown key '{self._key(extra[0])}'")
+            known = [self._key(k) for k in sorted(self.seen)]
+            raise ConfigError(f"{self.file}: unknown key '{self._key(extra[0])}'"
+                              f"{_near(self._key(extra[0]), known)}")
 
 
 def _read_toml(path: Path) -> dict:
@@ -126,6 +128,29 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # a bare word is a string
+
+
+def _leaf_keys(node: dict, prefix: str = "") -> list[str]:
+    """Every dotted key below ``node`` (tables into their keys)."""
+    out = []
+    for k, v in node.items():
+        out += _leaf_keys(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"]
+    return out
+
+
+def _near(key: str, known: list[str]) -> str:
+    """'; did you mean X?' for the nearest known keys (difflib), else ''."""
+    import difflib
+    near = difflib.get_close_matches(key, known, n=2, cutoff=0.8)
+    return f"; did you mean {' or '.join(near)}?" if near else ""
+
+
+def _override_keys(tables: dict[str, dict]) -> list[str]:
+    """Every key an override can name, spelled as --set takes it."""
+    out = []
+    for root, t in tables.items():
+        out += _leaf_keys(t, "" if root in ("scenario", "vehicle") else f"{root}.")
+    return out
 
 
 def _apply_overrides(tables: dict[str, dict], overrides: list[str]) -> None:
@@ -147,8 +172,10 @@ def _apply_overrides(tables: dict[str, dict], overrides: list[str]) -> None:
         node = tables[root]
         for p in parts[:-1]:
             if not isinstance(node.get(p), dict):
-                raise ConfigError(f"--set {ov!r}: unknown key '{key}'")
+                raise ConfigError(f"--set {ov!r}: unknown key '{key}'"
+                                  f"{_near(key, _override_keys(tables))}")
             node = node[p]
         if not parts or parts[-1] not in node:
-            raise ConfigError(f"--set {ov!r}: unknown key '{key}'")
+            raise ConfigError(f"--set {ov!r}: unknown key '{key}'"
+                              f"{_near(key, _override_keys(tables))}")
         node[parts[-1]] = _parse_value(text)
