@@ -151,6 +151,11 @@ def _tracking(plt, run: Path, lp, rp):
     return fig
 
 
+# the rotational estimate is about the body axes, the translational one along NED
+AXIS_LABELS = {"VSIG_XI": ("roll", "pitch", "yaw"),
+               "SIG_RHO": ("x (north)", "y (east)", "z (down)")}
+
+
 def _disturbances(plt, dv, sysid: int, t0: float):
     """The EHGO's disturbance estimates (Figs. 7 and 8)."""
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
@@ -158,7 +163,7 @@ def _disturbances(plt, dv, sysid: int, t0: float):
         s = np.array([(m._timestamp, m.x, m.y, m.z) for m in dv
                       if m.name == name and m.get_srcSystem() == sysid])
         if len(s):
-            for i, lab in enumerate(("x / roll", "y / pitch", "z / yaw")):
+            for i, lab in enumerate(AXIS_LABELS[name]):
                 ax.plot(s[:, 0] - t0, s[:, i + 1], lw=0.8, label=lab)
         ax.set_ylabel(unit)
         ax.set_title(f"{name}: the EHGO's {'rotational' if name == 'VSIG_XI' else 'translational'}"

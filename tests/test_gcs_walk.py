@@ -264,3 +264,53 @@ def test_the_help_states_the_exit_codes():
     for words in ("0 done", "`gcs down` with nothing running",
                   "1 refused or failed", "2 bad input", "missing or", "--json"):
         assert words in " ".join(text.split()), words
+
+
+# ---------------------------------------------------------------------- item 6: figures
+def test_fig7_8s_translational_panel_is_labelled_along_ned(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+    from gcs.logs import plot_run
+    mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+    t = Tlog(tmp_path / "drone1.tlog")
+    for k in range(3):
+        for m in (M.MAVLink_local_position_ned_message(k * 100, 0.1 * k, 0, -1, 0, 0, 0),
+                  M.MAVLink_debug_vect_message(b"VSIG_XI", k, 0.1, 0.2, 0.3),
+                  M.MAVLink_debug_vect_message(b"SIG_RHO", k, 0.1, 0.2, 0.3)):
+            t.write(m.pack(mav))
+    t.close()
+    figs = []
+    monkeypatch.setattr(plt, "close", lambda fig: figs.append(fig))
+    plot_run(tmp_path)
+    rot, trans = figs[1].axes
+    assert [ln.get_label() for ln in rot.get_lines()] == ["roll", "pitch", "yaw"]
+    assert [ln.get_label() for ln in trans.get_lines()] == ["x (north)", "y (east)",
+                                                            "z (down)"]
+
+
+def test_the_lockstep_figures_end_at_the_touchdown(tmp_path, monkeypatch):
+    """paper_sec5 after its touchdown: the reference becomes the drone's own position
+    once it disarms (fig6 read the rover's position, -16 m) and the attitude is the
+    platform's against an idle demand (fig1 held 12 deg)."""
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from sitl_vehicle.lockstep import plots
+    from sitl_vehicle.lockstep.record import COLUMNS, cols
+    t = np.arange(0, 3.0, 0.01)
+    s = np.zeros((len(t), len(COLUMNS)))
+    s[:, 0] = t
+    s[:, cols("rover", 3)][:, 0] = s[:, cols("x", 3)][:, 0] = 0.3 * t   # riding along
+    late = t > 2.0
+    s[late, cols("off", 3)] = s[late][:, cols("x", 3)]      # disarmed: its own position
+    s[late, cols("x", 9).start + 6] = 0.2                    # the platform's roll
+    metrics = {"t_request_s": 0.5, "t_touchdown_s": 1.5, "t_handoff_s": 1.0}
+    figs = []
+    monkeypatch.setattr(plt, "close", lambda fig: figs.append(fig))
+    plots.plot_tracking_error(s, metrics, tmp_path / "fig6.png")
+    plots.plot_rotational(s, metrics, tmp_path / "fig1.png")
+    for fig in figs:
+        for ax in fig.axes:
+            for ln in ax.get_lines():
+                x, y = np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float)
+                if len(x) == len(t):                       # a series (not a marker line)
+                    assert np.isnan(y[x > 1.5 + 1e-9]).all(), ln.get_label()
+                    assert np.isfinite(y[x <= 1.5]).all(), ln.get_label()

@@ -195,3 +195,37 @@ def test_cli_bad_sweep_file_exits_2(tmp_path, capsys):
     assert not (tmp_path / "o").exists()                   # nothing ran
     assert main(["sweep", "--plot", str(tmp_path)]) == 2
     assert "sweep.json: not found" in capsys.readouterr().err
+
+
+def test_cdf_steps_rise_from_zero_and_draw_a_single_landing():
+    """The 'all runs' curve started at its first fraction (flat at 0.25 for four runs)
+    and a value with one landing was one point, which a step plot does not draw."""
+    from sitl_vehicle.sweep.aggregate import cdf_steps
+    one = [{"success": True, "touchdown_horizontal_error_m": 0.02},
+           {"success": False, "touchdown_horizontal_error_m": float("nan")}]
+    e, f = cdf_steps(one, 0.001, 0.1)
+    assert list(e) == [0.001, 0.02, 0.1] and list(f) == [0.0, 0.5, 0.5]
+    ties = [{"success": True, "touchdown_horizontal_error_m": v} for v in (0.01, 0.01, 0.03)]
+    e, f = cdf_steps(ties + [{"success": False, "touchdown_horizontal_error_m": None}],
+                     0.005, 0.05)
+    assert list(e) == [0.005, 0.01, 0.03, 0.05] and list(f) == [0, 0.5, 0.75, 0.75]
+    e, f = cdf_steps(one[1:], 0.001, 0.1)
+    assert list(f) == [0.0, 0.0]                         # no landing: drawn along 0
+
+
+def test_the_cdf_figure_draws_every_value_from_zero(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+    from sitl_vehicle.sweep import plots
+    _results_dir(tmp_path)
+    plan, rows = read_results(tmp_path)
+    x = plan["axes"][0]["name"]
+    one = [r for r in rows if r[x] == 20.0][:1]           # that value: one landing only
+    rows = [r for r in rows if r[x] != 20.0] + one
+    figs = []
+    monkeypatch.setattr(plt, "close", lambda fig: figs.append(fig))
+    plots.cdf_figure(plan, rows, tmp_path / "cdf.png")
+    lines = {ln.get_label().split(" (")[0]: ln for ln in figs[0].axes[0].get_lines()}
+    assert {"all runs", f"{x} = 10", f"{x} = 20"} <= set(lines)
+    for ln in lines.values():
+        assert ln.get_ydata()[0] == 0 and len(ln.get_xdata()) >= 2
+    assert list(lines[f"{x} = 20"].get_ydata()) == [0.0, 1.0, 1.0]

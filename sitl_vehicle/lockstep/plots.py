@@ -21,6 +21,21 @@ def _marks(ax, metrics):
             ax.axvline(metrics[key], color=color, ls=":", lw=1, label=label)
 
 
+def until_touchdown(t: np.ndarray, metrics: dict, *series: np.ndarray) -> list[np.ndarray]:
+    """Copies of ``series`` (rows of ``t``) ending at the touchdown: NaN after it. A
+    landed drone rides the platform (the plant holds it there), but what is tracked
+    then is no flight: its reference becomes its own position once it disarms (the
+    error read the rover's whole position, -16 m), and its attitude is the surface's
+    against the controller's idle demand (12 deg)."""
+    out = [np.array(x, dtype=float, copy=True) for x in series]
+    td = metrics.get("t_touchdown_s")
+    if td is not None:
+        after = t > td + 1e-9
+        for x in out:
+            x[after] = np.nan
+    return out
+
+
 def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
@@ -101,15 +116,16 @@ def plot_tracking_error(series: np.ndarray, metrics: dict, path: Path) -> Path:
     if metrics.get("t_request_s") is not None:
         after = t >= metrics["t_request_s"] - 1e-9
         ref[after] += rover[after]
-    err = p - ref
+    err, dxy = until_touchdown(t, metrics, p - ref,
+                               np.hypot(p[:, 0] - rover[:, 0], p[:, 1] - rover[:, 1]))
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for i, name in enumerate("xyz"):
         axs[0].plot(t, err[:, i], lw=0.9, label=f"{name}")
     axs[0].set_ylabel("error (m)")
-    axs[0].set_title("Tracking error: drone - (rover + offset)")
+    axs[0].set_title("Tracking error: drone - (rover + offset)"
+                     + (", until the touchdown" if metrics.get("t_touchdown_s") else ""))
     n = np.linalg.norm(err, axis=1)
     axs[1].semilogy(t, np.maximum(n, 1e-5), lw=0.9, color="k", label="|error| 3-D")
-    dxy = np.hypot(p[:, 0] - rover[:, 0], p[:, 1] - rover[:, 1])
     axs[1].semilogy(t, np.maximum(dxy, 1e-5), lw=0.9, color="tab:purple",
                     label="horizontal distance to rover")
     axs[1].axhline(0.04, color="tab:orange", lw=0.8, ls="--", label="4 cm")
@@ -125,16 +141,18 @@ def plot_tracking_error(series: np.ndarray, metrics: dict, path: Path) -> Path:
 def plot_rotational(series: np.ndarray, metrics: dict, path: Path) -> Path:
     """Fig. 1 style: the rotational disturbance estimate and the attitude tracking error."""
     t = series[:, 0]
-    chi = series[:, cols("chi", 30)]
-    thr = series[:, cols("diag", 3)]
     eul = series[:, cols("x", 9)][:, 6:9]
+    vs_hat, att_err = until_touchdown(
+        t, metrics, series[:, cols("chi", 30)][:, VARSIGMA:VARSIGMA + 3],
+        np.degrees(eul - series[:, cols("diag", 3)]))
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for i, name in enumerate(("phi", "theta", "psi")):
-        axs[0].plot(t, chi[:, VARSIGMA + i], lw=0.8, label=f"varsigma_xi hat {name}")
-        axs[1].plot(t, np.degrees(eul[:, i] - thr[:, i]), lw=0.8, label=f"{name} - {name}_r")
+        axs[0].plot(t, vs_hat[:, i], lw=0.8, label=f"varsigma_xi hat {name}")
+        axs[1].plot(t, att_err[:, i], lw=0.8, label=f"{name} - {name}_r")
     axs[0].set_ylabel("rad/s^2")
     axs[1].set_ylabel("deg")
-    axs[0].set_title("Rotational disturbance estimate and attitude tracking error")
+    axs[0].set_title("Rotational disturbance estimate and attitude tracking error"
+                     + (", until the touchdown" if metrics.get("t_touchdown_s") else ""))
     _finish(axs, metrics, ncol=3)
     axs[1].set_xlabel("t (s)")
     return _save(fig, path)

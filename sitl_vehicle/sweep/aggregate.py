@@ -91,3 +91,17 @@ def cdf(rows: list[dict]) -> tuple[np.ndarray, np.ndarray]:
                              if r["success"] is True and finite(r[ERR])], float))
     frac = np.arange(1, errs.size + 1) / max(len(rows), 1)
     return errs, frac
+
+
+def cdf_steps(rows: list[dict], lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """The empirical CDF of ``cdf(rows)`` as a curve to draw with ``where="post"`` from
+    ``lo`` to ``hi`` (the plot's ends, lo at most the smallest error): 0 until the first
+    error, a step up at each (ties once, to the fraction at or below them), held at the
+    success rate to ``hi``. A single landing is a step from 0, not an invisible point;
+    the curve rises from 0 instead of starting at the first fraction."""
+    errs, frac = cdf(rows)
+    if errs.size == 0:
+        return np.array([lo, hi]), np.zeros(2)
+    last = np.r_[errs[1:] != errs[:-1], True]          # the last of each run of ties
+    e, f = errs[last], frac[last]
+    return np.r_[min(lo, e[0]), e, max(hi, e[-1])], np.r_[0.0, f, f[-1]]

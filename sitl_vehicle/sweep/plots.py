@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl_vehicle.sweep.aggregate import cdf, cell_stats, group, heat_grid, ordered
+from sitl_vehicle.sweep.aggregate import cdf, cdf_steps, cell_stats, group, heat_grid, ordered
 from sitl_vehicle.sweep.results import read_results
 
 
@@ -79,18 +79,25 @@ def cdf_figure(plan: dict, rows: list[dict], path: Path) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    errs, frac = cdf(rows)
-    ax.step(errs * 100, frac, where="post", color="k", lw=2, label="all runs")
+    errs, _ = cdf(rows)
+    lo, hi = (max(errs[0] / 1.5, 1e-6), errs[-1] * 1.5) if errs.size else (1e-3, 1e-1)
+    e, f = cdf_steps(rows, lo, hi)
+    n_ok = sum(r["success"] is True for r in rows)
+    ax.step(e * 100, f, where="post", color="k", lw=2.5, alpha=0.6,
+            label=f"all runs ({n_ok} of {len(rows)} landed)")
     x = plan["axes"][0]
     cells = group(rows, [x["name"]])
-    for v in ordered(x["values"]):
+    for v in ordered(x["values"]):        # every value, a single landing or none too
         if (v,) in cells:
-            e, f = cdf(cells[(v,)])
-            ax.step(e * 100, f, where="post", lw=1, label=f"{x['name']} = {_label(v)}")
+            c = cells[(v,)]
+            e, f = cdf_steps(c, lo, hi)
+            n_ok = sum(r["success"] is True for r in c)
+            ax.step(e * 100, f, where="post", lw=1.2, label=f"{x['name']} = {_label(v)} "
+                    f"({n_ok} of {len(c)} landed)")
     ax.set_xscale("log")
     ax.set_xlabel("touchdown error, horizontal (cm)")
     ax.set_ylabel("fraction of runs at or below")
-    ax.set_ylim(0, 1.02)
+    ax.set_ylim(-0.03, 1.03)          # a curve of no landings runs along 0, visibly
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title("CDF of touchdown errors (a curve ends at its success rate)", fontsize=9)
