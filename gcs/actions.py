@@ -88,24 +88,51 @@ def do_takeoff(session, g, sysid, alt=1.5, wait=True):
             raise CliError(f"{e}; {disarm_again(g, sysid)}") from None
         raise
     if wait:
-        m = wait_for(g, session, sysid, lambda m: _hovering(g, sysid, m, z0, alt), 30,
-                     f"the hover {alt:.2f} m up", ("LOCAL_POSITION_NED",))
+        settled = ClimbSettled(g, sysid, z0, alt)
+        m = wait_for(g, session, sysid, settled, 30, f"the hover {alt:.2f} m up",
+                     ("LOCAL_POSITION_NED",))
         h = z0 - m.z
-        say(f"hovering at {alt:.2f} m" if abs(h - alt) < 0.05 else
-            f"hovering at {h:.2f} m (the vehicle's takeoff height: it raises one below "
-            "MIS_TAKEOFF_ALT, as PX4)")
+        say((f"hovering at {alt:.2f} m" if abs(h - alt) < 0.05 else
+             f"hovering at {h:.2f} m (the vehicle's takeoff height: it raises one below "
+             "MIS_TAKEOFF_ALT, as PX4)") + f" (z {m.z:.3f} m, vz {m.vz:+.3f} m/s)")
     return EXIT_OK
 
 
-def _hovering(g, sysid, m, z0: float, alt: float) -> bool:
-    """At the asked height and still; or, where the vehicle chose its own height (PX4
-    takes one below MIS_TAKEOFF_ALT as MIS_TAKEOFF_ALT), done with the takeoff (back in
-    AUTO.LOITER), well off the ask and still."""
-    if abs(m.z - (z0 - alt)) < 0.05 and abs(m.vz) < 0.1:
-        return True
-    hb = g.last.get((sysid, "HEARTBEAT"))
-    return hb is not None and mode_name(hb.custom_mode) == "AUTO.LOITER" and \
-        z0 - m.z > 0.1 and abs(z0 - m.z - alt) > 0.2 and abs(m.vz) < 0.05
+SETTLE_Z_M = 0.03       # the climb has settled: z this close to the target ...
+SETTLE_VZ_MPS = 0.03    # ... and the vertical speed below this ...
+SETTLE_S = 0.5          # ... for this long (vehicle time)
+
+
+class ClimbSettled:
+    """A predicate over LOCAL_POSITION_NED: true once the climb has settled, z within
+    SETTLE_Z_M of the target and |vz| below SETTLE_VZ_MPS for SETTLE_S of vehicle time
+    (a first touch of the target while still climbing, z -1.454 m at 6 cm/s, is not the
+    hover). Where the vehicle chose its own height (PX4 takes one below MIS_TAKEOFF_ALT
+    as MIS_TAKEOFF_ALT): done with the takeoff (AUTO.LOITER), well off the ask and as
+    still for as long."""
+
+    def __init__(self, g, sysid: int, z0: float, alt: float):
+        self.g, self.sysid, self.z0, self.alt = g, sysid, z0, alt
+        self.since: float | None = None        # vehicle time the settled run began
+
+    def still(self, m) -> bool:
+        if abs(m.vz) >= SETTLE_VZ_MPS:
+            return False
+        if abs(m.z - (self.z0 - self.alt)) < SETTLE_Z_M:
+            return True
+        hb = self.g.last.get((self.sysid, "HEARTBEAT"))
+        h = self.z0 - m.z
+        return hb is not None and mode_name(hb.custom_mode) == "AUTO.LOITER" and \
+            h > 0.1 and abs(h - self.alt) > 0.2
+
+    def __call__(self, m) -> bool:
+        t = m.time_boot_ms / 1000.0
+        if not self.still(m):
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t
+        return t - self.since >= SETTLE_S
 
 
 TAKEOFF_MAX_M = 100.0     # MIS_TAKEOFF_ALT's upper bound: the vehicle refuses higher
@@ -207,7 +234,7 @@ def do_failure(g, session, sysid, args) -> int:
         sysid = session["rover_id"]
     vals = list(args.value or [])
     if len(vals) > 3:
-        raise CliError("at most three --value numbers (param5..param7)")
+        raise BadInput("at most three --value numbers (param5..param7)")
     vals += [math.nan] * (3 - len(vals))
     res = g.command(M.MAV_CMD_INJECT_FAILURE, FAILURE_UNITS[args.unit], FAILURE_TYPES[args.type],
                     args.motor, args.duration if args.duration is not None else math.nan,
@@ -266,6 +293,8 @@ def cmd_simple(args) -> int:
     """The one-shot flight subcommands (``SUBCOMMANDS``) on the running session."""
     if args.command == "takeoff" and args.alt > TAKEOFF_MAX_M:    # bad input: exit 2
         check_takeoff_height(None, None, 0.0, args.alt)              # before any link
+    if args.command == "failure" and len(args.value or []) > 3:
+        raise BadInput("at most three --value numbers (param5..param7)")
 
     def run(session, g, sysid):
         if args.command not in SUBCOMMANDS:

@@ -10,7 +10,7 @@ from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.processes.rover import CMD_SET_PATH, MODES as ROVER_MODES
 from sitl_vehicle.world.rover import CODES, EXTERNAL
 
-from .common import EXIT_OK, CliError, say
+from .common import EXIT_OK, BadInput, CliError, say
 from .session import with_link
 
 # the scripted paths by name; EXTERNAL (a rover known from outside) is no path to set
@@ -28,7 +28,7 @@ def cmd_rover(args) -> int:
 
 def set_path(g, rover_id: int, name: str, speed: float, size: float) -> int:
     if speed <= 0 or size <= 0:
-        raise CliError("--speed and --size must be positive")
+        raise BadInput("--speed and --size must be positive")
     res = g.command(CMD_SET_PATH, PATHS[name], speed, size, sysid=rover_id)
     if res != MavResult.ACCEPTED:
         raise CliError(f"the rover refused the path: {g.reason or res}")

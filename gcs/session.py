@@ -94,7 +94,7 @@ def cmd_up(args) -> int:
             raise CliError(f"a system is already running ({sess_path}); "
                            f"{gcs_hint(args, 'down')} first")
     if getattr(args, "realtime", False) and not math.isfinite(args.speed):
-        raise CliError("--speed max needs the lockstep (drop --realtime)")
+        raise BadInput("--speed max needs the lockstep (drop --realtime)")
     session = start_system(args)
     save_session(sess_path, session)
     pt = session["ports"]
@@ -145,9 +145,14 @@ def start_system(args) -> dict:
         outs = [f"udp:{h}:{p}" for h, p in (parse_hostport(o, "--out")
                                             for o in getattr(args, "out", None) or [])]
     except ValueError as e:
-        raise CliError(str(e)) from None
+        raise BadInput(str(e)) from None
     check_free(ports, instance)
     check_configs(args)
+    if args.signing_key:                        # before anything is made
+        try:
+            parse_key(args.signing_key)
+        except ValueError as e:
+            raise BadInput(f"--signing-key: {e}") from None
     run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S")).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     sec = None
@@ -261,7 +266,7 @@ def process_argvs(args, ports: dict, run_dir: Path, outs=(), sec=None) -> dict[s
         try:
             parse_key(args.signing_key)
         except ValueError as e:
-            raise CliError(f"--signing-key: {e}") from None
+            raise BadInput(f"--signing-key: {e}") from None
         for argv in (drone, rover, bridge):     # the rover is commanded too
             argv += ["--set", f"security.signing_key={args.signing_key}"]
     for role, argv in ((("drone", drone), ("rover", rover), ("bridge", bridge)) if sec else ()):
@@ -424,7 +429,7 @@ def open_link(args) -> tuple[dict, GcsLink]:
     try:
         g = GcsLink(url=url)
     except ValueError as e:
-        raise CliError(f"--connect: {e}") from None
+        raise BadInput(f"--connect: {e}") from None
     g.foreign = True            # any vehicle: its parameters are what it lists
     return {"connect": url, "drone_id": None, "rover_id": None, "ports": {}, "speed": 1.0,
             "namespace": None}, g

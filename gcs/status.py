@@ -15,7 +15,7 @@ from sitl_vehicle.processes.rover import MODES as ROVER_MODES
 from .common import EXIT_OK
 from .link import armed, landed_name, mode_name
 from .secure import describe
-from .session import find_vehicle, link_alive, open_link
+from .session import find_vehicle, held, link_alive, open_link, proc_alive, session_path
 from .supervisor import zenoh_session
 from .view import LiveView
 
@@ -64,6 +64,8 @@ def _rover_fields(L, d: int, r: int) -> dict:
         "rover LOCAL_POSITION_NED"
     if rhb is not None:
         out["rover_mode"] = rover_mode_name(rhb.custom_mode), "rover HEARTBEAT"
+    out["rover_velocity_ned_mps"] = [round(rp.vx, 3), round(rp.vy, 3), round(rp.vz, 3)], \
+        "rover LOCAL_POSITION_NED"           # the rover's own, not the drone's estimate
     if lp is not None:
         both = ("LOCAL_POSITION_NED", "rover LOCAL_POSITION_NED")
         out["distance_to_rover_m"] = round(math.hypot(lp.x - rp.x, lp.y - rp.y), 3), both
@@ -83,7 +85,13 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=
     fields.update(_rover_fields(g.last, d, r))
     # the EHGO stream (DEBUG_VECT, NAMED_VALUE_FLOAT by name), kept by the Watcher
     fields.update({k: (v, f"ehgo {k}") for k, v in getattr(g, "ehgo", {}).items()})
-    out: dict = {"time": time.time()}
+    out: dict = {"time": time.time(), "system": "running"}
+    if session.get("run_dir"):
+        out["run_dir"] = session["run_dir"]
+    out["vehicle_time_s"] = g.vehicle_s(d)
+    why = held_reason(session, g, d)
+    if why:
+        out["vehicle_time_held"] = why
     out.update({k: v for k, (v, _) in fields.items()})
     out["last_messages"] = [t for _, s, t in g.text_log if s in (d, r)][-5:]
     if zs is not None:
@@ -95,8 +103,51 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=
         hb = g.last.get((d, "HEARTBEAT"))
         out["security"] = describe(session, None if hb is None else bool(hb._signed))
     if heard is not None:
-        out["stale_s"] = stale_fields(fields, heard, time.monotonic())
+        now = time.monotonic()
+        out["stale_s"] = stale_fields(fields, heard, now)
+        age = now - heard.get("bridge stats", -math.inf)
+        if "mocap" in out and age > STALE_S:        # the bridge's statistics stopped
+            out["stale_s"]["mocap"] = round(age, 1) if math.isfinite(age) else None
     return out
+
+
+def held_reason(session: dict, g, d: int) -> str | None:
+    """Why the vehicle's time stands at 0, when it does: a seeded session's lockstep
+    waits for 'gcs mission run' (the vehicle sends heartbeats only until then)."""
+    if not held(session) or g.vehicle_s(d) not in (None, 0.0):
+        return None
+    return (f"held at 0 s: a seeded session (gcs up --seed {session['seed']}) starts its "
+            f"clock when 'gcs mission run{session.get('flags', '')}' joins the lockstep, so "
+            "the same seed and mission fly the same; until then nothing moves or is sent "
+            "but heartbeats")
+
+
+def gone_snapshot(reason: str, path) -> dict:
+    """What status and watch show once the system is gone: that, and no values."""
+    return {"time": time.time(), "system": "gone", "reason": reason, "session": str(path)}
+
+
+def system_state(args, session: dict) -> tuple[str, str]:
+    """("running" | "gone" | "new", why) of the system a watch looks at: gone once its
+    session file is removed ('gcs down') or its processes stopped; new when another
+    'gcs up' wrote the session file since (its values must not mix with these)."""
+    if session.get("connect"):
+        return "running", ""
+    path = session_path(args)
+    try:
+        now = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return "gone", f"stopped: {path} was removed ('gcs down{session.get('flags', '')}')"
+    if _identity(now) != _identity(session):
+        alive = any(proc_alive(p) for p in now.get("procs", []))
+        return ("new", "a new 'gcs up'") if alive else ("gone", "its processes stopped")
+    if not any(proc_alive(p) for p in session.get("procs", [])):
+        return "gone", "its processes stopped"
+    return "running", ""
+
+
+def _identity(session: dict):
+    return session.get("run_dir"), tuple(p.get("pid") for p in session.get("procs", []))
 
 
 def link_status(session: dict) -> dict | None:
@@ -184,8 +235,10 @@ class Watcher:
 
     def _on_stats(self, sample) -> None:
         try:
+            stats = json.loads(bytes(sample.payload.to_bytes()))
             self.stats.clear()
-            self.stats.update(json.loads(bytes(sample.payload.to_bytes())))
+            self.stats.update(stats)
+            self.heard["bridge stats"] = time.monotonic()
         except Exception:
             pass
 
@@ -197,19 +250,57 @@ class Watcher:
                 pass
 
 
+class Watch:
+    """The link, the Watcher and the vehicle of one session: opened again for a new
+    session, so nothing of the old one (its last values, its statistics) is shown."""
+
+    def __init__(self, args):
+        self.session, self.g = open_link(args)
+        self.w = None
+        try:
+            self.sysid = find_vehicle(args, self.session, self.g, "drone")
+            self.w = Watcher(self.session, self.g, self.sysid)
+        except BaseException:
+            self.close()
+            raise
+
+    def snapshot(self, seconds: float) -> dict:
+        return snapshot(self.session, self.g, seconds, self.w.zs, self.w.stats, self.sysid,
+                        self.w.heard)
+
+    def close(self) -> None:
+        if self.w is not None:
+            self.w.close()
+        self.g.close()
+
+
 def cmd_status(args, watch: bool = False) -> int:
     """``gcs status`` (one snapshot) and ``gcs watch`` (a live view until Ctrl-C or
-    ``--duration``) of ``--sysid`` (default: the session's drone)."""
-    session, g = open_link(args)
-    w = view = None
+    ``--duration``) of ``--sysid`` (default: the session's drone). The watch checks
+    its system about twice a second: once it is gone it says so, shows no values,
+    and waits for a new 'gcs up', which it then watches from scratch."""
+    cur = Watch(args)
+    view = None
     try:
-        sysid = find_vehicle(args, session, g, "drone")
-        w = Watcher(session, g, sysid)
         view = LiveView(json_lines=args.json, live=watch)
         t0 = time.monotonic()
+        gone, checked = None, 0.0
         while True:
-            s = snapshot(session, g, 0.1 if watch else 1.5, w.zs, w.stats, sysid, w.heard)
-            view.show(s)
+            if watch and time.monotonic() - checked >= 0.5:
+                checked = time.monotonic()
+                state, why = system_state(args, cur.session)
+                if state == "new" or (state == "running" and gone):
+                    cur.close()
+                    cur, gone = Watch(args), None
+                elif state == "gone" and gone is None:
+                    gone = why
+            if gone:
+                view.show(gone_snapshot(f"{gone}; waiting for a new 'gcs up"
+                                        f"{cur.session.get('flags', '')}'",
+                                        session_path(args)))
+                time.sleep(0.1)
+            else:
+                view.show(cur.snapshot(0.1 if watch else 1.5))
             if not watch or (args.duration and time.monotonic() - t0 >= args.duration):
                 return EXIT_OK
     except KeyboardInterrupt:
@@ -217,7 +308,5 @@ def cmd_status(args, watch: bool = False) -> int:
     finally:
         if view is not None:
             view.close()
-        if w is not None:
-            w.close()
-        g.close()
+        cur.close()
 

@@ -26,19 +26,25 @@ def _v(s: dict, key: str, unit: str = "") -> str:
 
 def _mocap(s: dict) -> str:
     return ", ".join(f"{b} {v['rate_hz']} Hz age {1000 * (v['age_s'] or 0):.0f} ms"
-                     for b, v in s.get("mocap", {}).items())
+                     for b, v in s.get("mocap", {}).items()) + _stale(s, "mocap")
 
 
 def rows(s: dict) -> list[tuple[str, str]]:
     """(label, text) of every line of the view, in order."""
-    out = [("mode", f"{_v(s, 'mode')}  armed {_v(s, 'armed')}  landed "
-                    f"{_v(s, 'landed_state')}"),
+    if s.get("system") == "gone":
+        return [("system", f"GONE: {s['reason']}")]
+    out = []
+    if s.get("vehicle_time_held"):
+        out.append(("clock", f"vehicle time {s['vehicle_time_held']}"))
+    out += [("mode", f"{_v(s, 'mode')}  armed {_v(s, 'armed')}  landed "
+                     f"{_v(s, 'landed_state')}"),
            ("battery", _v(s, "battery_percent", " %")),
            ("supervisor", str(s.get("supervisor", "?"))),
            ("position", _v(s, "position_ned_m", " m NED")),
            ("velocity", _v(s, "velocity_ned_mps", " m/s NED")),
            ("attitude", _v(s, "attitude_deg", " deg roll/pitch/yaw")),
-           ("rover", f"{_v(s, 'rover_position_ned_m', ' m NED')}  mode {_v(s, 'rover_mode')}"),
+           ("rover", f"{_v(s, 'rover_position_ned_m', ' m NED')}  v "
+                     f"{_v(s, 'rover_velocity_ned_mps', ' m/s')}  mode {_v(s, 'rover_mode')}"),
            ("to rover", f"distance {_v(s, 'distance_to_rover_m', ' m')}  height above it "
                         f"{_v(s, 'height_above_rover_m', ' m')}")]
     if "mocap" in s:
@@ -50,7 +56,8 @@ def rows(s: dict) -> list[tuple[str, str]]:
                             f"{ln['frames_from_vehicles']} frames lost"))
     out += [("EHGO", f"sigma_rho {_v(s, 'sig_rho', ' m/s^2')}  varsigma_xi "
                      f"{_v(s, 'vsig_xi', ' rad/s^2')}"),
-            ("", f"rover v {_v(s, 'rov_vel', ' m/s')}  residual {_v(s, 'ehgo_res', ' m')}")]
+            ("", f"rover v estimate {_v(s, 'rov_vel', ' m/s')}  residual "
+                 f"{_v(s, 'ehgo_res', ' m')}")]
     if "security" in s:
         out.append(("security", s["security"]))
     out += [(">", t) for t in s.get("last_messages", [])]
@@ -66,12 +73,17 @@ def format_status(s: dict) -> str:
 def format_line(s: dict) -> str:
     """One line per update (``gcs watch`` into a pipe): the time, then the fields."""
     t = time.strftime("%H:%M:%S", time.localtime(s["time"])) + f".{int(s['time'] * 10) % 10}"
+    if s.get("system") == "gone":
+        return f"{t}  system GONE: {s['reason']}"
     parts = [f"{_v(s, 'mode')} armed {_v(s, 'armed')} {_v(s, 'landed_state')}",
              f"pos {_v(s, 'position_ned_m')}", f"vel {_v(s, 'velocity_ned_mps')}",
-             f"rover {_v(s, 'rover_position_ned_m')} {_v(s, 'rover_mode')}",
+             f"rover {_v(s, 'rover_position_ned_m')} v {_v(s, 'rover_velocity_ned_mps')} "
+             f"{_v(s, 'rover_mode')}",
              f"dist {_v(s, 'distance_to_rover_m')}", f"sup {s.get('supervisor', '?')}"]
     if "mocap" in s:
         parts.append(f"mocap {_mocap(s)}")
+    if s.get("vehicle_time_held"):
+        parts.insert(0, "vehicle time held at 0 (seeded: waits for 'gcs mission run')")
     return t + "  " + " | ".join(parts)
 
 
@@ -117,9 +129,11 @@ def render_rich(s: dict):
     table.add_column(style="bold cyan", no_wrap=True)
     table.add_column()
     for label, text in rows(s):
-        style = "red dim" if "(stale" in text else ("italic" if label == ">" else "")
+        style = "red dim" if "(stale" in text else ("italic" if label == ">" else
+                                                    "bold red" if "GONE" in text else "")
         table.add_row(label, Text(text, style=style))
     stale = s.get("stale_s", {})
-    table.caption = (f"{len(stale)} stale field(s)" if stale else "all fields fresh") + \
+    table.caption = ("the system is gone" if s.get("system") == "gone" else
+                     f"{len(stale)} stale field(s)" if stale else "all fields fresh") + \
         "  (Ctrl-C quits)"
     return table

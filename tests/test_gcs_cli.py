@@ -181,7 +181,7 @@ def test_watch_json_is_one_object_a_line_and_status_a_block():
     assert json.loads(s.getvalue())["stale_s"] == {"rover_position_ned_m": 3.25}
     text = format_status(SNAP)
     assert "position   [0.1, 0.2, -1.5] m NED" in text and "  > takeoff complete" in text
-    assert "[1, 2, -0.3] m NED (stale 3.2 s)  mode AUTO" in text
+    assert "[1, 2, -0.3] m NED (stale 3.2 s)  v ?  mode AUTO" in text
 
 
 def test_watch_on_a_terminal_is_drawn_by_rich_in_place():

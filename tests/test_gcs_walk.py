@@ -314,3 +314,165 @@ def test_the_lockstep_figures_end_at_the_touchdown(tmp_path, monkeypatch):
                 if len(x) == len(t):                       # a series (not a marker line)
                     assert np.isnan(y[x > 1.5 + 1e-9]).all(), ln.get_label()
                     assert np.isfinite(y[x <= 1.5]).all(), ln.get_label()
+
+
+# ---------------------------------------------------------------------- item 5: status, takeoff
+def test_takeoff_waits_until_the_climb_has_settled():
+    """The old wait took z -1.454 m at vz -0.062 m/s (still climbing) for the hover."""
+    from gcs.actions import ClimbSettled
+    g = SimpleNamespace(last={})
+    ok = ClimbSettled(g, 1, 0.0, 1.5)
+    lp = lambda ms, z, vz: SimpleNamespace(time_boot_ms=ms, z=z, vz=vz)   # noqa: E731
+    assert not ok(lp(1000, -1.454, -0.062))
+    assert not ok(lp(1100, -1.48, -0.04))
+    assert not ok(lp(1200, -1.49, -0.02))            # settled from here ...
+    assert not ok(lp(1500, -1.495, -0.01))
+    assert not ok(lp(1650, -1.46, 0.01))             # ... but 4 cm off: again
+    assert not ok(lp(1700, -1.498, 0.0))
+    assert not ok(lp(2100, -1.501, 0.001))
+    assert ok(lp(2200, -1.50, 0.0))                  # 0.5 s settled
+    # the vehicle's own height (MIS_TAKEOFF_ALT above the ask), in AUTO.LOITER
+    hb = M.MAVLink_heartbeat_message(2, 12, 0, 4 << 16 | 3 << 24, 3, 3)
+    g = SimpleNamespace(last={(1, "HEARTBEAT"): hb})
+    ok = ClimbSettled(g, 1, 0.0, 0.1)
+    assert not ok(lp(0, -2.5, 0.0)) and ok(lp(600, -2.5, 0.0))
+
+
+def _lp(src, x, vx):
+    m = M.MAVLink_local_position_ned_message(1000, x, 0.0, -0.3, vx, 0.1, 0.0)
+    m._header = SimpleNamespace(srcSystem=src, srcComponent=1)
+    return m
+
+
+class SnapLink:
+    """What snapshot() reads of a GcsLink: ``last``, the vehicle times, texts."""
+
+    def __init__(self, last, vehicle_ms=None):
+        self.last, self.vehicle_ms, self.text_log = last, vehicle_ms or {}, []
+
+    def pump(self, timeout):
+        time.sleep(timeout)
+
+    def vehicle_s(self, sysid=1):
+        v = self.vehicle_ms.get(sysid)
+        return None if v is None else v[0] / 1000.0
+
+
+SESSION = {"drone_id": 1, "rover_id": 2, "connect": "udpin:127.0.0.1:1"}
+
+
+def test_the_rovers_velocity_is_its_own_telemetry():
+    """The row showed the drone's EHGO estimate of it (0 until it follows)."""
+    from gcs.status import snapshot
+    from gcs.view import format_status
+    g = SnapLink({(2, "LOCAL_POSITION_NED"): _lp(2, 1.0, 0.3),
+                  (1, "LOCAL_POSITION_NED"): _lp(1, 0.0, 0.0)}, {1: (5000, 0.0)})
+    g.ehgo = {"rov_vel": [0.0, 0.0, 0.0]}
+    s = snapshot(SESSION, g, 0.0)
+    assert s["rover_velocity_ned_mps"] == [0.3, 0.1, 0.0]
+    text = format_status(s)
+    assert "v [0.3, 0.1, 0.0] m/s" in text and "rover v estimate [0.0, 0.0, 0.0]" in text
+
+
+def test_status_says_why_vehicle_time_is_held():
+    from gcs.status import snapshot
+    from gcs.view import format_line, format_status
+    hb = M.MAVLink_heartbeat_message(2, 12, 0, 4 << 16 | 3 << 24, 3, 3)
+    session = dict(SESSION, seed=1, clock="lockstep", flags=" --instance 7")
+    s = snapshot(session, SnapLink({(1, "HEARTBEAT"): hb}), 0.0)
+    assert "gcs mission run --instance 7' joins the lockstep" in s["vehicle_time_held"]
+    assert format_status(s).startswith("clock      vehicle time held at 0 s: a seeded")
+    assert "vehicle time held at 0" in format_line(s)
+    s = snapshot(session, SnapLink({(1, "HEARTBEAT"): hb}, {1: (2500, 0.0)}), 0.0)
+    assert "vehicle_time_held" not in s and s["vehicle_time_s"] == 2.5   # it runs
+    s = snapshot(dict(SESSION), SnapLink({(1, "HEARTBEAT"): hb}), 0.0)
+    assert "vehicle_time_held" not in s                                  # not seeded
+
+
+def test_the_mocap_row_goes_stale_when_the_bridge_stops():
+    from gcs.status import snapshot
+    from gcs.view import format_status
+    g = SnapLink({})
+    stats = {"drone": {"rate_hz": 102, "age_s": 0.0}}
+    s = snapshot(dict(SESSION, namespace="sitl"), g, 0.0, zs=SimpleNamespace(get=None),
+                 stats=stats, heard={"bridge stats": time.monotonic() - 5})
+    assert s["stale_s"]["mocap"] >= 5 and "drone 102 Hz age 0 ms (stale" in format_status(s)
+
+
+def test_system_state_gone_and_new(tmp_path, monkeypatch):
+    from gcs import status as st
+    path = tmp_path / "s.json"
+    args = SimpleNamespace(session=str(path), instance=0)
+    session = {"run_dir": "r1", "procs": [{"pid": 11}], "flags": f" --session {path}"}
+    path.write_text(json.dumps(session))
+    monkeypatch.setattr(st, "proc_alive", lambda p: p["pid"] in alive)
+    alive = {11}
+    assert st.system_state(args, session)[0] == "running"
+    alive = set()
+    assert st.system_state(args, session) == ("gone", "its processes stopped")
+    path.unlink()
+    state, why = st.system_state(args, session)
+    assert state == "gone" and f"was removed ('gcs down --session {path}')" in why
+    path.write_text(json.dumps({"run_dir": "r2", "procs": [{"pid": 12}]}))
+    alive = {12}
+    assert st.system_state(args, session)[0] == "new"
+
+
+def test_watch_says_gone_and_never_mixes_the_next_sessions_values(monkeypatch, capsys):
+    """After 'gcs down' the watch showed the old values as stale (the mocap row fresh),
+    and after a new 'gcs up' mixed them with the new session's."""
+    from gcs import status as st
+    states = iter([("running", "")] * 2 + [("gone", "stopped ('gcs down')")] * 2
+                  + [("new", "a new 'gcs up'")] + [("running", "")] * 3)
+
+    def state(args, session):
+        for s in states:
+            return s
+        raise KeyboardInterrupt             # the user's Ctrl-C ends the watch
+    opened = []
+
+    class FakeWatch:
+        def __init__(self, args):
+            self.n = len(opened)
+            self.session = {"run_dir": f"r{self.n}", "flags": ""}
+            opened.append(self)
+
+        def snapshot(self, seconds):
+            s = {"time": 1e9, "system": "running", "run_dir": f"r{self.n}",
+                 "mode": "AUTO.LOITER"}
+            if self.n == 0:
+                s["position_ned_m"] = [9.0, 9.0, -1.0]     # only the old flight has one
+            return s
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(st, "Watch", FakeWatch)
+    monkeypatch.setattr(st, "system_state", state)
+    clock = iter(range(0, 100000))
+    monkeypatch.setattr(st.time, "monotonic", lambda: next(clock) * 0.25)
+    monkeypatch.setattr(st.time, "sleep", lambda s: None)
+    args = SimpleNamespace(json=True, duration=None, session=None, instance=0)
+    assert st.cmd_status(args, watch=True) == 0
+    lines = [json.loads(ln) for ln in capsys.readouterr().out.splitlines()]
+    kinds = [ln["system"] for ln in lines]
+    assert "gone" in kinds and kinds[0] == "running" and kinds[-1] == "running"
+    first_gone = kinds.index("gone")
+    gone = lines[first_gone]
+    assert set(gone) == {"time", "system", "reason", "session"}       # no values
+    assert "waiting for a new 'gcs up'" in gone["reason"]
+    after = lines[kinds.index("running", first_gone):]
+    assert after and all(ln["run_dir"] == "r1" and "position_ned_m" not in ln for ln in after)
+
+
+@pytest.mark.parametrize("argv", [
+    ["up", "--realtime", "--speed", "max"], ["up", "--signing-key", "abc"],
+    ["up", "--out", "nowhere"], ["--connect", "udpin:127.0.0.1:notaport", "status"],
+    ["failure", "mocap", "off", "--value", "1", "--value", "2", "--value", "3", "--value", "4"],
+])
+def test_every_command_line_gcs_judges_alone_exits_2(argv, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    from gcs import session as gs
+    monkeypatch.setattr(gs, "check_free", lambda ports, instance: None)
+    assert cli.main(["--instance", "9", *argv]) == 2, capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").glob("2*"))
