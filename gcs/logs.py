@@ -144,10 +144,12 @@ def _tracking(plt, run: Path, lp, rp):
     axs[0].set_ylabel("drone - rover (m)")
     axs[1].set_ylabel("m")
     axs[1].set_xlabel("t (s)")
-    axs[0].set_title(f"Tracking the rover ({run.name})")
+    axs[0].set_title(f"Tracking the rover ({run.name})" if len(rp) > 1 else
+                     f"Tracking the rover ({run.name}): no rover in the tlogs")
     for a in axs:
         a.grid(alpha=0.3)
-        a.legend(fontsize=7)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
     return fig
 
 
