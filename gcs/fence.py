@@ -19,7 +19,7 @@ from pathlib import Path
 
 from sitl_vehicle.mavlink.geodesy import local_to_global
 
-from .common import EXIT_OK, BadInput, CliError, say
+from .common import EXIT_OK, BadInput, say
 from .mission_proto import FENCE, clear, download_rows, global_fence, home_of, \
     read_plan_file, upload_rows
 from .plan import FenceCircle, FencePolygon, Plan, fence_fields, fence_from_fields, write_plan
@@ -47,7 +47,7 @@ def _points(t: dict, where: str, ned_key: str, deg_key: str, to_deg, single: boo
 
 def fence_from_toml(d: dict, path: str, to_deg) -> Plan:
     """A fence TOML's table as a Plan with only a fence; ``to_deg(n, e) -> (lat, lon)``.
-    CliError naming the table and key."""
+    BadInput (exit 2) naming the table and key."""
     known = {"polygon": {"inclusion", "ned_m", "lat_lon_deg"},
              "circle": {"inclusion", "center_ned_m", "center_lat_lon_deg", "radius_m"}}
     for k in d:
