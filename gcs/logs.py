@@ -20,12 +20,14 @@ def runs(base: Path = Path("runs")) -> list[Path]:
     return sorted(found, key=lambda p: p.stat().st_mtime)
 
 
-def _pick(run: str | None) -> Path:
+def _pick(run: str | None, base: Path = Path("runs")) -> Path:
+    """RUN as given (a path), else by its name under runs/ (``20261218-084649``, as the
+    figures and ``gcs log list`` name it); default the newest run."""
     if run:
-        p = Path(run)
-        if not p.exists():
-            raise CliError(f"no run folder {run}")
-        return p
+        for p in (Path(run), base / run):
+            if p.is_dir():
+                return p
+        raise CliError(f"no run folder {run} (nor {base / run}); 'gcs log list' shows them")
     all_runs = runs()
     if not all_runs:
         raise CliError("no run folders with tlogs under runs/")
@@ -61,8 +63,8 @@ def cmd_log(args) -> int:
         return EXIT_OK
     run = _pick(args.run)
     if args.action == "export":
-        n = 0
         for tl in sorted(run.glob("*.tlog")):
+            n = 0
             out_dir = run / f"{tl.stem}_csv"
             out_dir.mkdir(exist_ok=True)
             for typ, msgs in read_tlog(tl).items():
@@ -74,7 +76,7 @@ def cmd_log(args) -> int:
                         w.writerow([f"{m._timestamp:.6f}", m.get_srcSystem(),
                                     m.get_srcComponent(), *[_plain(getattr(m, k)) for k in fields]])
                 n += 1
-            say(f"exported {tl.name} -> {out_dir}/ ({n} message types so far)")
+            say(f"exported {tl.name} -> {out_dir}/ ({n} message type{'s' if n != 1 else ''})")
         return EXIT_OK
     files = plot_run(run)
     for f in files:
@@ -142,11 +144,18 @@ def _tracking(plt, run: Path, lp, rp):
     axs[0].set_ylabel("drone - rover (m)")
     axs[1].set_ylabel("m")
     axs[1].set_xlabel("t (s)")
-    axs[0].set_title(f"Tracking the rover ({run.name})")
+    axs[0].set_title(f"Tracking the rover ({run.name})" if len(rp) > 1 else
+                     f"Tracking the rover ({run.name}): no rover in the tlogs")
     for a in axs:
         a.grid(alpha=0.3)
-        a.legend(fontsize=7)
+        if a.get_legend_handles_labels()[0]:
+            a.legend(fontsize=7)
     return fig
+
+
+# the rotational estimate is about the body axes, the translational one along NED
+AXIS_LABELS = {"VSIG_XI": ("roll", "pitch", "yaw"),
+               "SIG_RHO": ("x (north)", "y (east)", "z (down)")}
 
 
 def _disturbances(plt, dv, sysid: int, t0: float):
@@ -156,7 +165,7 @@ def _disturbances(plt, dv, sysid: int, t0: float):
         s = np.array([(m._timestamp, m.x, m.y, m.z) for m in dv
                       if m.name == name and m.get_srcSystem() == sysid])
         if len(s):
-            for i, lab in enumerate(("x / roll", "y / pitch", "z / yaw")):
+            for i, lab in enumerate(AXIS_LABELS[name]):
                 ax.plot(s[:, 0] - t0, s[:, i + 1], lw=0.8, label=lab)
         ax.set_ylabel(unit)
         ax.set_title(f"{name}: the EHGO's {'rotational' if name == 'VSIG_XI' else 'translational'}"
