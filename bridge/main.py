@@ -90,6 +90,8 @@ class Bridge:
                                  srcComponent=COMPANION_COMPONENT)
         self.parser = M.MAVLink(None)
         self.parser.robust_parsing = True
+        self._st_parts: dict[int, str] = {}     # STATUSTEXT chunks by id
+        self._last_refusal = ""
         self.undecodable_requests = 0
         self.bad_mavlink = 0
         self.follower: LockstepFollower | None = None
@@ -184,6 +186,28 @@ class Bridge:
                     v.landed_state = m.landed_state
                     v.in_air = m.landed_state in (2, 3, 4)
                     v.heard_s = self.now()
+                elif t == "STATUSTEXT":
+                    self._statustext_in(m)
+                elif t == "COMMAND_ACK" and m.result == M.MAV_RESULT_DENIED and \
+                        m.command in (M.MAV_CMD_DO_FOLLOW, M.MAV_CMD_NAV_LAND):
+                    what = "FOLLOW_TARGET" if m.command == M.MAV_CMD_DO_FOLLOW else "PRECLAND"
+                    with self.lock:
+                        self.sup.refused(what, self._last_refusal or "denied")
+
+    def _statustext_in(self, m) -> None:
+        """The vehicle's texts (chunked as MAVLink 2 does: by id, a chunk of under 50
+        characters the last): the last refusal is kept, as the reason of a DENIED ACK
+        (the vehicle says it just before the ACK)."""
+        text = m.text if isinstance(m.text, str) else m.text.decode("utf-8", "replace")
+        text = text.rstrip("\x00")
+        sid = getattr(m, "id", 0)
+        part = self._st_parts.get(sid, "") + text if sid else text
+        if sid and len(text) >= 50:
+            self._st_parts = {sid: part}
+            return
+        self._st_parts = {}
+        if "refused: " in part:
+            self._last_refusal = part.split("refused: ", 1)[1]
 
     def _inputs(self) -> Inputs:
         now = self.clock()

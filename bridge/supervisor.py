@@ -134,11 +134,18 @@ class Supervisor:
         self._abort(reason)
         return True, "aborting"
 
+    def refused(self, what: str, reason: str) -> None:
+        """The vehicle DENIED the supervisor's FOLLOW_TARGET or PRECLAND (outside its
+        envelope, with its reason): the landing ends there, the vehicle holding, and the
+        ground station is told why, instead of the supervisor asking each second."""
+        if self.phase in (Phase.APPROACH, Phase.LANDING):
+            self._abort(f"the vehicle refused {what}: {reason}")
+
     def _abort(self, reason: str) -> None:
         self.phase = Phase.ABORTED
         self.reason = reason
         self.t_last_cmd = -math.inf
-        if reason.startswith("the vehicle left"):
+        if reason.startswith(("the vehicle left", "the vehicle refused")):
             self._say(f"landing aborted: {reason}; leaving the vehicle to it")
         else:
             self._say(f"landing aborted: {reason}; climbing to a safe height and holding")
@@ -211,7 +218,7 @@ class Supervisor:
                 out.append(Action("disarm"))
                 self.t_last_cmd = inp.t_s
         if self.phase is Phase.ABORTED and v.in_air and self.t_last_cmd == -math.inf and \
-                not self.reason.startswith("the vehicle left"):
+                not self.reason.startswith(("the vehicle left", "the vehicle refused")):
             ref = inp.drone_p if inp.drone_p is not None else np.zeros(3)
             z_plat = inp.rover_p[2] if inp.rover_p is not None else 0.0
             out.append(Action("hold_at", (float(ref[0]), float(ref[1]),

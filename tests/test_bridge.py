@@ -109,6 +109,18 @@ def test_supervisor_refuses_and_aborts():
     assert sup.phase is Phase.ABORTED and "drone" in sup.reason
 
 
+def test_a_landing_the_vehicle_refuses_ends_with_its_reason_and_no_command_after():
+    sup = Supervisor(SupervisorParams(LANDING))
+    assert sup.request(_inp(0.0))[0]
+    acts = sup.step(_inp(0.1))
+    assert [a.kind for a in acts] == ["follow"]
+    sup.refused("FOLLOW_TARGET", "the rover accelerates at 6.2 m/s^2 RMS")
+    assert sup.phase is Phase.ABORTED
+    assert sup.reason == "the vehicle refused FOLLOW_TARGET: the rover accelerates at 6.2 m/s^2 RMS"
+    # the vehicle holds where it is: the supervisor neither asks again nor moves it
+    assert sup.step(_inp(1.5)) == [] and sup.step(_inp(3.0)) == []
+
+
 @pytest.mark.processes
 def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
     """Ten seconds of the vehicles' motion capture through the bridge into a UDP

@@ -155,3 +155,49 @@ def test_up_in_a_scenario_world_then_land_on_the_rover(tmp_path):
         gcs(session, "down")
         for log in (tmp_path / "run").glob("*.log"):
             print(f"--- {log.name}\n{log.read_text()[-3000:]}")
+
+
+def test_a_labs_motion_capture_over_the_processes_refused_outside_then_landed(tmp_path):
+    """Robust by default, over real processes: `gcs up --scenario lab_mocap.toml` (1 mm,
+    50 ms late, jitter, loss; nothing told to the vehicle). Outside the envelope (the
+    tilt limit set to 5 deg: the rover's acceleration is past what it can follow) the
+    landing is refused with the reason and the drone holds; inside, it lands within 5 cm."""
+    session = tmp_path / "session.json"
+    r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
+            str(tmp_path / "run"), "--scenario", "configs/scenarios/lab_mocap.toml")
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        s = None
+        for _ in range(80):                       # until the first status has the rover
+            r = gcs(session, "status", "--json")
+            if r.returncode == 0:
+                s = json.loads(r.stdout.strip().splitlines()[-1])
+                if s.get("rover_position_ned_m") and s.get("mode") == "AUTO.LOITER":
+                    break
+            time.sleep(0.25)
+        assert s is not None and s["mode"] == "AUTO.LOITER", s
+        assert gcs(session, "param", "set", "CTL_TILT_MAX", "5").returncode == 0
+        time.sleep(2.0)                           # the rover's motion measured against it
+        r = gcs(session, "land", "--on-rover")
+        assert r.returncode == 1, r.stdout + r.stderr
+        assert "accelerates at" in r.stdout + r.stderr and "5 deg tilt limit" in \
+            r.stdout + r.stderr, r.stdout + r.stderr
+        s = json.loads(gcs(session, "status", "--json").stdout.strip().splitlines()[-1])
+        assert s["mode"] == "AUTO.LOITER" and s["armed"], s     # it holds
+        assert gcs(session, "param", "set", "CTL_TILT_MAX", "45").returncode == 0
+        r = None
+        for _ in range(10):        # asked again until the rover's measured motion calms
+            r = gcs(session, "land", "--on-rover")
+            if r.returncode == 0 or "refused" not in r.stdout + r.stderr:
+                break
+            time.sleep(1.0)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "landed on the rover" in r.stdout, r.stdout
+        horiz = float(r.stdout.split("cm horizontal")[0].rsplit("(", 1)[1])
+        assert horiz < 5.0, r.stdout
+        log = (tmp_path / "run" / "vehicle.log").read_text()
+        assert "observer epsilon" in log or "motion capture late" in log
+    finally:
+        gcs(session, "down")
+        for log in (tmp_path / "run").glob("*.log"):
+            print(f"--- {log.name}\n{log.read_text()[-3000:]}")
