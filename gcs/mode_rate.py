@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from sitl_vehicle.core.modes import FlightMode
-from sitl_vehicle.processes.rover import MODES as ROVER_MODES
+from sitl_vehicle.mavlink.rover_server import ROVER_MODES
 
 from .actions import report_result
 from .common import EXIT_OK, BadInput, say

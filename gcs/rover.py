@@ -7,7 +7,7 @@ import sys
 import time
 
 from sitl_vehicle.core.modes import MavResult
-from sitl_vehicle.processes.rover import CMD_SET_PATH, MODES as ROVER_MODES
+from sitl_vehicle.mavlink.rover_server import CMD_SET_PATH, ROVER_MODES
 from sitl_vehicle.world.rover import CODES, EXTERNAL
 
 from .common import EXIT_OK, CliError, say

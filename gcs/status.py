@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from sitl_vehicle.processes.rover import MODES as ROVER_MODES
+from sitl_vehicle.mavlink.rover_server import ROVER_MODES
 
 from .common import EXIT_OK
 from .link import armed, landed_name, mode_name

@@ -1,11 +1,11 @@
 """``sitl-vehicle rover``: the ground rover with the landing platform, a MAVLink
 vehicle of its own (MAV_TYPE_GROUND_ROVER, system id 2 by default).
 
-Modes (PX4 custom-mode encoding): MANUAL (1, 0) driven by MANUAL_CONTROL (x: north,
-y: east, +-1000 = full speed; stops 0.5 s after the last message), AUTO (4, 4) runs
-the configured scripted path from where the rover is, HOLD (4, 3) stops. It
-publishes its motion-capture pose and its truth on zenoh and reports its position
-over MAVLink.
+The wiring of the process: its sockets, zenoh, logs and clock, and the rover's motion
+in its modes (MANUAL stops 0.5 s after the last MANUAL_CONTROL, AUTO runs the scripted
+path from where the rover is, HOLD stops). Its MAVLink protocol (modes, commands,
+telemetry) is mavlink/rover_server.py. It publishes its motion-capture pose and its
+truth on zenoh and reports its position over MAVLink.
 """
 from __future__ import annotations
 
@@ -18,39 +18,17 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
 from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
+from sitl_vehicle.mavlink.rover_server import RoverServer
 from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.sync import Participants, decode, done_key, encode, publisher, tick_key
-from sitl_vehicle.world.rover import CODES, EXTERNAL, make_path
-from sitl_vehicle.mavlink.geodesy import local_to_global
+from sitl_vehicle.world.rover import make_path
 
-MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}
 CLOCK_SLACK_S = 0.05       # --realtime: the rover's time this far behind the wall jumps
-CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 speed, param3 size
-PATH_CODES = {code: name for name, code in CODES.items() if code != EXTERNAL}
-
-
-MISSION_REQUESTS = ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL")
-
-def path_params(name: str, speed: float, size: float, platform_z: float, half: float,
-                heading_deg: float = 0.0):
-    """A scripted path by name with a mean speed (m/s) and a size (m)."""
-    from sitl_vehicle.config import RoverParams
-    speed = max(speed, 0.01)
-    shape = {"paper": {}, "static": {"position_ned_m": (0.0, 0.0)},
-             "line": {"start_ned_m": (0.0, 0.0), "heading_deg": heading_deg,
-                      "speed_mps": speed},
-             "circle": {"center_ned_m": (0.0, 0.0), "radius_m": size,
-                        "period_s": 2 * math.pi * size / speed},
-             # a Gerono eight of half-width A is about 6.1 A long
-             "figure8": {"center_ned_m": (0.0, 0.0), "size_m": size,
-                         "period_s": 6.1 * size / speed},
-             "random": {"center_ned_m": (0.0, 0.0), "extent_m": size, "speed_mps": speed}}[name]
-    return RoverParams(name, platform_z, half, shape)
+MANUAL_TIMEOUT_S = 0.5     # MANUAL: the rover stops this long after the last MANUAL_CONTROL
 
 
 class RoverVehicle:
@@ -85,7 +63,8 @@ class RoverVehicle:
         self.t = 0.0
         self.k = 0
         self.stop = False
-        self.announcer = Announcer("", self._send, lambda: self.t)
+        self.announcer = Announcer("", self.send_all, lambda: self.t)
+        self.server = RoverServer(self, cfg)
         self.seq = 0
         self.next_send = {k: 0.0 for k in cfg.rates}
         self.armed = False
@@ -165,14 +144,14 @@ class RoverVehicle:
                 with self.lock:
                     nxt = time.monotonic()
                     if nxt - self.last_tick_wall > 1.0 and nxt - self._beat > 1.0:
-                        self._send(self.msg_heartbeat())
+                        self.send_all(self.server.msg_heartbeat())
                         self._beat = nxt
                 continue
             r, _, _ = select.select(self.links, [], [], 0.005)
             with self.lock:
                 for ln in r:
                     for msg, addr in ln.recv():
-                        self.handle(msg, ln, addr)
+                        self.server.handle(msg, ln, addr)
                 now = time.monotonic()
                 if now >= nxt:
                     nxt = nxt + period if now - nxt < period else now + period
@@ -228,7 +207,7 @@ class RoverVehicle:
     def tick(self, t: float) -> None:
         for ln in self.links:
             for msg, addr in ln.recv():
-                self.handle(msg, ln, addr)
+                self.server.handle(msg, ln, addr)
         self.t = t
         if self.mode == "AUTO":
             pva = self.path.pva(t - self.auto_t0)
@@ -236,7 +215,7 @@ class RoverVehicle:
             self.p[2] = self.cfg.platform_z_m
             self.v = pva[3:6].copy()
         else:
-            if self.mode == "MANUAL" and t - self.manual[2] < 0.5:
+            if self.mode == "MANUAL" and t - self.manual[2] < MANUAL_TIMEOUT_S:
                 target = np.array([self.manual[0], self.manual[1], 0.0])
             else:
                 target = np.zeros(3)
@@ -260,105 +239,27 @@ class RoverVehicle:
                            f",{self.mode}\n")
         self.k += 1
 
-    def handle(self, msg, link, addr) -> None:
-        try:
-            typ = msg.get_type()
-            if typ == "MANUAL_CONTROL":
-                if msg.target in (0, self.cfg.system_id):
-                    s = self.cfg.max_speed_mps / 1000.0
-                    x = max(-1000, min(1000, msg.x))
-                    y = max(-1000, min(1000, msg.y))
-                    self.manual = (x * s, y * s, self.t)
-            elif typ in ("COMMAND_LONG", "COMMAND_INT"):
-                if msg.target_system in (0, self.cfg.system_id):
-                    self._command(msg, link, addr)
-            elif typ in MISSION_REQUESTS and msg.target_system == self.cfg.system_id:
-                self._mission(msg, link, addr)
-        except Exception as e:
-            self.say(f"rejected {msg.get_type()}: {e}"[:150])
+    # ------------------------------------------------------------------ for the server
+    def drive(self, vn: float, ve: float) -> None:
+        """MANUAL: drive at (vn, ve) m/s until MANUAL_TIMEOUT_S from now."""
+        self.manual = (vn, ve, self.t)
 
-    def _mission(self, msg, link, addr) -> None:
-        """The rover drives its scenario path and keeps no plan: a download finds an
-        empty one, and an upload or a clear is refused at once (MAV_MISSION_UNSUPPORTED)
-        rather than left to the client's timeout."""
-        src = (msg.get_srcSystem(), msg.get_srcComponent())
-        mt = getattr(msg, "mission_type", 0)
-        if msg.get_type() == "MISSION_REQUEST_LIST":
-            link.send(M.MAVLink_mission_count_message(*src, 0, mt), addr)
-            return
-        link.send(M.MAVLink_mission_ack_message(*src, M.MAV_MISSION_UNSUPPORTED, mt), addr)
-        self.say("rover: no mission or fence plans (it drives its path; see gcs rover)",
-                 "warning")
+    def set_mode(self, name: str) -> None:
+        self.mode = name
+        if name == "AUTO":
+            self._start_auto()
 
-    def _command(self, msg, link, addr) -> None:
-        res = M.MAV_RESULT_UNSUPPORTED
-        if msg.command == M.MAV_CMD_DO_SET_MODE:
-            want = (int(msg.param2), int(msg.param3)) if math.isfinite(msg.param2) and \
-                math.isfinite(msg.param3) else None
-            name = next((n for n, v in MODES.items() if v == want), None)
-            if name is None:
-                res = M.MAV_RESULT_DENIED
-                self.say(f"rover: unknown mode {want}")
-            else:
-                res = M.MAV_RESULT_ACCEPTED
-                if name != self.mode:
-                    self.mode = name
-                    if name == "AUTO":
-                        self._start_auto()
-                    self.say(f"rover mode {name}")
-                    self._send(self.msg_heartbeat())
-        elif msg.command == CMD_SET_PATH:
-            code = int(msg.param1) if math.isfinite(msg.param1) else -1
-            if code not in PATH_CODES or not (math.isfinite(msg.param2) and msg.param2 > 0):
-                res = M.MAV_RESULT_DENIED
-                self.say("rover: set path needs param1 in 0-5 and param2 (speed) > 0")
-            else:
-                size = msg.param3 if math.isfinite(msg.param3) and msg.param3 > 0 else 1.2
-                rp = path_params(PATH_CODES[code], msg.param2, size, self.cfg.platform_z_m,
-                                 self.cfg.path.platform_half_size_m,
-                                 msg.param4 if math.isfinite(msg.param4) else 0.0)
-                self.path = make_path(rp, self.rng)
-                self.mode = "AUTO"
-                self._start_auto()
-                res = M.MAV_RESULT_ACCEPTED
-                self.say(f"rover path {PATH_CODES[code]} at {msg.param2:.2f} m/s")
-                self._send(self.msg_heartbeat())
-        elif msg.command == M.MAV_CMD_COMPONENT_ARM_DISARM:
-            self.armed = msg.param1 == 1
-            res = M.MAV_RESULT_ACCEPTED
-        elif msg.command == M.MAV_CMD_INJECT_FAILURE:
-            res = self._inject_failure(msg)
-        elif msg.command == M.MAV_CMD_REQUEST_MESSAGE:
-            res = M.MAV_RESULT_ACCEPTED if int(msg.param1) in (0, 32, 33) else \
-                M.MAV_RESULT_UNSUPPORTED
-            if int(msg.param1) == 32:
-                link.send(self.msg_local_position_ned(), addr)
-        link.send(M.MAVLink_command_ack_message(msg.command, res, 0, 0, msg.get_srcSystem(),
-                                                msg.get_srcComponent()), addr)
-
-    def _inject_failure(self, msg) -> int:
-        """MAV_CMD_INJECT_FAILURE: the rover's motion capture (failures.py)."""
-        from sitl_vehicle.world.failures import UNIT_VIO, inject_mocap
-        from sitl_vehicle.mavlink.px4 import command_params
-        p = [float(v) for v in command_params(msg)]
-        if not self.cfg.failure_injection:
-            self.say("rover: failure injection is off (rover.failure_injection)")
-            return M.MAV_RESULT_DENIED
-        if p[0] != UNIT_VIO:
-            self.say(f"rover: inject failure: unit {p[0]:g} not simulated (6 motion capture)")
-            return M.MAV_RESULT_UNSUPPORTED
-        faults, res, text = inject_mocap(self.emulator.faults, self.cfg.mocap, self.t, p)
-        if int(res) == M.MAV_RESULT_ACCEPTED:
-            self.emulator.faults = faults
-            text = f"failure injected: {text}"
-        self.say(f"rover: {text}")
-        return int(res)
+    def set_path(self, path) -> None:
+        """Drive ``path`` (world/rover.py) in AUTO from where the rover is."""
+        self.path = path
+        self.mode = "AUTO"
+        self._start_auto()
 
     def say(self, text: str, severity: str = "info") -> None:
         """STATUSTEXT (chunked, mavlink/statustext.py) and the console."""
         self.announcer.say(text, severity)
 
-    def _send(self, msg) -> None:
+    def send_all(self, msg) -> None:
         for ln in getattr(self, "links", []):
             ln.send(msg)
 
@@ -367,25 +268,7 @@ class RoverVehicle:
             if rate <= 0 or t + 1e-9 < self.next_send[name]:
                 continue
             self.next_send[name] = t + 1.0 / rate
-            self._send(getattr(self, f"msg_{name}")())
-
-    def msg_heartbeat(self):
-        main, sub = MODES[self.mode]
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (M.MAV_MODE_FLAG_SAFETY_ARMED if self.armed
-                                                      else 0)
-        return M.MAVLink_heartbeat_message(M.MAV_TYPE_GROUND_ROVER, M.MAV_AUTOPILOT_PX4, base,
-                                           main << 16 | sub << 24, M.MAV_STATE_ACTIVE, 3)
-
-    def msg_local_position_ned(self):
-        return M.MAVLink_local_position_ned_message(int(self.t * 1000), *map(float, self.p),
-                                                    *map(float, self.v))
-
-    def msg_global_position_int(self):
-        lat, lon, alt = local_to_global(self.cfg.origin, self.p)
-        return M.MAVLink_global_position_int_message(
-            int(self.t * 1000), int(lat * 1e7), int(lon * 1e7), int(alt * 1000),
-            int(-self.p[2] * 1000), int(self.v[0] * 100), int(self.v[1] * 100), 0,
-            int(math.degrees(self.yaw) % 360 * 100))
+            self.send_all(self.server.message(name))
 
 
 def rover_with_scenario(cfg: RoverSitlConfig, sc) -> RoverSitlConfig:
