@@ -19,13 +19,11 @@ import socket
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from sitl_vehicle.config import CONFIG_DIR, ConfigError, _Table, _read_toml
-from sitl_vehicle.config import _apply_overrides, _guidance, _signing_key, _zenoh
+from sitl_vehicle.config import CONFIG_DIR, ConfigError, load_bridge_sitl
 from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.sync import DEFAULT_TIMEOUT_S
 from sitl_vehicle.zenoh_io import open_session
@@ -37,43 +35,6 @@ from .supervisor import Inputs, Supervisor, SupervisorParams, VehicleView
 
 STALL_S = 0.25        # a gap this long between two loop iterations: the bridge stalled
 REPORT_AFTER_S = 0.3  # the backlog's drops are counted this long after the stall
-
-
-def load_bridge_config(path, overrides=None) -> dict:
-    path = Path(path)
-    f = str(path)
-    raw = _read_toml(path)
-    gpath = path.parent / _Table(raw, f, "").string("guidance")
-    tables = {"scenario": raw, "guidance": _read_toml(gpath)}
-    if overrides:
-        _apply_overrides(tables, overrides)
-    top = _Table(raw, f, "")
-    top.string("guidance")
-    ident, link, sup, zt = (top.table(k) for k in ("identity", "mavlink", "supervisor", "zenoh"))
-    cfg = {
-        "namespace": ident.string("namespace"),
-        "system_id": ident.integer("system_id", 1, 254),
-        "rover_id": ident.integer("rover_id", 1, 254),
-        "drone_body": ident.string("drone_body"),
-        "rover_body": ident.string("rover_body"),
-        "vehicle_port": link.integer("vehicle_port", 1, 65535),
-        "gcs_port": link.integer("gcs_port", 0, 65535),
-        "max_age_s": sup.num("max_sample_age_s", 0.001, 10.0),
-        "lost_timeout_s": sup.num("lost_timeout_s", 0.01, 10.0),
-        "safe_height_m": sup.num("safe_height_m", 0.1, 50.0),
-        "stats_hz": sup.num("stats_hz", 0.1, 100.0),
-        "zenoh_mode": zt.string("mode", ("peer", "client")),
-        "zenoh": _zenoh(_Table({k: zt.data[k] for k in ("listen", "connect", "config")
-                                if k in zt.data},
-                               f, "zenoh")),
-        "landing": _guidance(_Table(tables["guidance"], str(gpath), "")).landing,
-        "signing_key": _signing_key(top),
-    }
-    zt.seen.update({"listen", "connect", "config"})
-    for t in (ident, link, sup, zt):
-        t.done()
-    top.done()
-    return cfg
 
 
 class Bridge:
@@ -433,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.listen:
         sets.append("zenoh.listen=" + json.dumps(args.listen))
     try:
-        cfg = load_bridge_config(args.config, sets)
+        cfg = load_bridge_sitl(args.config, sets)
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -1,6 +1,8 @@
 """The house rules the architecture section of the README states, checked on the
 source: no import circles (lazy imports inside functions count), the flight core
-imports nothing of the edges, config is a leaf, and no source file is over 600 lines."""
+imports nothing of the edges, config is a leaf, gcs and bridge never import a process
+(sitl_vehicle.processes: protocol lives in mavlink/), no private (underscore) name is
+imported from another package, and no source file is over 600 lines."""
 import ast
 from pathlib import Path
 
@@ -101,3 +103,40 @@ def test_no_source_file_over_600_lines():
     long = [(str(f.relative_to(ROOT)), n) for f in _modules().values()
             if (n := len(f.read_text().splitlines())) > 600]
     assert not long, long
+
+
+def test_gcs_and_bridge_never_import_a_process():
+    g = _graph()
+    for m, deps in g.items():
+        if m.split(".")[0] in ("gcs", "bridge"):
+            bad = [d for d in deps if d.startswith("sitl_vehicle.processes")]
+            assert not bad, f"{m} imports {bad} (take protocol from sitl_vehicle.mavlink)"
+
+
+def _package(name: str, f: Path) -> str:
+    return name if f.name == "__init__.py" else name.rsplit(".", 1)[0]
+
+
+def test_no_private_name_imported_across_packages():
+    """``from a.b import _x`` only inside the package a.b belongs to (config's modules
+    share their table reader; bridge/main.py asks config's public loaders)."""
+    mods = _modules()
+    known = set(mods)
+    bad = []
+    for name, f in mods.items():
+        pkg = _package(name, f)
+        for node in ast.walk(ast.parse(f.read_text())):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            base = node.module or ""
+            if node.level:
+                up = pkg.split(".")[:len(pkg.split(".")) - node.level + 1]
+                base = ".".join(up + ([base] if base else []))
+            if base not in known:
+                continue
+            src_pkg = _package(base, mods[base])
+            for a in node.names:
+                private = a.name.startswith("_") and not a.name.startswith("__")
+                if private and src_pkg != pkg:
+                    bad.append(f"{name} imports {base}.{a.name}")
+    assert not bad, bad

@@ -8,22 +8,21 @@ module can import its configuration types from here. The modules:
 * ``model``: the vehicle, gains and guidance (landing) files;
 * ``world``: the rover path, disturbances and the motion-capture model;
 * ``scenario``: lockstep scenario files (``configs/scenarios/``);
-* ``sitl``: the drone and rover processes' files (``configs/sitl/``) and the vehicle
-  settings, failsafe action names and signing key they carry.
+* ``sitl``: the drone, rover and bridge processes' files (``configs/sitl/``) and the
+  vehicle settings, failsafe action names and signing key they carry.
 
 Every key is required; an unknown, missing, mistyped or out-of-range key raises
 :class:`ConfigError`, whose message names the file and the key.
 """
 from sitl_vehicle.config.model import (LANDING_RULES, GainParams, GuidanceParams, LandingParams,
-                                       SaturationBounds, VehicleParams, _gains, _guidance,
-                                       _vehicle, load_gains, load_guidance, load_vehicle)
+                                       SaturationBounds, VehicleParams, load_gains,
+                                       load_guidance, load_vehicle)
 from sitl_vehicle.config.scenario import MISSION_KINDS, Scenario, load_scenario, with_gains
 from sitl_vehicle.config.sitl import (FS_ACTION_NAMES, RATE_KEYS, ROVER_MODES, DroneSitlConfig,
                                       Origin, RoverSitlConfig, VehicleSettings, ZenohEndpoints,
-                                      _signing_key, _zenoh, load_drone_sitl, load_rover_sitl,
+                                      load_bridge_sitl, load_drone_sitl, load_rover_sitl,
                                       parse_key)
-from sitl_vehicle.config.tables import (CONFIG_DIR, ConfigError, _apply_overrides, _read_toml,
-                                        _Table)
+from sitl_vehicle.config.tables import CONFIG_DIR, ConfigError, read_toml
 from sitl_vehicle.config.world import (DEFAULT_ATTITUDE_ESTIMATE, DEFAULT_MOCAP,
                                        DEFAULT_MOCAP_RATE_HZ, ROVER_TRAJECTORIES,
                                        AttitudeEstimate, DisturbanceParams, Glitch, Gust,
@@ -33,12 +32,9 @@ __all__ = [
     "AttitudeEstimate", "CONFIG_DIR", "ConfigError", "DEFAULT_ATTITUDE_ESTIMATE",
     "DEFAULT_MOCAP", "DEFAULT_MOCAP_RATE_HZ", "DisturbanceParams", "DroneSitlConfig",
     "FS_ACTION_NAMES", "GainParams", "Glitch", "GuidanceParams", "Gust", "LANDING_RULES",
-    "LandingParams", "load_drone_sitl", "load_gains", "load_guidance", "load_rover_sitl",
-    "load_scenario", "load_vehicle", "MISSION_KINDS", "MocapFaults", "Origin", "parse_key",
-    "RATE_KEYS", "ROVER_MODES", "ROVER_TRAJECTORIES", "RoverParams", "RoverSitlConfig",
-    "SaturationBounds", "Scenario", "VehicleParams", "VehicleSettings", "Window",
-    "with_gains", "ZenohEndpoints",
-    # the table reader, for bridge/main.py's own file
-    "_Table", "_apply_overrides", "_gains", "_guidance", "_read_toml", "_signing_key",
-    "_vehicle", "_zenoh",
+    "LandingParams", "load_bridge_sitl", "load_drone_sitl", "load_gains", "load_guidance",
+    "load_rover_sitl", "load_scenario", "load_vehicle", "MISSION_KINDS", "MocapFaults",
+    "Origin", "parse_key", "RATE_KEYS", "read_toml", "ROVER_MODES", "ROVER_TRAJECTORIES",
+    "RoverParams", "RoverSitlConfig", "SaturationBounds", "Scenario", "VehicleParams",
+    "VehicleSettings", "Window", "with_gains", "ZenohEndpoints",
 ]

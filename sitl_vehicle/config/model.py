@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, _read_toml
+from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, read_toml
 
 
 @dataclass(frozen=True)
@@ -208,17 +208,17 @@ def _guidance(t: _Table) -> GuidanceParams:
 
 def load_vehicle(path: str | Path) -> VehicleParams:
     path = Path(path)
-    return _vehicle(_Table(_read_toml(path), str(path), ""))
+    return _vehicle(_Table(read_toml(path), str(path), ""))
 
 
 def load_gains(path: str | Path) -> GainParams:
     path = Path(path)
-    return _gains(_Table(_read_toml(path), str(path), ""))
+    return _gains(_Table(read_toml(path), str(path), ""))
 
 
 def load_guidance(path: str | Path) -> GuidanceParams:
     path = Path(path)
-    return _guidance(_Table(_read_toml(path), str(path), ""))
+    return _guidance(_Table(read_toml(path), str(path), ""))
 
 
 FILE_KINDS = ("vehicle", "gains", "guidance")
@@ -235,7 +235,7 @@ def _load_refs(path: Path, top: _Table, overrides: list[str] | None,
             raise ConfigError(f"unknown file kind {k!r} ({', '.join(FILE_KINDS)})")
         if v is not None:
             refs[k] = Path(v)
-    tables = {"scenario": top.data, **{k: _read_toml(p) for k, p in refs.items()}}
+    tables = {"scenario": top.data, **{k: read_toml(p) for k, p in refs.items()}}
     if overrides:
         _apply_overrides(tables, overrides)
     return (_vehicle(_Table(tables["vehicle"], str(refs["vehicle"]), "")),

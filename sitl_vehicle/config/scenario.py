@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from sitl_vehicle.config.model import GainParams, GuidanceParams, VehicleParams, _load_refs
-from sitl_vehicle.config.tables import ConfigError, _read_toml, _Table
+from sitl_vehicle.config.tables import ConfigError, read_toml, _Table
 from sitl_vehicle.config.world import (DEFAULT_ATTITUDE_ESTIMATE, DEFAULT_MOCAP,
                                        DEFAULT_MOCAP_RATE_HZ, AttitudeEstimate,
                                        DisturbanceParams, MocapFaults, RoverParams,
@@ -138,7 +138,7 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None,
     ``files`` replaces the vehicle, gains or guidance file the scenario names."""
     path = Path(path)
     f = str(path)
-    raw = _read_toml(path)
+    raw = read_toml(path)
     if "noise" in raw:
         raise ConfigError(_noise_moved(f, raw))
     top = _Table(raw, f, "")

@@ -1,13 +1,14 @@
-"""The SITL processes' files (``configs/sitl/``): the drone (``sitl-vehicle``) and the
-rover (``sitl-vehicle rover``), with their identity, ports, rates, zenoh endpoints,
-failsafe and flight settings."""
+"""The SITL processes' files (``configs/sitl/``): the drone (``sitl-vehicle``), the
+rover (``sitl-vehicle rover``) and the bridge (``sitl-bridge``), with their identity,
+ports, rates, zenoh endpoints, failsafe and flight settings."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
 
-from sitl_vehicle.config.model import GainParams, GuidanceParams, VehicleParams, _load_refs
-from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, _read_toml
+from sitl_vehicle.config.model import (GainParams, GuidanceParams, VehicleParams, _guidance,
+                                       _load_refs)
+from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, read_toml
 from sitl_vehicle.config.world import (AttitudeEstimate, DisturbanceParams, MocapFaults,
                                        RoverParams, _attitude_estimate, _disturbance, _mocap,
                                        _rover)
@@ -185,7 +186,7 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
     """Load the configuration of the ``sitl-vehicle`` drone process."""
     path = Path(path)
     f = str(path)
-    top = _Table(_read_toml(path), f, "")
+    top = _Table(read_toml(path), f, "")
     vehicle, gains, guidance, _ = _load_refs(path, top, overrides)
     ident, world = top.table("identity"), top.table("world")
     ns = ident.string("namespace")
@@ -253,7 +254,7 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
     """Load the configuration of the ``sitl-vehicle rover`` process."""
     path = Path(path)
     f = str(path)
-    raw = _read_toml(path)
+    raw = read_toml(path)
     if overrides:
         _apply_overrides({"scenario": raw}, overrides)
     top = _Table(raw, f, "")
@@ -278,5 +279,46 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
         signing_key=_signing_key(top))
     ident.done(), rv.done()
     top.seen.add("log")
+    top.done()
+    return cfg
+
+
+def load_bridge_sitl(path: str | Path, overrides: list[str] | None = None) -> dict:
+    """Load the configuration of the ``sitl-bridge`` process (``configs/sitl/bridge.toml``
+    and the guidance file it names, whose landing settings the supervisor uses), as the
+    dict bridge/main.py runs on. ``overrides``: ``--set KEY=VALUE`` (``guidance.*`` to
+    the guidance file)."""
+    path = Path(path)
+    f = str(path)
+    raw = read_toml(path)
+    gpath = path.parent / _Table(raw, f, "").string("guidance")
+    tables = {"scenario": raw, "guidance": read_toml(gpath)}
+    if overrides:
+        _apply_overrides(tables, overrides)
+    top = _Table(raw, f, "")
+    top.string("guidance")
+    ident, link, sup, zt = (top.table(k) for k in ("identity", "mavlink", "supervisor", "zenoh"))
+    cfg = {
+        "namespace": ident.string("namespace"),
+        "system_id": ident.integer("system_id", 1, 254),
+        "rover_id": ident.integer("rover_id", 1, 254),
+        "drone_body": ident.string("drone_body"),
+        "rover_body": ident.string("rover_body"),
+        "vehicle_port": link.integer("vehicle_port", 1, 65535),
+        "gcs_port": link.integer("gcs_port", 0, 65535),
+        "max_age_s": sup.num("max_sample_age_s", 0.001, 10.0),
+        "lost_timeout_s": sup.num("lost_timeout_s", 0.01, 10.0),
+        "safe_height_m": sup.num("safe_height_m", 0.1, 50.0),
+        "stats_hz": sup.num("stats_hz", 0.1, 100.0),
+        "zenoh_mode": zt.string("mode", ("peer", "client")),
+        "zenoh": _zenoh(_Table({k: zt.data[k] for k in ("listen", "connect", "config")
+                                if k in zt.data},
+                               f, "zenoh")),
+        "landing": _guidance(_Table(tables["guidance"], str(gpath), "")).landing,
+        "signing_key": _signing_key(top),
+    }
+    zt.seen.update({"listen", "connect", "config"})
+    for t in (ident, link, sup, zt):
+        t.done()
     top.done()
     return cfg

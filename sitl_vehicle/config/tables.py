@@ -1,5 +1,6 @@
 """The TOML reading shared by every configuration file: :class:`ConfigError`, the
-validating table reader :class:`_Table`, file reading and ``--set`` overrides.
+validating table reader :class:`_Table`, file reading (:func:`read_toml`, public) and
+``--set`` overrides.
 
 Every key is required; an unknown, missing, mistyped or out-of-range key raises
 :class:`ConfigError`, whose message names the file and the key. Nothing here reads a
@@ -111,7 +112,8 @@ class _Table:
             raise ConfigError(f"{self.file}: unknown key '{self._key(extra[0])}'")
 
 
-def _read_toml(path: Path) -> dict:
+def read_toml(path: Path) -> dict:
+    """A TOML file as raw tables; a missing or invalid file raises ConfigError."""
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)

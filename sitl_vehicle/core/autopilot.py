@@ -71,9 +71,9 @@ def make_model(v: VehicleParams, g: GainParams) -> AutopilotModel:
 
 
 @njit(cache=True)
-def _inputs(w_hat: np.ndarray, eul: np.ndarray, alloc: np.ndarray, sc: np.ndarray,
-            f_rot: np.ndarray, inertia: np.ndarray, u_rho: np.ndarray,
-            u_xi: np.ndarray) -> float:
+def model_inputs(w_hat: np.ndarray, eul: np.ndarray, alloc: np.ndarray, sc: np.ndarray,
+                 f_rot: np.ndarray, inertia: np.ndarray, u_rho: np.ndarray,
+                 u_xi: np.ndarray) -> float:
     """Model inputs of the observer for simulated rotor speeds w_hat: the
     translational acceleration -v_f/m R3 + g e_z and the rotational f + G tau
     (rows of (30e)). Returns the collective thrust."""
@@ -111,8 +111,8 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
         w_hat[:] = w_des                      # Fig. 1 ablation: w_hat = w_des
     u_rho_end = np.empty(3)
     u_xi_end = np.empty(3)
-    thrust = _inputs(w_hat, eul_meas, alloc, sc, mem[MEM_F:MEM_F + 3], inertia,
-                     u_rho_end, u_xi_end)
+    thrust = model_inputs(w_hat, eul_meas, alloc, sc, mem[MEM_F:MEM_F + 3], inertia,
+                          u_rho_end, u_xi_end)
     # blocks 1 and 3 with first-order-hold inputs
     w0 = np.empty((3, 3))
     w1 = np.empty((3, 3))
@@ -159,7 +159,7 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
     w_start = w_hat if sc[SC_ACT_MODEL] > 0.5 else w_des
     u_rho0 = np.empty(3)
     u_xi0 = np.empty(3)
-    _inputs(w_start, eul_meas, alloc, sc, f_rot, inertia, u_rho0, u_xi0)
+    model_inputs(w_start, eul_meas, alloc, sc, f_rot, inertia, u_rho0, u_xi0)
     for i in range(3):
         mem[MEM_P + i] = p_meas[i]
         mem[MEM_YC + i] = yc_meas[i]
@@ -211,8 +211,8 @@ class Autopilot:
         mem[MEM_YC:MEM_YC + 3] = yc_meas
         mem[MEM_YXI:MEM_YXI + 3] = eul_meas
         u_rho, u_xi = np.empty(3), np.empty(3)
-        _inputs(self.w_hat, np.asarray(eul_meas, float), self.model.alloc, self.model.sc,
-                np.zeros(3), self.model.inertia, u_rho, u_xi)
+        model_inputs(self.w_hat, np.asarray(eul_meas, float), self.model.alloc,
+                     self.model.sc, np.zeros(3), self.model.inertia, u_rho, u_xi)
         mem[MEM_URHO:MEM_URHO + 3], mem[MEM_UXI:MEM_UXI + 3] = u_rho, u_xi
         mem[MEM_VTARGET] = 6 * self.model.sc[SC_CT] * w0 * w0
         self.mem = mem

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl_vehicle.config import Scenario
-from sitl_vehicle.core.autopilot import _inputs, make_model
+from sitl_vehicle.core.autopilot import make_model, model_inputs
 from sitl_vehicle.core.controller import (SC_ACT_MODEL, SC_AOBS, SC_G, SC_M, SC_WMAX, SC_WMIN,
                                           allocate, rotational_control)
 from sitl_vehicle.core.ehgo import VARSIGMA, XI1, XI2, saturate, update_rotational
@@ -123,5 +123,5 @@ class _ObserverState:
     def _u_xi(self, w: np.ndarray, eul: np.ndarray, model) -> np.ndarray:
         """u_xi = f + G tau(w) of (30e) for rotor speeds w."""
         u_rho, u_xi = np.empty(3), np.empty(3)
-        _inputs(w, eul, model.alloc, model.sc, self.f_rot, model.inertia, u_rho, u_xi)
+        model_inputs(w, eul, model.alloc, model.sc, self.f_rot, model.inertia, u_rho, u_xi)
         return u_xi

@@ -21,7 +21,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
-from sitl_vehicle.config import ConfigError, _read_toml, load_scenario
+from sitl_vehicle.config import ConfigError, load_scenario, read_toml
 from sitl_vehicle.sweep.plan import (RunSpec, SweepSpec, expand, parse_sweep, points,
                                      point_overrides)
 from sitl_vehicle.sweep.progress import Progress
@@ -32,7 +32,7 @@ from sitl_vehicle.sweep.worker import Task, run_one
 def load_sweep(path: str | Path) -> tuple[SweepSpec, Path]:
     """The sweep file and the path of its base scenario."""
     path = Path(path)
-    spec = parse_sweep(_read_toml(path), str(path))
+    spec = parse_sweep(read_toml(path), str(path))
     base = (path.parent / spec.base).resolve()
     if not base.is_file():
         raise ConfigError(f"{path}: key 'base' = {spec.base!r}: no such file ({base})")
