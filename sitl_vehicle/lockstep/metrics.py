@@ -26,7 +26,7 @@ from numba import njit
 
 from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA
 from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_matrix
-from sitl_vehicle.lockstep.record import COL, ExitReason, cols
+from sitl_vehicle.lockstep.record import COL, ExitReason, cols, plant_state
 from sitl_vehicle.world.plant import CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ
 
 
@@ -50,18 +50,19 @@ def varsigma_truth(series: np.ndarray, dt: float, inertia: np.ndarray) -> np.nda
     th_r_dot_hat = series[:, slice(cols("diag", 6).start + 3, cols("diag", 6).start + 6)]
     th_r_dot = np.gradient(_smooth(th_r), dt, axis=0)
     th_r_ddot = np.gradient(_smooth(th_r_dot), dt, axis=0)
-    return _varsigma_loop(series[:, cols("x", 18)].copy(), th_r_dot, th_r_ddot,
+    xs = plant_state(series)
+    return _varsigma_loop(xs.euler.copy(), xs.rates.copy(), th_r_dot, th_r_ddot,
                           th_r_dot_hat.copy(), series[:, cols("dist", 7)][:, 3:6].copy(),
                           series[:, cols("dtau", 3)].copy(), inertia)
 
 
 @njit(cache=True)
-def _varsigma_loop(xs, th_r_dot, th_r_ddot, th_r_dot_hat, sig_xi, dtau, inertia):
-    out = np.empty((xs.shape[0], 3))
-    for k in range(xs.shape[0]):
-        eul = xs[k, 6:9].copy()
+def _varsigma_loop(euls, rates, th_r_dot, th_r_ddot, th_r_dot_hat, sig_xi, dtau, inertia):
+    out = np.empty((euls.shape[0], 3))
+    for k in range(euls.shape[0]):
+        eul = euls[k].copy()
         psi = psi_matrix(eul[0], eul[1])
-        th2 = mv(psi, xs[k, 9:12].copy())
+        th2 = mv(psi, rates[k].copy())
         xi2 = th2 - th_r_dot[k]
         diff = euler_rate_drift(eul, th2, inertia) - euler_rate_drift(
             eul, xi2 + th_r_dot_hat[k], inertia)
@@ -123,7 +124,8 @@ def _landing_tracking_metrics(series, t_request, end_flight, dt) -> dict:
     """The error to the reference actually commanded (rover + the filtered offset), from
     1 s after convergence to the touchdown (or the end)."""
     t = series[:, 0]
-    err = series[:, cols("x", 3)] - (series[:, cols("rover", 3)] + series[:, cols("off", 3)])
+    err = plant_state(series).position - (series[:, cols("rover", 3)]
+                                          + series[:, cols("off", 3)])
     k_req = int(round(t_request / dt))
     norm = np.linalg.norm(err, axis=1)
     # converged: the approach is over (the offset is within 5 cm of its target
@@ -154,8 +156,8 @@ def fixed_window_metrics(series, sig_err, vs_err, end_flight, dt, vehicle,
     m = {"fixed_window_s": list(window_s), **{k: None for k in keys}}
     if end_flight < k1 or series.shape[0] < k1:
         return m
-    err = series[k0:k1, cols("x", 3)] - (series[k0:k1, cols("rover", 3)]
-                                          + series[k0:k1, cols("off", 3)])
+    err = plant_state(series[k0:k1]).position - (series[k0:k1, cols("rover", 3)]
+                                                 + series[k0:k1, cols("off", 3)])
     act = _actuator_metrics(series[k0:k1], k1 - k0, vehicle)
     return {"fixed_window_s": list(window_s), "fixed_tracking_rms_m": _rms(err),
             "fixed_sigma_rho_err_rms": _rms(sig_err[k0:k1]),
@@ -167,7 +169,7 @@ def fixed_window_metrics(series, sig_err, vs_err, end_flight, dt, vehicle,
 def _hover_tracking_metrics(series, hold_ned, end_flight, dt) -> dict:
     """The error to the hold point, from 1 s to the end of the flight."""
     t = series[:, 0]
-    err = series[:, cols("x", 3)] - np.array(hold_ned)
+    err = plant_state(series).position - np.array(hold_ned)
     k_a = int(round(1.0 / dt))
     return {"tracking_window_s": [float(t[min(k_a, len(t) - 1)]), float(t[end_flight - 1])],
             "tracking_rms_m": _rms(err[k_a:end_flight]),
@@ -191,7 +193,7 @@ def _estimation_metrics(series, k_est0, k_est1, dt, inertia):
 
 def _actuator_metrics(series, end_flight, vehicle) -> dict:
     """Attitude, motor and estimator saturation over the flight (until the touchdown)."""
-    eul = series[:end_flight, cols("x", 9)][:, 6:9]
+    eul = plant_state(series[:end_flight]).euler
     tilt = np.degrees(np.arccos(np.clip(np.cos(eul[:, 0]) * np.cos(eul[:, 1]), -1, 1)))
     w = series[:end_flight, cols("wdes", 6)]
     wmax, wmin = vehicle.motor_speed_max_radps, vehicle.motor_speed_min_radps

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sitl_vehicle.core.ehgo import VARSIGMA  # noqa: E402
-from sitl_vehicle.lockstep.record import cols  # noqa: E402
+from sitl_vehicle.lockstep.record import cols, plant_state  # noqa: E402
 
 
 def _marks(ax, metrics):
@@ -47,7 +47,7 @@ def plot_run(series: np.ndarray, metrics: dict, est_err, out_dir: Path) -> list[
 def plot_trajectory_3d(series: np.ndarray, metrics: dict, path: Path) -> Path:
     """Fig. 2: the 3-D trajectories of drone and rover (NED plotted with up positive)."""
     t = series[:, 0]
-    p = series[:, cols("x", 3)]
+    p = plant_state(series).position
     rover = series[:, cols("rover", 3)]
     fig = plt.figure(figsize=(7, 5.5))
     ax = fig.add_subplot(projection="3d")
@@ -95,7 +95,7 @@ def plot_tracking_error(series: np.ndarray, metrics: dict, path: Path) -> Path:
     """Fig. 6 style: the drone minus the commanded reference, which is the anchor
     (origin) + offset before the landing request and the rover + offset after it."""
     t = series[:, 0]
-    p = series[:, cols("x", 3)]
+    p = plant_state(series).position
     rover = series[:, cols("rover", 3)]
     ref = series[:, cols("off", 3)].copy()
     if metrics.get("t_request_s") is not None:
@@ -127,7 +127,7 @@ def plot_rotational(series: np.ndarray, metrics: dict, path: Path) -> Path:
     t = series[:, 0]
     chi = series[:, cols("chi", 30)]
     thr = series[:, cols("diag", 3)]
-    eul = series[:, cols("x", 9)][:, 6:9]
+    eul = plant_state(series).euler
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for i, name in enumerate(("phi", "theta", "psi")):
         axs[0].plot(t, chi[:, VARSIGMA + i], lw=0.8, label=f"varsigma_xi hat {name}")

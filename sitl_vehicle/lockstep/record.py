@@ -11,6 +11,7 @@ import numpy as np
 from sitl_vehicle.core.autopilot import N_DIAG
 from sitl_vehicle.core.guidance import LandingPhase
 from sitl_vehicle.world.plant import N_STATE, TouchdownEvent
+from sitl_vehicle.world.state import PlantState
 
 
 class ExitReason(Enum):
@@ -47,6 +48,12 @@ N_LOGGED = COL["sigrho_true0"]   # columns written each tick; the rest filled af
 def cols(prefix: str, n: int) -> slice:
     i = COL[f"{prefix}0"]
     return slice(i, i + n)
+
+
+def plant_state(series: np.ndarray) -> PlantState:
+    """The plant's state columns (``x0``...) of a series (n, len(COLUMNS)), or of one
+    row, read by name: views, no copy."""
+    return PlantState(series[..., cols("x", N_STATE)])
 
 
 @dataclass

@@ -30,9 +30,9 @@ from sitl_vehicle.core.guidance import LandingPhase
 from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.lockstep.metrics import compute_metrics
 from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
-                                          SimResult, cols)
+                                          SimResult, cols, plant_state)
 from sitl_vehicle.world.mocap import MocapEmulator
-from sitl_vehicle.world.plant import CS_EVENT, CS_EVENT_T, N_STATE, TouchdownEvent, disturbance_eval
+from sitl_vehicle.world.plant import CS_EVENT, CS_EVENT_T, TouchdownEvent, disturbance_eval
 from sitl_vehicle.world.rover import make_path, rover_pva
 from sitl_vehicle.world.setup import core_setup, make_params, world_from_scenario
 from sitl_vehicle.world.world import DroneWorld
@@ -143,9 +143,9 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
             event_tick = k
             exit_reason = EVENT_EXIT[TouchdownEvent(int(cs[CS_EVENT]))]
             events.append((float(cs[CS_EVENT_T]), f"touchdown: {exit_reason.value}"))
-        x = world.x
-        if not math.isfinite(x.sum()) or abs(x[6]) > 1.4 or abs(x[7]) > 1.4 or \
-                abs(x[0]) + abs(x[1]) + abs(x[2]) > 1e4:
+        s, p = world.state, world.state.position
+        if not math.isfinite(s.x.sum()) or abs(s.roll) > 1.4 or abs(s.pitch) > 1.4 or \
+                abs(p[0]) + abs(p[1]) + abs(p[2]) > 1e4:
             exit_reason = ExitReason.DIVERGED
             events.append((t, "diverged: attitude or position out of bounds"))
             k_end = k + 1
@@ -191,13 +191,13 @@ def _lumped_model_error(series: np.ndarray, plant, v) -> None:
     """Fill the truth of what the observer's rotor model leaves out of thrust and
     torque (battery scale, rotor efficiency): the lumped translational disturbance
     it should estimate (sigma_rho truth) and the torque error (rotational truth)."""
-    xs = series[:, cols("x", N_STATE)]
+    xs = plant_state(series)
     scale = series[:, cols("dist", 7)][:, 6]
-    w2 = xs[:, 12:18] ** 2
+    w2 = xs.rotor_speeds ** 2
     ct = v.thrust_coeff_N_per_radps2
     ft_true = ct * (w2 * plant.dist[27:33] * scale[:, None]) @ plant.alloc.T
     ft_nom = ct * w2 @ plant.alloc.T
-    phi, th, ps = xs[:, 6], xs[:, 7], xs[:, 8]
+    phi, th, ps = xs.roll, xs.pitch, xs.yaw
     r3v = np.stack([np.cos(phi) * np.sin(th) * np.cos(ps) + np.sin(phi) * np.sin(ps),
                     np.cos(phi) * np.sin(th) * np.sin(ps) - np.sin(phi) * np.cos(ps),
                     np.cos(phi) * np.cos(th)], axis=1)

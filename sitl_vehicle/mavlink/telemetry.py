@@ -126,12 +126,12 @@ class DroneTelemetry:
 
     def msg_attitude(self):
         e = self.core.eul_meas
-        om = self.world.x[9:12]
+        om = self.world.state.rates
         return M.MAVLink_attitude_message(self._time_ms(), e[0], e[1], e[2], om[0], om[1], om[2])
 
     def msg_attitude_quaternion(self):
         q = euler_to_quaternion(self.core.eul_meas)
-        om = self.world.x[9:12]
+        om = self.world.state.rates
         return M.MAVLink_attitude_quaternion_message(self._time_ms(), *map(float, q), om[0],
                                                      om[1], om[2], (0, 0, 0, 0))
 
@@ -162,7 +162,8 @@ class DroneTelemetry:
 
     def msg_vfr_hud(self):
         p, v = self._est()
-        thr = int(100 * np.mean(self.world.x[12:18]) / self.cfg.vehicle.motor_speed_max_radps)
+        thr = int(100 * np.mean(self.world.state.rotor_speeds)
+                  / self.cfg.vehicle.motor_speed_max_radps)
         hdg = int(math.degrees(self.core.eul_meas[2]) % 360)
         return M.MAVLink_vfr_hud_message(0.0, float(np.hypot(v[0], v[1])), hdg, thr,
                                          float(self.cfg.origin.alt_m - p[2]), float(-v[2]))

@@ -517,8 +517,9 @@ class DroneVehicle:
             for pose in w.emulator.due(t):
                 self.pub_mocap.put(encode_pose(pose))
                 self.last_pose_seq = pose.seq
-            self.pub_truth.put(encode_truth(TruthState(int(t * 1e6), tuple(w.x[0:3]),
-                                                       tuple(w.x[3:6]))))
+            s = w.state
+            self.pub_truth.put(encode_truth(TruthState(int(t * 1e6), tuple(s.position),
+                                                       tuple(s.velocity))))
         except Exception:
             pass
 

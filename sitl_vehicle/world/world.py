@@ -17,6 +17,7 @@ from sitl_vehicle.config import DisturbanceParams, VehicleParams
 from sitl_vehicle.config import MocapFaults
 from sitl_vehicle.world.mocap import MocapEmulator
 from sitl_vehicle.world.plant import N_CS, N_STATE, make_plant, plant_advance
+from sitl_vehicle.world.state import PlantState
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,8 @@ class DroneWorld:
         self.dt = 1.0 / setup.control_hz
         self.tpc = setup.physics_hz // setup.control_hz
         self.h = 1.0 / setup.physics_hz
-        self.x = np.zeros(N_STATE)
+        self.x = np.zeros(N_STATE)      # the plant's state, in place for its whole life
+        self.state = PlantState(self.x)  # the same, read by name
         self.x[0:3] = setup.initial_position_ned_m
         self.x[6:9] = np.radians(setup.initial_euler_deg)
         self.cs = np.zeros(N_CS)
