@@ -114,7 +114,7 @@ ROWS = [
      ["guidance.landing.rule=ramp"]),
 ]
 
-# held out (issue 14): the headline settings on seeds nobody tuned on, and on two
+# held out: the headline settings on seeds nobody tuned on, and on two
 # scenarios written and committed before their first run; (row, seeds)
 HELD_OUT = [
     (("h", "our controller, shaped rule (default)", "paper_sec5", None, None, []), "11-30"),

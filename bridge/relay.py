@@ -8,7 +8,8 @@ undecodable samples are dropped and counted. A sample is stale when it arrives m
 than ``max_age_s`` (the vehicle's fusion horizon, 0.15 s) after it was captured, by
 the publisher's clock mapped onto ours through the least delayed sample: after a stall
 of the bridge the samples queued meanwhile arrive in a burst, and forwarded they were
-taken for the present (issue 16). A publisher whose clock went back (restarted) is
+taken for the present (the drone flew away after a stall of the bridge; README,
+"Reliability"). A publisher whose clock went back (restarted) is
 learned anew once its samples have kept the new offset for RELEARN_S.
 """
 from __future__ import annotations

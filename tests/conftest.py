@@ -13,6 +13,6 @@ def pytest_terminal_summary(terminalreporter):
     except ImportError:
         return
     if REPORT:
-        terminalreporter.section("fault report (issue 6)")
+        terminalreporter.section("fault report (tests/test_faults.py)")
         for row in REPORT:
             terminalreporter.write_line(row.line())

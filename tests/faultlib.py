@@ -1,5 +1,5 @@
 """Fault injection in flight, shared by tests/test_faults.py (a case per fault, with
-assertions) and bench/faults.py (the whole matrix, a table and a plot).
+assertions), tests/stalllib.py and bench/latency.py.
 
 A Flight is a real stack (vehicle, rover, bridge: separate processes, real MAVLink
 and zenoh), the product's ground-station link, and a zenoh watcher of both bodies'

@@ -1,4 +1,4 @@
-"""Motion-capture outages on the wall clock (issue 16), shared by tests/test_stall.py
+"""Motion-capture outages on the wall clock (a stalled process), shared by tests/test_stall.py
 (the cases, with their bounds) and bench/stall.py (the same cases, several runs, the
 README figures). A Flight (faultlib.py) in ``--realtime`` mode: a stall is a SIGSTOP of
 a process for that much wall time, a burst is 200 ODOMETRY samples with old capture
@@ -23,7 +23,7 @@ def start(tmp, drone=()) -> Flight:
     in place (FS_MOCAP_HOLD, 2 s by default), so a 5 s outage is a hold throughout, and
     which declares the rover lost after 0.3 s (FS_ROVER_TO, 0.5 s by default): with the
     default the drone follows the rover's prediction 0.2 s longer into a rover stall,
-    and a 2 s rover stall measured 47-51 cm, on the issue's 0.5 m bound."""
+    and a 2 s rover stall measured 47-51 cm, on the test's 0.5 m bound."""
     f = Flight.start(tmp, speed=1.0, realtime=True, drone=drone)
     f.param("FS_MOCAP_HOLD", 8.0)
     f.param("FS_ROVER_TO", 0.3)

@@ -1,4 +1,4 @@
-"""The bridge after a stall of its own (issue 16), as pure logic: the relay drops the
+"""The bridge after a stall of its own, as pure logic: the relay drops the
 backlog older than the fusion horizon (and learns a restarted publisher's clock), the
 supervisor restarts its dwell and does not take its own pause for a lost stream."""
 import numpy as np

@@ -39,7 +39,8 @@ def test_translational_law_gives_designed_error_dynamics():
 
 
 def test_phi_r_sign_is_corrected():
-    # PAPER_NOTES item 1: -v_fd/m R3(theta_r) must equal u_t (the printed -u_y diverges)
+    # docs/paper_notes.md item 1: -v_fd/m R3(theta_r) must equal u_t (the printed -u_y
+    # diverges)
     sc, m = _model()
     chis = np.zeros(30)
     chis[RHO1 + 1] = 0.3          # drone east of the reference: accelerate west

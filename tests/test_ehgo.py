@@ -28,7 +28,7 @@ def test_discrete_error_dynamics_stable_at_configured_eps_and_rate():
     m = discretize(G.alpha3, G.alpha4, G.eps_translational, G.eps_rotational, G.eps_rover, DT)
     for phi in (m.phi_t, m.phi_r, m.phi_c):
         assert spectral_radius(phi) < 1.0
-    # ... while forward Euler at the same rate is unstable (PAPER_NOTES P1): the test
+    # ... while forward Euler at the same rate is unstable (docs/paper_notes.md P1): the test
     # would catch a discretization that is not
     f, _ = translational_rover_system(G.alpha3, G.alpha4, G.eps_translational, G.eps_rover)
     assert spectral_radius(np.eye(7) + DT * f) > 1.0
@@ -68,7 +68,7 @@ def test_ramp_reference_tracked_without_bias():
     assert_allclose(c[0], [2.0, 1.0, -0.5] + v * t, atol=1e-9)
     assert_allclose(c[1], v, atol=1e-7)
     assert_allclose(c[2], 0.0, atol=1e-5)
-    # a held measurement is biased in proportion to the speed (PAPER_NOTES P2)
+    # a held measurement is biased in proportion to the speed (docs/paper_notes.md P2)
     ch, _ = _track(lambda t: np.array([2.0, 1.0, -0.5]) + v * t, hold=True)
     assert np.max(np.abs(ch[2])) > 1.0
 

@@ -1,6 +1,7 @@
 """Faults injected in flight, each a multi-process test that reports its figures (the
-fault report at the end of the run; bench/faults.py runs the whole matrix). Issue 6,
-items 1-6, and stalls of each process."""
+fault report at the end of the run, tests/conftest.py): motion-capture dropouts,
+latency, jitter, glitches, freezes and loss, the bridge and the ground station lost,
+a rotor's thrust lost, the vehicle killed, and stalls of each process."""
 import math
 import signal
 import time

@@ -98,7 +98,7 @@ def test_demo_end_to_end(tmp_path):
 
 
 def test_signed_session_signs_every_command_and_an_unsigned_one_is_dropped(tmp_path):
-    """Issue 6 item 10, the ground station's side: `gcs up --signing-key` keeps the key
+    """MAVLink signing, the ground station's side: `gcs up --signing-key` keeps the key
     in the session and every later `gcs` command signs with it (pymavlink): a
     parameter set, a takeoff and a landing are accepted. The same parameter set from a
     session without the key is dropped by the vehicle: exit 1 with a reason, no

@@ -1,6 +1,7 @@
-"""Issue 15: a secured session (gcs up --secure) against peers from outside it: one
-without a certificate, one from another CA, and ones whose certificate has the wrong
-role, as the issue's spoofing attempt (drone poses that drift 1 cm a sample for 3 s)."""
+"""A secured session (gcs up --secure, README "Secured sessions") against peers from
+outside it: one without a certificate, one from another CA, and ones whose certificate
+has the wrong role, each trying to spoof the drone (poses that drift 1 cm a sample for
+3 s)."""
 import json
 import math
 import time
@@ -71,7 +72,7 @@ def supervisor_answers(zs, timeout=3.0) -> bool:
 
 
 def spoof(zs, truth, seconds=3.0):
-    """The issue's attack: drone poses from where it is, drifting 1 cm a sample at
+    """The attack: drone poses from where it is, drifting 1 cm a sample at
     100 Hz (slow enough for the jump gate), stamped just after the latest real time
     (the attacker hears the truth) with sequence numbers above the real ones."""
     from sitl_vehicle.codecs import MocapPose, encode_pose

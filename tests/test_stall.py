@@ -1,5 +1,5 @@
-"""Issue 16: on wall-clock time (--realtime), a stalled bridge is a motion-capture
-outage, never a flyaway. One realtime stack for the module (tests/stalllib.py): the
+"""On wall-clock time (--realtime), a stalled bridge is a motion-capture outage,
+never a flyaway. One realtime stack for the module (tests/stalllib.py): the
 bridge SIGSTOPped for 0.5, 2 and 5 s in hover and while following the rover, the rover
 process for 2 s, and a burst of 200 old samples on the vehicle's motion-capture port.
 The drone moves at most 0.5 m from where the outage began (truth) and follows the rover

@@ -1,4 +1,4 @@
-"""Sweeps (issue 13) without worker processes: the plan (axes, seeded samples, run
+"""Sweeps (sitl_vehicle/sweep/) without worker processes: the plan (axes, seeded samples, run
 ids), the checks before anything flies, the resumable results file, the aggregation,
 the figures and summary.md, and one run through the worker function in-process."""
 import csv

@@ -1,4 +1,4 @@
-"""`sitl-vehicle sweep` as a user runs it (issue 13): four short runs on a local pool
+"""`sitl-vehicle sweep` as a user runs it: four short runs on a local pool
 of two worker processes, resumed after losing half of them, then the same sweep on a
 Dask cluster of a scheduler and two workers started here as separate processes; the
 cluster's numbers are the pool's, run id by run id, to the last digit."""

@@ -97,7 +97,7 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
                    diag: np.ndarray) -> None:
     """One control period, in place on chi (30), w_hat (6), w_des (6), mem.
 
-    Order (PAPER_NOTES item 7): simulated rotors, translational and rover blocks,
+    Order (docs/paper_notes.md item 7): simulated rotors, translational and rover blocks,
     theta_r, rotational block, torques, allocation. ``w_des`` holds the previous
     command on entry and the new one on return.
     """
@@ -264,7 +264,7 @@ class RoverEstimator:
     that a switch to tracking the rover starts from a converged estimate.
 
     The rover block is lightly damped (damping ratio ~0.1 with Table 2's alpha,
-    PAPER_NOTES item 8) and rings for seconds after a poor start, so it is
+    docs/paper_notes.md item 8) and rings for seconds after a poor start, so it is
     initialised from the first two samples: position, and velocity by a finite
     difference (P3: "initialise it well")."""
 

@@ -1,7 +1,7 @@
 """Feedback-linearizing output-feedback control, eqs. (23), (25)-(26), (33)-(36), (51).
 
 All functions are pure and compiled with numba. Sign corrections from
-PAPER_NOTES item 1 (phi_r uses +u_y, and (25) is flipped accordingly) and item 3
+docs/paper_notes.md item 1 (phi_r uses +u_y, and (25) is flipped accordingly) and item 3
 (u_t uses the rover's acceleration estimate p_c3) are applied.
 """
 from __future__ import annotations
@@ -67,7 +67,7 @@ def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
         ud0 = c * ud[0] + s_ * ud[1] + psi_dot * uy
         ud1 = -s_ * ud[0] + c * ud[1] - psi_dot * ux
     sxz = ux * ux + uz * uz
-    phi_r = math.atan(uy / math.sqrt(sxz))           # sign fixed (PAPER_NOTES 1)
+    phi_r = math.atan(uy / math.sqrt(sxz))           # sign fixed (docs/paper_notes.md item 1)
     theta_r = math.atan(ux / uz)
     phi_dot = (ud1 * sxz - uy * (ux * ud0 + uz * ud[2])) / (
         math.sqrt(sxz) * (sxz + uy * uy))              # (25), sign flipped with (23)

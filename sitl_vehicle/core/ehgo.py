@@ -4,7 +4,7 @@ Estimate layout ``chi`` (30,), as in (28):
 rho1(0:3) rho2(3:6) sigma_rho(6:9) | xi1(9:12) xi2(12:15) varsigma_xi(15:18) |
 p_c1(18:21) p_c2(21:24) p_c3(24:27) sigma_pc(27:30).
 
-Discretization (PAPER_NOTES P1, P2). Each block is linear in its states once the
+Discretization (docs/paper_notes.md P1, P2). Each block is linear in its states once the
 model input is known, and the three axes share the same scalar matrices, so per axis
 
     translational + rover block (7 states, coupled by the -p_c3 term of (30d)):
@@ -25,7 +25,7 @@ matrix. It is stable for any epsilon (the eigenvalues of Phi are exp(lambda h), 
 |.| < 1 whenever F is Hurwitz, while forward Euler needs h < 2 eps / 9.33), and it is
 exact for measurements that are linear in time over a tick, so a rover moving at
 constant speed is estimated without the bias that a held measurement causes (P2).
-The p_c3 coupling stays inside F (PAPER_NOTES item 6).
+The p_c3 coupling stays inside F (docs/paper_notes.md item 6).
 """
 from __future__ import annotations
 
@@ -97,7 +97,7 @@ def predictor_system(alpha3, alpha4, eps_t: float, eps_c: float):
     innovation terms of y_rho and y_c are zero, the drone runs on its model (30a-c:
     u_rho and the held disturbance sigma_rho), and the reference at constant
     velocity. Its acceleration and jerk estimates (the lightly damped block,
-    PAPER_NOTES item 8) are held, not integrated: open loop over 150 ms they moved a
+    docs/paper_notes.md item 8) are held, not integrated: open loop over 150 ms they moved a
     stalled rover's estimate by 10+ cm (measured). The -p_c3 coupling of (30d) goes
     with them, so the drone's own prediction p = rho1 + p_c1 still accelerates at
     u_rho + sigma_rho exactly."""
@@ -216,7 +216,7 @@ def rebase(chi: np.ndarray, c_new: np.ndarray) -> np.ndarray:
     Block 3 takes the new reference's estimate ``c_new`` (4, 3: p, v, a, jerk) and
     block 1 is shifted so that the drone's own estimate p_hat = rho1_hat + p_c1_hat
     (and its velocity) is unchanged: a change of coordinates, not a kick, so nothing
-    peaks (PAPER_NOTES item 6, P3). Returns the new chi."""
+    peaks (docs/paper_notes.md item 6, P3). Returns the new chi."""
     out = chi.copy()
     out[RHO1:RHO1 + 3] += chi[PC1:PC1 + 3] - c_new[0]
     out[RHO2:RHO2 + 3] += chi[PC2:PC2 + 3] - c_new[1]

@@ -124,7 +124,7 @@ def wrap_pi(a: float) -> float:
 
 def allocation_matrix(arm_length_m: float, drag_coeff_m: float,
                       rotor_angles_deg, rotor_spin) -> np.ndarray:
-    """M of eq. (15), rebuilt from the geometry (PAPER_NOTES item 5), shape (4, n).
+    """M of eq. (15), rebuilt from the geometry (docs/paper_notes.md item 5), shape (4, n).
 
     Rotor i sits at (r cos a_i, r sin a_i) in the body FRD plane. Rows: collective
     thrust [1 ... 1], roll -y_i, pitch +x_i, yaw C_D * spin_i; so that

@@ -2,7 +2,7 @@
 
 The controller tracks p_r = p_c1 + o: the reference system's position (the rover
 platform, or a fixed anchor) plus an offset o on the controller side, never in the
-measurement (PAPER_NOTES item 6). ``offset_filter_step`` moves o toward a target
+measurement (docs/paper_notes.md item 6). ``offset_filter_step`` moves o toward a target
 through a critically damped third-order filter with speed and acceleration limits,
 so o, do/dt and d2o/dt2 are continuous and the feedforward terms of u_t (eq. 23) and of
 its rate (26) are defined. With ``[reference] approach = "paper"`` there is no filter

@@ -78,8 +78,8 @@ class RoverTrack:
     def _restart(self, t: float, track: SampledTrack) -> None:
         """The rover's samples are back after a gap bridged by prediction. Where the
         rover really is now differs from the prediction by a step, which the high-gain
-        rover block (lightly damped, PAPER_NOTES item 8) would turn into a jerk estimate
-        of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
+        rover block (lightly damped, docs/paper_notes.md item 8) would turn into a jerk
+        estimate of hundreds of m/s^3, kicking the drone. Instead the estimate restarts from the
         samples, as at the first contact: position and velocity at the previous tick
         from the newest samples, the acceleration it had when the gap began, no jerk.
         (The flight core rebases the EHGO onto it if it tracks the rover: a change of
