@@ -15,24 +15,43 @@ import numpy as np
 from numba import njit
 
 from sitl_vehicle.config import GainParams, VehicleParams
-from sitl_vehicle.core.controller import (N_SC, SC_ACT_MODEL, SC_DEFICIT_T, SC_AOBS, SC_B1, SC_B2, SC_CT, SC_DRHO, SC_DT,
-                         SC_G, SC_G1, SC_G2, SC_LAG_TAU, SC_M, SC_TAU_OBS, SC_TILT, SC_WMAX,
-                         SC_WMIN, allocate, rotational_control, translational_control)
-from sitl_vehicle.core.ehgo import (PC1, RHO1, XI1, EhgoMatrices, discretize, rebase, saturate,
-                   update_rotational, update_rover_estimator, update_translational_rover)
-from sitl_vehicle.core.geometry import (allocation_matrix, euler_rate_drift, mv, psi_matrix, pseudo_inverse, r3,
-                       wrap_pi)
+from sitl_vehicle.core.controller import (N_SC, N_TC, SC_ACT_MODEL, SC_AOBS, SC_B1, SC_B2,
+                                          SC_CT, SC_DEFICIT_T, SC_DRHO, SC_DT, SC_G, SC_G1,
+                                          SC_G2, SC_LAG_TAU, SC_M, SC_TAU_OBS, SC_TILT,
+                                          SC_WMAX, SC_WMIN, TC_E1, TC_THETA_R,
+                                          TC_THETA_R_DOT, TC_UT, TC_VFD, allocate,
+                                          rotational_control, translational_control)
+from sitl_vehicle.core.ehgo import (PC1, RHO1, XI1, XI2, EhgoMatrices, discretize, rebase,
+                                    saturate, update_rotational, update_rover_estimator,
+                                    update_translational_rover)
+from sitl_vehicle.core.geometry import (allocation_matrix, euler_rate_drift, mv, psi_matrix,
+                                        pseudo_inverse, r3, wrap_pi)
 
-# memory vector: previous samples and the input at the start of the current interval
-MEM_P, MEM_YC, MEM_URHO, MEM_YXI, MEM_UXI, MEM_F, MEM_DEFICIT, MEM_VTARGET = (
-    0, 3, 6, 9, 12, 15, 18, 19)
+# the memory vector ``mem`` (N_MEM,) between ticks: the previous samples and the model
+# inputs at the start of the current period (the first-order holds), by index:
+MEM_P = 0             # the drone's last position measurement (3)
+MEM_YC = 3            # the reference system's last position measurement (3)
+MEM_URHO = 6          # u_rho at the start of the period (3)
+MEM_YXI = 9           # the rotational block's last measurement theta1 - theta_r (3)
+MEM_UXI = 12          # u_xi = f + G tau at the start of the period (3)
+MEM_F = 15            # f of (8) at the start of the period (3)
+MEM_DEFICIT = 18      # the low-passed thrust deficit (N)
+MEM_VTARGET = 19      # the thrust the last allocation asked the rotors for (N)
 # the heading reference psi_r and its rate (set by the caller before each tick; 0: the
 # paper's psi_r = 0)
 MEM_PSI, MEM_PSI_DOT = 20, 21
 N_MEM = 22
-# diagnostics vector written by each tick
-D_THETA_R, D_THETA_R_DOT, D_VFD, D_UT, D_E1, D_TAU, D_NSAT, D_WHAT, D_URHO1 = (
-    0, 3, 6, 7, 10, 13, 16, 17, 23)
+# the diagnostics vector ``diag`` (N_DIAG,) each tick writes, by index (the lockstep
+# series logs it as columns diag0...):
+D_THETA_R = 0         # theta_r of (34) (3, rad)
+D_THETA_R_DOT = 3     # its rate (25) (3, rad/s)
+D_VFD = 6             # v_fd_hat, the collective thrust asked for (N)
+D_UT = 7              # u_t_hat of (34) (3, m/s^2)
+D_E1 = 10             # the position error rho1_hat - o, before the bound (51) (3, m)
+D_TAU = 13            # tau_d_hat of (33) (3, N m)
+D_NSAT = 16           # how many of the 30 estimates are at their bound (32)
+D_WHAT = 17           # w_hat, the simulated rotor speeds (17) (6, rad/s)
+D_URHO1 = 23          # u_rho = -v_f/m R3 + g e_z at the end of the period (3, m/s^2)
 N_DIAG = 26
 
 
@@ -100,6 +119,16 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
     Order (docs/paper_notes.md item 7): simulated rotors, translational and rover blocks,
     theta_r, rotational block, torques, allocation. ``w_des`` holds the previous
     command on entry and the new one on return.
+
+    The arguments: the state it carries (``chi`` the EHGO estimate, layout in ehgo.py;
+    ``w_hat`` the simulated rotor speeds (17); ``w_des`` the rotor command; ``mem``
+    (N_MEM,) at MEM_*); this tick's measurements (``p_meas`` the drone's position,
+    ``eul_meas`` its attitude, ``yc_meas`` the reference system's position) and
+    ``offset`` (12,): o and its first three derivatives (controller.py); the discrete
+    blocks (``phi_t``, ``q0_t``, ``q1_t``: translational + rover, ``phi_r``, ``q0_r``,
+    ``q1_r``: rotational; ehgo.discretize); the model (``alloc`` M of (15),
+    ``alloc_pinv`` M^+ of (35), ``inertia`` diag(J), ``sat`` the bounds k_chi of (32),
+    ``sc`` the scalars at controller.SC_*); and ``diag`` (N_DIAG,), written at D_*.
     """
     v_asked = mem[MEM_VTARGET]    # thrust the last allocation asked the rotors for
     # (17): the simulated rotors over the last period (exact for the held command)
@@ -125,7 +154,7 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
         w1[2, i] = u_rho_end[i]
     update_translational_rover(chi, phi_t, q0_t, q1_t, w0, w1)
     chis = saturate(chi, sat)
-    tc = np.empty(13)
+    tc = np.empty(N_TC)
     translational_control(chis, offset, thrust, eul_meas, sc, tc, mem[MEM_PSI],
                           mem[MEM_PSI_DOT])
     # block 2: its measurement is theta1 - theta_r with the new theta_r
@@ -134,11 +163,11 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
     for i in range(3):
         r0[0, i] = mem[MEM_YXI + i]
         r0[1, i] = mem[MEM_UXI + i]
-        r1[0, i] = wrap_pi(eul_meas[i] - tc[i])
+        r1[0, i] = wrap_pi(eul_meas[i] - tc[TC_THETA_R + i])
         r1[1, i] = u_xi_end[i]
     update_rotational(chi, phi_r, q0_r, q1_r, r0, r1)
     chis = saturate(chi, sat)
-    theta_r_dot = tc[3:6].copy()
+    theta_r_dot = tc[TC_THETA_R_DOT:TC_THETA_R_DOT + 3].copy()
     tau_d = rotational_control(chis, eul_meas, theta_r_dot, inertia, sc)
     # Thrust-deficit compensation: rotor-speed noise through the ESC lag delivers less
     # mean thrust (mean of w^2 after a low-pass < mean of the commanded w^2); the rotor
@@ -146,7 +175,7 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
     if sc[SC_DEFICIT_T] > 0.0:
         k_f = min(1.0, sc[SC_DT] / sc[SC_DEFICIT_T])
         mem[MEM_DEFICIT] += k_f * (v_asked - thrust - mem[MEM_DEFICIT])
-    ws = allocate(tc[6] + mem[MEM_DEFICIT], tau_d, alloc_pinv, sc)
+    ws = allocate(tc[TC_VFD] + mem[MEM_DEFICIT], tau_d, alloc_pinv, sc)
     mem[MEM_VTARGET] = sc[SC_CT] * ws.sum()
     lag = sc[SC_LAG_TAU]
     for i in range(6):
@@ -155,7 +184,7 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
             target = w_hat[i] + sc[SC_TAU_OBS] / lag * (target - w_hat[i])
         w_des[i] = min(max(target, sc[SC_WMIN]), sc[SC_WMAX])
     # inputs at the start of the next period
-    f_rot = euler_rate_drift(eul_meas, chis[XI1 + 3:XI1 + 6] + theta_r_dot, inertia)
+    f_rot = euler_rate_drift(eul_meas, chis[XI2:XI2 + 3] + theta_r_dot, inertia)
     w_start = w_hat if sc[SC_ACT_MODEL] > 0.5 else w_des
     u_rho0 = np.empty(3)
     u_xi0 = np.empty(3)
@@ -167,19 +196,19 @@ def autopilot_tick(chi: np.ndarray, w_hat: np.ndarray, w_des: np.ndarray, mem: n
         mem[MEM_YXI + i] = r1[0, i]
         mem[MEM_UXI + i] = u_xi0[i]
         mem[MEM_F + i] = f_rot[i]
-    diag[0:3] = tc[0:3]
-    diag[3:6] = tc[3:6]
-    diag[6] = tc[6]
-    diag[7:10] = tc[7:10]
-    diag[10:13] = tc[10:13]
-    diag[13:16] = tau_d
+    diag[D_THETA_R:D_THETA_R + 3] = tc[TC_THETA_R:TC_THETA_R + 3]
+    diag[D_THETA_R_DOT:D_THETA_R_DOT + 3] = tc[TC_THETA_R_DOT:TC_THETA_R_DOT + 3]
+    diag[D_VFD] = tc[TC_VFD]
+    diag[D_UT:D_UT + 3] = tc[TC_UT:TC_UT + 3]
+    diag[D_E1:D_E1 + 3] = tc[TC_E1:TC_E1 + 3]
+    diag[D_TAU:D_TAU + 3] = tau_d
     n = 0
     for i in range(30):
         if abs(chi[i]) >= sat[i]:
             n += 1
-    diag[16] = n
-    diag[17:23] = w_hat
-    diag[23:26] = u_rho_end          # the model input at the end of the period
+    diag[D_NSAT] = n
+    diag[D_WHAT:D_WHAT + 6] = w_hat
+    diag[D_URHO1:D_URHO1 + 3] = u_rho_end    # the model input at the end of the period
 
 
 class Autopilot:

@@ -14,11 +14,32 @@ from numba import njit
 from sitl_vehicle.core.ehgo import PC3, RHO1, RHO2, SIG_PC, SIG_RHO, VARSIGMA, XI1, XI2
 from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_inverse, r3
 
-# scalar parameter vector of the autopilot
-SC_M, SC_G, SC_CT, SC_B1, SC_B2, SC_G1, SC_G2, SC_DRHO, SC_TILT = range(9)
-SC_WMIN, SC_WMAX, SC_AOBS, SC_ACT_MODEL, SC_LAG_TAU, SC_TAU_OBS, SC_DT = range(9, 16)
-SC_DEFICIT_T = 16
+# The autopilot's scalar parameters, one vector ``sc`` (N_SC,) for the compiled code
+# (autopilot.make_model fills it from the vehicle and gains files), by index:
+SC_M = 0              # m, the mass (kg)
+SC_G = 1              # g (m/s^2)
+SC_CT = 2             # C_T of (15) (N per (rad/s)^2)
+SC_B1, SC_B2 = 3, 4   # beta1, beta2 of (18)
+SC_G1, SC_G2 = 5, 6   # gamma1, gamma2 of (23)
+SC_DRHO = 7           # delta_rho of (51), the position-error bound (m)
+SC_TILT = 8           # the limit on |phi_r| and |theta_r| (rad)
+SC_WMIN = 9           # the rotor speed limits (rad/s)
+SC_WMAX = 10
+SC_AOBS = 11          # exp(-dt / tau_m) of the observer's rotor model (17), per tick
+SC_ACT_MODEL = 12     # 1: the observer's rotor model (17) is on; 0: w_hat = w_des (Fig. 1)
+SC_LAG_TAU = 13       # tau_c of the lag compensation through the rotor model (s), 0: off
+SC_TAU_OBS = 14       # tau_m of the observer's rotor model (s)
+SC_DT = 15            # the control period (s)
+SC_DEFICIT_T = 16     # the thrust-deficit filter's time constant (s), 0: off
 N_SC = 17
+
+# What translational_control writes into ``out`` (N_TC,), by index:
+TC_THETA_R = 0        # theta_r = (phi_r, theta_r, psi_r) of (23) (3)
+TC_THETA_R_DOT = 3    # its rate, (25) (3)
+TC_VFD = 6            # v_fd, the collective thrust (N)
+TC_UT = 7             # u_t of (23)/(34) (3)
+TC_E1 = 10            # the position error rho1_hat - o before the bound (51) (3)
+N_TC = 13
 
 
 @njit(cache=True)
@@ -37,7 +58,7 @@ def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
     ``chis``: saturated estimate (30,). ``offset`` (12,): the controller-side
     reference offset o, do/dt, d2o/dt2, d3o/dt3 (NED), so that the tracked reference
     is p_r = p_c1 + o. ``thrust_N``: the collective thrust of the simulated rotors now.
-    Writes ``out`` (13,): theta_r(3), theta_r_dot(3), v_fd, u_t(3), e1(3).
+    Writes ``out`` (N_TC,): theta_r(3), theta_r_dot(3), v_fd, u_t(3), e1(3) at TC_*.
     """
     m, g, g1, g2, drho = sc[SC_M], sc[SC_G], sc[SC_G1], sc[SC_G2], sc[SC_DRHO]
     r3v = r3(eul[0], eul[1], eul[2])
@@ -53,7 +74,7 @@ def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
         acc = -thrust_N / m * r3v[i] + chis[SIG_RHO + i] + (g if i == 2 else 0.0)
         ud[i] = (-g1 * (1.0 - s * s) * e2 - g2 * (acc - chis[PC3 + i] - offset[6 + i])
                  + chis[SIG_PC + i] + offset[9 + i])
-        out[10 + i] = e1
+        out[TC_E1 + i] = e1
     u[2] -= g
     # Never ask for less than a fifth of gravity upward: keeps (23) well defined.
     if u[2] > -0.2 * g:
@@ -77,10 +98,11 @@ def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
         phi_r, phi_dot = math.copysign(tilt, phi_r), 0.0
     if abs(theta_r) > tilt:
         theta_r, theta_dot = math.copysign(tilt, theta_r), 0.0
-    out[0], out[1], out[2] = phi_r, theta_r, psi_r
-    out[3], out[4], out[5] = phi_dot, theta_dot, psi_dot
-    out[6] = -m * uz / (math.cos(phi_r) * math.cos(theta_r))
-    out[7], out[8], out[9] = u[0], u[1], uz
+    out[TC_THETA_R], out[TC_THETA_R + 1], out[TC_THETA_R + 2] = phi_r, theta_r, psi_r
+    out[TC_THETA_R_DOT], out[TC_THETA_R_DOT + 1], out[TC_THETA_R_DOT + 2] = (
+        phi_dot, theta_dot, psi_dot)
+    out[TC_VFD] = -m * uz / (math.cos(phi_r) * math.cos(theta_r))
+    out[TC_UT], out[TC_UT + 1], out[TC_UT + 2] = u[0], u[1], uz
 
 
 @njit(cache=True)

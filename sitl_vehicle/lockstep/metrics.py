@@ -24,9 +24,10 @@ import numpy as np
 
 from numba import njit
 
+from sitl_vehicle.core.autopilot import D_NSAT, D_THETA_R, D_THETA_R_DOT
 from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA
 from sitl_vehicle.core.geometry import euler_rate_drift, mv, psi_matrix
-from sitl_vehicle.lockstep.record import COL, ExitReason, cols, plant_state
+from sitl_vehicle.lockstep.record import COL, ExitReason, cols, diag_cols, plant_state
 from sitl_vehicle.world.plant import CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ
 
 
@@ -46,8 +47,8 @@ def _rms(a: np.ndarray) -> float | None:
 
 
 def varsigma_truth(series: np.ndarray, dt: float, inertia: np.ndarray) -> np.ndarray:
-    th_r = series[:, cols("diag", 3)]
-    th_r_dot_hat = series[:, slice(cols("diag", 6).start + 3, cols("diag", 6).start + 6)]
+    th_r = series[:, diag_cols(D_THETA_R, 3)]
+    th_r_dot_hat = series[:, diag_cols(D_THETA_R_DOT, 3)]
     th_r_dot = np.gradient(_smooth(th_r), dt, axis=0)
     th_r_ddot = np.gradient(_smooth(th_r_dot), dt, axis=0)
     xs = plant_state(series)
@@ -198,7 +199,7 @@ def _actuator_metrics(series, end_flight, vehicle) -> dict:
     w = series[:end_flight, cols("wdes", 6)]
     wmax, wmin = vehicle.motor_speed_max_radps, vehicle.motor_speed_min_radps
     hit = np.any((w >= wmax - 1e-6) | (w <= wmin + 1e-6), axis=1)
-    nsat = series[:end_flight, COL["diag16"]]
+    nsat = series[:end_flight, COL[f"diag{D_NSAT}"]]
     return {"max_tilt_deg": float(tilt.max()) if tilt.size else 0.0,
             "motor_saturation_fraction": float(hit.mean()) if hit.size else 0.0,
             "estimate_saturation_fraction": float((nsat > 0).mean()) if nsat.size else 0.0}

@@ -9,8 +9,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sitl_vehicle.core.autopilot import D_THETA_R  # noqa: E402
 from sitl_vehicle.core.ehgo import VARSIGMA  # noqa: E402
-from sitl_vehicle.lockstep.record import cols, plant_state  # noqa: E402
+from sitl_vehicle.lockstep.record import cols, diag_cols, plant_state  # noqa: E402
 
 
 def _marks(ax, metrics):
@@ -126,7 +127,7 @@ def plot_rotational(series: np.ndarray, metrics: dict, path: Path) -> Path:
     """Fig. 1 style: the rotational disturbance estimate and the attitude tracking error."""
     t = series[:, 0]
     chi = series[:, cols("chi", 30)]
-    thr = series[:, cols("diag", 3)]
+    thr = series[:, diag_cols(D_THETA_R, 3)]
     eul = plant_state(series).euler
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
     for i, name in enumerate(("phi", "theta", "psi")):

@@ -50,6 +50,12 @@ def cols(prefix: str, n: int) -> slice:
     return slice(i, i + n)
 
 
+def diag_cols(index: int, n: int = 1) -> slice:
+    """The columns of the autopilot's diagnostics from ``index`` (autopilot.D_*) on."""
+    i = COL[f"diag{index}"]
+    return slice(i, i + n)
+
+
 def plant_state(series: np.ndarray) -> PlantState:
     """The plant's state columns (``x0``...) of a series (n, len(COLUMNS)), or of one
     row, read by name: views, no copy."""

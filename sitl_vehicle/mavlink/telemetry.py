@@ -10,6 +10,7 @@ import time
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
+from sitl_vehicle.core.autopilot import D_NSAT
 from sitl_vehicle.core.ehgo import PC2, PC3, SIG_PC, SIG_RHO, VARSIGMA
 from sitl_vehicle.core.geometry import euler_to_quaternion
 from sitl_vehicle.core.modes import FlightMode, MavResult
@@ -191,7 +192,8 @@ class DroneTelemetry:
         ms = self._time_ms()
         resid = self.core.residual_m()
         out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_RES", resid))
-        out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_SAT", float(self.core.ap.diag[16])))
+        out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_SAT",
+                                                       float(self.core.ap.diag[D_NSAT])))
         if inp is not None:
             out.append(M.MAVLink_named_value_float_message(
                 ms, b"MOCAP_AGE", float(min(inp.mocap_age_s, 1e6))))
