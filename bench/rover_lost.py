@@ -41,16 +41,16 @@ def fly(seed: int, speed: float, at: float, dur: float) -> dict:
         if not asked and t >= sc.hover_s - 1e-9 and core.inputs is not None:
             asked = core.command("land", True)[0] is MavResult.ACCEPTED
         if p_start is None and t >= at:
-            p_start = world.x[0:3].copy()
+            p_start = world.state.position.copy()
         w_des = ls.step(k, t)
         if fired is None and any("rover lost" in text for _, text in core.take_events()):
             fired, hold = t, core.cmdr.hold_ned.copy()
-            v0 = world.x[3:6].copy()
+            v0 = world.state.velocity.copy()
         world.advance(w_des, t)
         if fired is not None:
             if t > fired + AFTER_S:
                 break
-            track.append((t, *world.x[0:3]))
+            track.append((t, *world.state.position))
     if fired is None:
         raise RuntimeError(f"seed {seed}: the failsafe never fired")
     a = np.array(track)

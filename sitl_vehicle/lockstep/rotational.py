@@ -26,6 +26,7 @@ from sitl_vehicle.core.ehgo import VARSIGMA, XI1, XI2, saturate, update_rotation
 from sitl_vehicle.core.geometry import euler_rate_drift
 from sitl_vehicle.world.plant import N_STATE, plant_from_scenario, rk4_step
 from sitl_vehicle.world.setup import make_params
+from sitl_vehicle.world.state import PlantState
 
 
 @dataclass(frozen=True)
@@ -62,13 +63,14 @@ def simulate_rotational(sc: Scenario, duration_s: float | None = None) -> Rotati
     dist[27:33] = 1.0              # every rotor at full efficiency
     n = int(round((duration_s or sc.duration_s) * sc.control_hz))
     x = _hover_state(sc)
-    st = _ObserverState(x[6:9], x[12:18])
+    s = PlantState(x)
+    st = _ObserverState(s.euler, s.rotor_speeds)
     out_t, out_e, out_v = np.empty(n), np.empty((n, 3)), np.empty((n, 3))
     dt, sub = 1.0 / sc.control_hz, sc.ticks_per_control
     work = np.empty((5, N_STATE))
     gusts = np.zeros((0, 5))
     for k in range(n):
-        eul = x[6:9].copy()
+        eul = s.euler.copy()
         w_des = st.tick(eul, model)
         out_t[k], out_e[k], out_v[k] = k * dt, eul, st.chi[VARSIGMA:VARSIGMA + 3]
         for j in range(sub):
@@ -81,9 +83,10 @@ def simulate_rotational(sc: Scenario, duration_s: float | None = None) -> Rotati
 
 def _hover_state(sc: Scenario) -> np.ndarray:
     x = np.zeros(N_STATE)
-    x[0:3] = sc.initial_position_ned_m
-    x[6:9] = np.radians(sc.initial_euler_deg)
-    x[12:18] = sc.vehicle.hover_speed_radps
+    s = PlantState(x)
+    s.position[:] = sc.initial_position_ned_m
+    s.euler[:] = np.radians(sc.initial_euler_deg)
+    s.rotor_speeds[:] = sc.vehicle.hover_speed_radps
     return x
 
 
