@@ -14,8 +14,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sitl_vehicle.core.autopilot import D_THETA_R  # noqa: E402
 from sitl_vehicle.core.ehgo import SIG_RHO, VARSIGMA  # noqa: E402
-from sitl_vehicle.lockstep.record import cols  # noqa: E402
+from sitl_vehicle.lockstep.record import cols, diag_cols, plant_state  # noqa: E402
 
 DPI = 90
 
@@ -109,7 +110,7 @@ def fig1_rotational(runs: list[tuple[float, bool, object]], bound: float, path: 
         t = s[:, 0]
         raw = s[:, cols("chi", 30)][:, VARSIGMA]
         vs = np.clip(raw, -bound, bound)         # (32): what the attitude law (33) uses
-        err = np.degrees(s[:, cols("x", 9)][:, 6] - s[:, cols("diag", 3)][:, 0])
+        err = np.degrees(plant_state(s).roll - s[:, diag_cols(D_THETA_R)][:, 0])
         at = 100 * res.metrics["estimate_saturation_fraction"]
         lab = ("with rotor model" if model else "w_hat = w_des") + \
             f" ({at:.0f} % at bound; unclipped peak {np.nanmax(np.abs(raw)):.0f})"

@@ -43,7 +43,7 @@ from sitl_vehicle.params import ParamStore
 from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, TICK_NAME, Participants, encode,
                                publisher, tick_key)
 from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ,
-                                      TouchdownEvent)
+                                      CS_MODE, PP_PLAT_Z, TouchdownEvent)
 from sitl_vehicle.world.rover import EXTERNAL
 from sitl_vehicle.world.setup import core_setup, world_from_sitl
 from sitl_vehicle.world.world import DroneWorld
@@ -508,7 +508,7 @@ class DroneVehicle:
                                      s.v_ned_mps[1], self.t]
                 if self.rover_truth_z != s.p_ned_m[2]:
                     self.rover_truth_z = s.p_ned_m[2]
-                    self.world.plant.pp[12] = s.p_ned_m[2]
+                    self.world.plant.pp[PP_PLAT_Z] = s.p_ned_m[2]
 
     def _world_outputs(self, k: int, t: float) -> None:
         w = self.world
@@ -526,7 +526,7 @@ class DroneVehicle:
     def _log_truth(self, t: float) -> None:
         x, c = self.world.x, self.core.cmdr
         self.truth_f.write(f"{t:.3f}," + ",".join(f"{v:.6g}" for v in x) +
-                           f",{int(self.world.cs[0])},{c.mode.px4_name},{int(c.armed)}\n")
+                           f",{int(self.world.cs[CS_MODE])},{c.mode.px4_name},{int(c.armed)}\n")
 
     # ------------------------------------------------------------------ MAVLink out
     def say(self, text: str, severity: str = "info") -> None:
