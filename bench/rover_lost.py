@@ -44,7 +44,7 @@ def fly(seed: int, speed: float, at: float, dur: float) -> dict:
             p_start = world.state.position.copy()
         w_des = ls.step(k, t)
         if fired is None and any("rover lost" in text for _, text in core.take_events()):
-            fired, hold = t, core.cmdr.hold_ned.copy()
+            fired, hold = t, core.commander.hold_ned.copy()
             v0 = world.state.velocity.copy()
         world.advance(w_des, t)
         if fired is not None:

@@ -139,13 +139,13 @@ def test_set_fence_is_recorded_and_replayed(tmp_path):
         core.mocap_in(np.array([0.02 * k, 0.0, -1.0]), t, t)    # flies out at 2 m/s
         core.step(np.zeros(3), np.zeros(3))
     core.recorder.close()
-    assert core.cmdr.fence_breached
+    assert core.commander.fence_breached
     setup, records = read_recording(tmp_path / "core.rec")
     assert [r[2] for r in records if r[1] == "set_fence"] == [(zones,)]
     other = FlightCore(setup, ParamStore(cfg.gains, cfg.guidance, cfg.settings))
     recorded, ours = replay(other, records)
     assert len(ours) == 60 and np.array_equal(recorded, ours)
-    assert other.cmdr.fence == zones and other.cmdr.fence_breached
+    assert other.commander.fence == zones and other.commander.fence_breached
 
 
 # ---------------------------------------------------------------------- the protocol
@@ -200,8 +200,8 @@ def test_fence_plan_over_the_mission_protocol():
     lat, lon, _ = local_to_global(cfg.origin, (1.0, 1.0, 0.0))
     circle = [(CIRCLE_EXCLUSION, 0.5, MAV.MAV_FRAME_GLOBAL, round(lat * 1e7), round(lon * 1e7))]
     assert _fence_upload(ms, link, square + circle) == MAV.MAV_MISSION_ACCEPTED
-    assert len(core.cmdr.fence) == 2 and edge.texts[-1] == "geofence uploaded: 2 zones"
-    np.testing.assert_allclose(core.cmdr.fence[1].center_ne_m, (1.0, 1.0), atol=0.012)
+    assert len(core.commander.fence) == 2 and edge.texts[-1] == "geofence uploaded: 2 zones"
+    np.testing.assert_allclose(core.commander.fence[1].center_ne_m, (1.0, 1.0), atol=0.012)
     # download: the items as uploaded, with their mission type
     ms.handle(_msg(MAV.MAVLink_mission_request_list_message(1, 1, FENCE)), link, None)
     assert link.out[-1].get_type() == "MISSION_COUNT" and link.out[-1].count == 5
@@ -219,9 +219,9 @@ def test_fence_plan_over_the_mission_protocol():
     assert edge.texts[-1] == "mission refused: item 0: mission item outside the geofence plan"
     # a polygon short of its count is refused whole, the plan in force stays
     assert _fence_upload(ms, link, square[:3]) == MAV.MAV_MISSION_INVALID
-    assert "polygon of 4 vertices" in edge.texts[-1] and len(core.cmdr.fence) == 2
+    assert "polygon of 4 vertices" in edge.texts[-1] and len(core.commander.fence) == 2
     # rally points are not supported; CLEAR_ALL(FENCE) clears the plan
     ms.handle(_msg(MAV.MAVLink_mission_request_list_message(1, 1, 2)), link, None)
     assert link.out[-1].type == MAV.MAV_MISSION_UNSUPPORTED
     ms.handle(_msg(MAV.MAVLink_mission_clear_all_message(1, 1, FENCE)), link, None)
-    assert link.out[-1].type == MAV.MAV_MISSION_ACCEPTED and core.cmdr.fence == ()
+    assert link.out[-1].type == MAV.MAV_MISSION_ACCEPTED and core.commander.fence == ()

@@ -276,7 +276,7 @@ def test_flight_core_flies_offboard_velocity_and_position_setpoints():
     run(10.0, Setpoint(p=(1.0, 1.0, -2.0)))
     assert np.abs(ls.world.x[0:3] - [1.0, 1.0, -2.0]).max() < 0.03
     run(1.5)                                            # the stream stops: hold
-    assert core.cmdr.mode is M.AUTO_LOITER
+    assert core.commander.mode is M.AUTO_LOITER
     assert any("offboard setpoints lost" in t for _, t in core.take_events())
 
 

@@ -82,4 +82,4 @@ def test_drone_process_recording_replays_in_a_fresh_core(tmp_path):
     assert {"mocap_in", "rover_in", "command", "gcs_heartbeat", "step",
             "offboard_setpoint"} <= kinds
     assert len(ours) > 1000 and np.array_equal(recorded, ours)       # >10 s of flight
-    assert core.cmdr.landed_on_rover
+    assert core.commander.landed_on_rover

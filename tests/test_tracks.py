@@ -83,14 +83,14 @@ def core():
 def fly(core, n, p=(0.0, 0.0, -1.0), v=(0.0, 0.0, 0.0)):
     rng = np.random.default_rng(1)      # a real tracker never repeats a pose to the bit
     for _ in range(n):
-        t = core.k * core.dt
+        t = core.tick * core.dt
         core.mocap_in(np.array(p) + np.array(v) * t + rng.normal(0, 1e-5, 3), t, t)
         core.step(np.zeros(3), np.zeros(3))
 
 
 def test_frozen_pose_in_flight_is_dropped_and_reported(core):
     fly(core, 20, v=(0.2, 0.0, 0.0))
-    t = core.k * core.dt
+    t = core.tick * core.dt
     last = core.mocap.last.p.copy()
     assert core.mocap_in(last, t, t) == "frozen"
     assert core.counts["frozen"] == 1
@@ -100,7 +100,7 @@ def test_frozen_pose_in_flight_is_dropped_and_reported(core):
 
 def test_jump_gate_in_the_core_rejects_a_glitch_then_reopens(core):
     fly(core, 30)
-    t = core.k * core.dt
+    t = core.tick * core.dt
     assert core.mocap_in(np.array([0.5, 0.0, -1.0]), t, t) == "reject"
     assert core.counts["rejected"] == 1
     assert any("rejected" in text for _, text in core.take_events())
@@ -114,7 +114,7 @@ def test_jump_gate_in_the_core_rejects_a_glitch_then_reopens(core):
 
 def test_airborne_core_holds_and_reports_modes(core):
     fly(core, 100)
-    assert core.cmdr.armed and core.cmdr.mode.px4_name == "AUTO.LOITER"
+    assert core.commander.armed and core.commander.mode.px4_name == "AUTO.LOITER"
     w = core.w_des
     hover = core.vehicle.hover_speed_radps
     assert np.all(np.abs(w - hover) < 0.05 * hover)      # about hover speed
@@ -148,7 +148,7 @@ def _gap_then_burst(core, offset_m):
     fly(core, 100)
     for _ in range(200):
         core.step(np.zeros(3), np.zeros(3))
-    t = core.k * core.dt
+    t = core.tick * core.dt
     p_old = np.array([offset_m, 0.0, -1.0])
     verdicts = {core.mocap_in(p_old + 1e-6 * i, t - 2.2 + 0.01 * i, t) for i in range(200)}
     core.take_events()
@@ -168,7 +168,7 @@ def test_the_backlog_after_an_outage_is_dropped_and_the_estimate_reseated_once(c
 
 def test_stale_samples_are_reported_when_the_run_begins_and_ends(core):
     fly(core, 20)
-    t = core.k * core.dt
+    t = core.tick * core.dt
     for i in range(5):
         assert core.mocap_in(np.array([0.0, 0.0, -1.0]), t - 1.0 + 0.01 * i, t) == "stale"
     assert core.rover_in(np.array([1.0, 0.0, -0.3]), t - 1.0, t) == "ok"     # its first

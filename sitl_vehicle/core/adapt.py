@@ -165,7 +165,7 @@ class AdaptiveObserver:
         if self.eps_sched.update(sd, sr) is None:
             return
         self.model = self._make_model()
-        self.ap.set_model(self.model)
+        self.autopilot.set_model(self.model)
         self.rover_est.mats = self.model.mats
         e = self.eps_sched.current
         self._event("info", f"observer epsilon {e[0]:.3f} / {e[1]:.3f} / {e[2]:.3f} "
@@ -182,7 +182,7 @@ class AdaptiveObserver:
                                        for e in self.eps_sched.current)
         self.eps_sched._lower = -10 * self.eps_sched.settle     # stays up ~10 settles
         self.model = self._make_model()
-        self.ap.set_model(self.model)
+        self.autopilot.set_model(self.model)
         self.rover_est.mats = self.model.mats
 
     def mocap_latency_s(self) -> float:

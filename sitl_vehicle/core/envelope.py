@@ -110,12 +110,12 @@ class EnvelopeWatch:
         v = self.vehicle
         at_limit = bool(np.any(w_des >= v.motor_speed_max_radps - 1e-6) or
                         np.any(w_des <= v.motor_speed_min_radps + 1e-6))
-        why = self.monitor.update(self.eul_meas, self.ap.model.sc[SC_TILT], at_limit,
-                                  int(self.ap.diag[D_NSAT]))
+        why = self.monitor.update(self.eul_meas, self.autopilot.model.sc[SC_TILT], at_limit,
+                                  int(self.autopilot.diag[D_NSAT]))
         if why is None:
             return
         self._slow_observer()
-        cmdr = self.cmdr
+        cmdr = self.commander
         if cmdr.mode in (FlightMode.AUTO_PRECLAND, FlightMode.AUTO_FOLLOW_TARGET):
             cmdr.abort_landing(inp, f"the loop is leaving its envelope ({why})")
         else:

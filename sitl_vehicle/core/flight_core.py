@@ -74,11 +74,11 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self.monitor, self.rover_motion = LoopMonitor(self.dt), RoverMotion(self.dt)
         self.eps_sched: EpsSchedule | None = None
         self.model = self._make_model()
-        self.ap = Autopilot(self.model)
+        self.autopilot = Autopilot(self.model)
         self.rover = RoverTrack(self.model.mats, self.dt)
         self.rover_est = self.rover.est
-        self.cmdr = Commander(params.settings(), params.guidance())
-        self.off = np.zeros(12)
+        self.commander = Commander(params.settings(), params.guidance())
+        self.offset = np.zeros(12)
         self.yaw_ref = np.zeros(2)      # the heading reference psi_r and its rate
         self.source = RefSource.ANCHOR
         self.mocap, self.rover_meas = SampledTrack(), SampledTrack()
@@ -89,10 +89,10 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self.counts = dict(rejected=0, stale=0, frozen=0, reseats=0, rover_reacquired=0, late_ticks=0)
         self.frozen_runs = {"motion capture": 0, "rover": 0}
         self.mocap_gap_ticks = 0
-        self._dr = None              # dead reckoning through a gap: (position, velocity)
-        self.ap_started = False
+        self.dead_reckoning = None              # dead reckoning through a gap: (position, velocity)
+        self.autopilot_started = False
         self.gcs_last: float | None = None
-        self.k, self.t = 0, 0.0
+        self.tick, self.t = 0, 0.0
         self.p_meas = np.array(setup.initial_position_ned_m, float)
         self.eul_meas, self.acc_meas = np.zeros(3), np.zeros(3)
         self.w_des = np.zeros(6)
@@ -103,10 +103,10 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self.recorder = None                 # recording.Recorder, if recording
         self._airborne_pending = setup.airborne
         if setup.airborne:
-            c = self.cmdr
+            c = self.commander
             c.armed, c.landed, c.mode = True, LandedState.IN_AIR, FlightMode.AUTO_LOITER
             c.hold_ned = self.p_meas.copy()
-            self.off[0:3] = self.p_meas
+            self.offset[0:3] = self.p_meas
 
     # ------------------------------------------------------------------ events
     def _event(self, severity: str, text: str) -> None:
@@ -114,9 +114,9 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
 
     def take_events(self) -> list[tuple[str, str]]:
         """(severity, text) of what happened since the last call, the Commander's too."""
-        if not self.events and not self.cmdr.events:
+        if not self.events and not self.commander.events:
             return []
-        for text in self.cmdr.take_events():
+        for text in self.commander.take_events():
             warn = text.startswith("warning: ")       # the Commander's mark: the severity
             sev = "warning" if warn or "failsafe" in text or "refused" in text else "info"
             self.events.append((sev, text[len("warning: "):] if warn else text))
@@ -125,22 +125,22 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
 
     def _record(self, name: str, *args) -> None:
         if self.recorder is not None:
-            self.recorder.input(self.k, name, args)
+            self.recorder.input(self.tick, name, args)
 
     # ------------------------------------------------------------------ estimates
     def p_hat(self) -> np.ndarray:
-        return self.ap.p_hat()
+        return self.autopilot.p_hat()
 
     def v_hat(self) -> np.ndarray:
-        c = self.ap.chi
+        c = self.autopilot.chi
         return c[RHO2:RHO2 + 3] + c[PC2:PC2 + 3]
 
     def residual_m(self) -> float:
-        return norm(self.p_meas - self.ap.p_hat())
+        return norm(self.p_meas - self.autopilot.p_hat())
 
     def mocap_ok(self) -> bool:
         inp = self.inputs
-        return inp is not None and inp.mocap_age_s <= self.cmdr.settings.mocap_timeout_s
+        return inp is not None and inp.mocap_age_s <= self.commander.settings.mocap_timeout_s
 
     # ------------------------------------------------------------------ inputs
     def gcs_heartbeat(self) -> None:
@@ -156,11 +156,11 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self._record("mocap_in", p, t_capture_s, t_rx_s)
         if self._stale("motion capture", self.mocap, t_capture_s, t_rx_s):
             return "stale"
-        if self._frozen("motion capture", self.cmdr.in_air and self.mocap.repeats(p)):
+        if self._frozen("motion capture", self.commander.in_air and self.mocap.repeats(p)):
             return "frozen"
-        if self.cmdr.armed and self.inputs is not None and \
+        if self.commander.armed and self.inputs is not None and \
                 self._gated("motion capture", self.mocap, self.mocap_gate, p, t_capture_s,
-                            t_rx_s, self.ap.p_hat) == "reject":
+                            t_rx_s, self.autopilot.p_hat) == "reject":
             return "reject"
         if self.mocap.add(t_capture_s, t_rx_s, p) and self.eps_sched is not None:
             self.noise["drone"].add(self.mocap.last_t, p)
@@ -178,7 +178,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
             return "frozen"
         # past FS_ROVER_TO the prediction is no basis for a gate (the rover turned
         # meanwhile): the samples restart the estimate
-        lost = self.rover_meas.age(t_rx_s) > self.cmdr.settings.rover_timeout_s
+        lost = self.rover_meas.age(t_rx_s) > self.commander.settings.rover_timeout_s
         verdict = self._gated("rover", self.rover_meas, self.rover_gate, p, t_capture_s,
                               t_rx_s, lambda: None if lost else est)
         if verdict == "reject":
@@ -194,36 +194,36 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self._record("command", name, *args)
         if self.inputs is None:
             return MavResult.TEMPORARILY_REJECTED, "vehicle starting"
-        return getattr(self.cmdr, f"cmd_{name}")(self.inputs, *args)
+        return getattr(self.commander, f"cmd_{name}")(self.inputs, *args)
 
     def offboard_setpoint(self, sp: Setpoint) -> None:
         """An offboard setpoint (SET_POSITION_TARGET_LOCAL_NED, decoded in absolute NED),
         heard now (between ticks: at the last tick's time)."""
         self._record("offboard_setpoint", sp)
-        text = self.cmdr.offboard.receive(sp, self.t)
+        text = self.commander.offboard.receive(sp, self.t)
         if text:
             self._event("warning", text)
 
     def set_mission(self, items: list[MissionItem]) -> None:
         self._record("set_mission", items)
-        self.cmdr.set_mission(items)
+        self.commander.set_mission(items)
 
     def set_fence(self, zones: tuple) -> None:
         """The uploaded fence plan (core.fence.FenceZone, local NED), enforced beside
         the GF_* box with GF_ACTION; () clears it."""
         self._record("set_fence", tuple(zones))
-        self.cmdr.fence = tuple(zones)
+        self.commander.fence = tuple(zones)
 
     def take_mission_reached(self) -> list[int]:
         """The mission items reached since the last call (MISSION_ITEM_REACHED)."""
-        out, self.cmdr.mission_reached = self.cmdr.mission_reached, []
+        out, self.commander.mission_reached = self.commander.mission_reached, []
         return out
 
     def set_mission_current(self, seq: int) -> None:
         self._record("set_mission_current", seq)
-        if 0 <= seq < max(1, len(self.cmdr.mission)):
-            self.cmdr.mission_seq = seq
-            self.cmdr.mission_t0 = None
+        if 0 <= seq < max(1, len(self.commander.mission)):
+            self.commander.mission_seq = seq
+            self.commander.mission_t0 = None
 
     def set_params(self, values: dict) -> None:
         """Parameter values (ParamStore names), in force for whatever comes next.
@@ -236,14 +236,14 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
     def apply_params(self) -> None:
         self._params_version = self.params.version
         self.model = self._make_model()
-        self.ap.set_model(self.model)
+        self.autopilot.set_model(self.model)
         self.rover_est.mats = self.model.mats
-        self.cmdr.settings = self.params.settings()
-        self.cmdr.guidance = self.params.guidance()
+        self.commander.settings = self.params.settings()
+        self.commander.guidance = self.params.guidance()
         self._set_delay()
 
     def _set_delay(self) -> None:
-        st = self.cmdr.settings
+        st = self.commander.settings
         self.mocap.sync = st.mocap_clock_sync
         d = self.mocap.delay_s = st.mocap_delay_s
         # the rover is seen by the same motion capture: its samples are as late as the
@@ -267,7 +267,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self._record("step", eul_meas, acc_meas)
         if self.params.version != self._params_version:
             self.apply_params()
-        self.t = t = self.k * self.dt
+        self.t = t = self.tick * self.dt
         self.eul_meas, self.acc_meas = np.asarray(eul_meas, float), np.asarray(acc_meas, float)
         if self._airborne_pending:
             self._start_airborne()
@@ -280,7 +280,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         late = self._drone_measurement(t, mocap_age, rover_age)
         r_meas, reacquired, rover_fused = self._rover_measurement(t, late, rover_age)
         inp = self._commander_inputs(t, late, r_meas, mocap_age, rover_age)
-        gd = self.guidance = self.cmdr.tick(inp)
+        gd = self.guidance = self.commander.tick(inp)
         if reacquired and self.source is RefSource.ROVER:
             # the rover estimate was restarted: a change of coordinates for the EHGO
             self._rebase(*self.rover.before[0:2])
@@ -293,11 +293,11 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         if late:
             self.fusion.active = True
         else:
-            self.fusion.follow(self.ap.chi, self.k, self.p_meas, yc)
+            self.fusion.follow(self.autopilot.chi, self.tick, self.p_meas, yc)
         self.w_des = w_des
         if self.recorder is not None:
-            self.recorder.output(self.k, w_des)
-        self.k += 1
+            self.recorder.output(self.tick, w_des)
+        self.tick += 1
         return w_des
 
     def _seat_heading(self) -> None:
@@ -309,7 +309,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         yaw = float(self.eul_meas[2])
         self.yaw_ref[:] = (yaw if abs(yaw) > YAW_SNAP_RAD else 0.0, 0.0)
         if self.yaw_ref[0] != 0.0:
-            self.ap.set_yaw_error(wrap_pi(yaw - self.yaw_ref[0]))
+            self.autopilot.set_yaw_error(wrap_pi(yaw - self.yaw_ref[0]))
 
     def _start_airborne(self) -> None:
         """A scenario that starts in the air: the estimate from the first measurements,
@@ -317,18 +317,18 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self._airborne_pending = False
         p = self.mocap.at(0.0)
         p = self.p_meas if p is None else p
-        self.ap.reset(p, self.eul_meas, np.zeros(3), rotors_spinning=True)
+        self.autopilot.reset(p, self.eul_meas, np.zeros(3), rotors_spinning=True)
         self._seat_heading()
-        self.ap_started = True
+        self.autopilot_started = True
 
     def _drone_measurement(self, t: float, mocap_age: float, rover_age: float) -> bool:
         """The drone's position measurement of this tick into p_meas: interpolated from
         the samples, fused late, or dead-reckoned through a gap. True when late."""
-        st, fz = self.cmdr.settings, self.fusion
+        st, fz = self.commander.settings, self.fusion
         late_s = LATE_LEAVE_S if fz.active else LATE_ENTER_S
         rover_late = self.source is RefSource.ROVER and \
             late_s < rover_age <= min(self.late_max_s, st.rover_timeout_s)
-        late = st.late_fusion and self.ap_started and \
+        late = st.late_fusion and self.autopilot_started and \
             mocap_age <= min(self.late_max_s, st.mocap_timeout_s) and \
             (mocap_age > late_s or rover_late)
         if late:
@@ -338,9 +338,9 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
             self._leave_late()
         p_now = self.mocap.at(t) if mocap_age <= st.mocap_timeout_s else None
         if p_now is not None:
-            if self.mocap_gap_ticks > 0 and self.ap_started:
+            if self.mocap_gap_ticks > 0 and self.autopilot_started:
                 self._reseat(p_now)
-            self._dr = None
+            self.dead_reckoning = None
             self.mocap_gap_ticks = 0
             self.p_meas = p_now
         else:
@@ -354,8 +354,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         update (rover_track.RoverTrack): (r_meas or None, reacquired, fused)."""
         fusing = late and self.source is RefSource.ROVER and rover_age <= self.late_max_s
         out = self.rover.measure(t, self.rover_meas, rover_age,
-                                 self.cmdr.settings.rover_timeout_s,
-                                 self.ap.chi[PC1:PC1 + 12].reshape(4, 3) if fusing else None)
+                                 self.commander.settings.rover_timeout_s,
+                                 self.autopilot.chi[PC1:PC1 + 12].reshape(4, 3) if fusing else None)
         if out[1]:
             n = self.counts["rover_reacquired"] = self.counts["rover_reacquired"] + 1
             if n <= 5 or n % 100 == 0:
@@ -368,8 +368,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         rc = self.rover_est.c if self.rover_est.n_samples >= 2 else None
         d_meas = None if r_meas is None or late or self.mocap_gap_ticks else \
             hypot_xy(self.p_meas, r_meas)
-        rel = self.ap.chi[RHO1:RHO1 + 3]
-        p_hat = self.ap.p_hat()                  # a new array (no copy needed)
+        rel = self.autopilot.chi[RHO1:RHO1 + 3]
+        p_hat = self.autopilot.p_hat()                  # a new array (no copy needed)
         resid = self.fusion.horizon_residual() if late else norm(self.p_meas - p_hat)
         self.inputs = Inputs(
             t_s=t, p_ned=p_hat, v_ned=self.v_hat(),
@@ -378,8 +378,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
             rover_age_s=rover_age,
             observer_ok=resid < 0.05 and math.isfinite(resid),
             gcs_age_s=None if self.gcs_last is None else t - self.gcs_last,
-            rel_z_m=float(rel[2]), rel_vz_mps=float(self.ap.chi[RHO2 + 2]),
-            offset_z_m=float(self.off[2]), rover_dist_meas_m=d_meas,
+            rel_z_m=float(rel[2]), rel_vz_mps=float(self.autopilot.chi[RHO2 + 2]),
+            offset_z_m=float(self.offset[2]), rover_dist_meas_m=d_meas,
             impact=bool(self.acc_meas[2] < -IMPACT_MPS2),
             latency_s=self.mocap.latency_s, envelope=self._rover_envelope(rc))
         return self.inputs
@@ -389,32 +389,32 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         measurements on the ground."""
         if gd.motors is Motors.FLY:
             if gd.snap_z:
-                self.off[2] = gd.target[2]
-                self.off[5] = self.off[8] = self.off[11] = 0.0
-            g = self.cmdr.guidance
+                self.offset[2] = gd.target[2]
+                self.offset[5] = self.offset[8] = self.offset[11] = 0.0
+            g = self.commander.guidance
             if gd.v_ff is not None:      # offboard: the setpoint's feedforward
-                tracking_filter_step(self.off, gd.target, gd.v_ff, gd.a_ff, gd.vmax,
+                tracking_filter_step(self.offset, gd.target, gd.v_ff, gd.a_ff, gd.vmax,
                                      g.max_accel_mps2, g.bandwidth_radps, self.dt)
             else:
-                reference_step(self.off, gd.target, gd.vmax, g, self.dt)
+                reference_step(self.offset, gd.target, gd.vmax, g, self.dt)
             yaw_reference_step(self.yaw_ref, gd.yaw, gd.yaw_rate, self.dt)
-            self.ap.mem[MEM_PSI], self.ap.mem[MEM_PSI_DOT] = self.yaw_ref
-            u0 = self.ap.mem[MEM_URHO:MEM_URHO + 3].copy()
-            w_des = self.ap.tick(self.p_meas, self.eul_meas, yc, self.off, predict=late).copy()
-            self.fusion.record(self.k, u0, self.ap.diag[D_URHO1:D_URHO1 + 3])
-            self.ap_started = True
+            self.autopilot.mem[MEM_PSI], self.autopilot.mem[MEM_PSI_DOT] = self.yaw_ref
+            u0 = self.autopilot.mem[MEM_URHO:MEM_URHO + 3].copy()
+            w_des = self.autopilot.tick(self.p_meas, self.eul_meas, yc, self.offset, predict=late).copy()
+            self.fusion.record(self.tick, u0, self.autopilot.diag[D_URHO1:D_URHO1 + 3])
+            self.autopilot_started = True
             return w_des
         # on the ground: keep the observer at rest on the measurements, the offset on
         # the drone, the rotors at idle (armed) or stopped
         w0 = self.vehicle.motor_speed_min_radps if gd.motors is Motors.IDLE else 0.0
         anchor = self.source is RefSource.ANCHOR
-        self.ap.reset(self.p_meas, self.eul_meas, yc if not anchor else np.zeros(3),
+        self.autopilot.reset(self.p_meas, self.eul_meas, yc if not anchor else np.zeros(3),
                       rotors_spinning=False,
                       c_init=None if anchor else self.rover_est.c.copy(), w_init=w0)
-        self.off[:] = 0.0
-        self.off[0:3] = self.ap.chi[RHO1:RHO1 + 3]
+        self.offset[:] = 0.0
+        self.offset[0:3] = self.autopilot.chi[RHO1:RHO1 + 3]
         self._seat_heading()
-        self.ap_started = False
+        self.autopilot_started = False
         return np.full(6, w0)
 
     # ------------------------------------------------------------------ reference system
@@ -436,12 +436,12 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         by the difference, so that the reference in the world does not jump: the offset
         filter then takes the drone to the new reference at its speed limits."""
         c_new = np.array(c_new, float)
-        c_old = self.ap.chi[PC1:PC1 + 12].reshape(4, 3).copy()
-        self.ap.rebase(c_new, np.array(y_prev, float))
+        c_old = self.autopilot.chi[PC1:PC1 + 12].reshape(4, 3).copy()
+        self.autopilot.rebase(c_new, np.array(y_prev, float))
         if self.fusion.active:
-            self.fusion.resync(self.ap.chi, self.k - 1)
+            self.fusion.resync(self.autopilot.chi, self.tick - 1)
         for j in range(3):
-            self.off[3 * j:3 * j + 3] += c_old[j] - c_new[j]
+            self.offset[3 * j:3 * j + 3] += c_old[j] - c_new[j]
 
     # ------------------------------------------------------------------ late samples, gaps
     def _fuse_late(self) -> None:
@@ -453,15 +453,15 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         if self.mocap_gap_ticks > 0:
             fz.reseat_pending = True        # a gap ended with late samples
             self.mocap_gap_ticks = 0
-            self._dr = None
-        k_to = min(self.k - 1, int(math.floor(self.mocap.last_t / dt + 1e-9)))
+            self.dead_reckoning = None
+        k_to = min(self.tick - 1, int(math.floor(self.mocap.last_t / dt + 1e-9)))
         if self.source is RefSource.ROVER and self.rover_meas.last_t is not None:
             k_to = min(k_to, int(math.floor(self.rover_meas.last_t / dt + 1e-9)))
-        moved = fz.catch_up(self._sample_at, k_to, self.ap.model.mats, dt)
+        moved = fz.catch_up(self._sample_at, k_to, self.autopilot.model.mats, dt)
         if moved is not None:
             self._note_reseat(moved)
-        self.ap.chi[BLOCK13] = fz.predict(self.k, self.ap.model.mats)[BLOCK13]
-        self.p_meas = self.ap.p_hat().copy()      # only the first-order hold's memory
+        self.autopilot.chi[BLOCK13] = fz.predict(self.tick, self.autopilot.model.mats)[BLOCK13]
+        self.p_meas = self.autopilot.p_hat().copy()      # only the first-order hold's memory
         n = self.counts["late_ticks"] = self.counts["late_ticks"] + 1
         if n == 1 or n % 6000 == 0:
             self._event("notice", f"motion capture late (drone {1000 * self.mocap.age(self.t):.0f}"
@@ -484,15 +484,15 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         """Samples are current again: the horizon is brought up to the last tick and
         the estimate taken from it (no prediction left), then the tick runs normally."""
         fz = self.fusion
-        fz.catch_up(self._sample_at, self.k - 1, self.ap.model.mats, self.dt)
-        if fz.k == self.k - 1:
-            self.ap.chi[BLOCK13] = fz.z[BLOCK13]
-            self.ap.mem[MEM_P:MEM_P + 3] = fz.p
-            self.ap.mem[MEM_YC:MEM_YC + 3] = fz.p_c
+        fz.catch_up(self._sample_at, self.tick - 1, self.autopilot.model.mats, self.dt)
+        if fz.k == self.tick - 1:
+            self.autopilot.chi[BLOCK13] = fz.z[BLOCK13]
+            self.autopilot.mem[MEM_P:MEM_P + 3] = fz.p
+            self.autopilot.mem[MEM_YC:MEM_YC + 3] = fz.p_c
         if self.source is RefSource.ROVER and self.rover_est.n_samples >= 2:
             # the standalone rover estimate was the EHGO's block 3: it goes on from it
             # (into a rover gap, its prediction then matches the block's)
-            self.rover_est.restart(self.ap.chi[PC1:PC1 + 12].reshape(4, 3))
+            self.rover_est.restart(self.autopilot.chi[PC1:PC1 + 12].reshape(4, 3))
         fz.active = False
 
     def _dead_reckon(self) -> np.ndarray:
@@ -504,9 +504,9 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         error in a blind descent integrate twice: the drone hit the ground at 2.8-5.4
         m/s (measured); a constant velocity was worse (the disturbance estimate learned
         to cancel the commanded acceleration)."""
-        if self._dr is None:
-            self._dr = (self.ap.p_hat().copy(), self.v_hat())
-        p, v = self._dr
+        if self.dead_reckoning is None:
+            self.dead_reckoning = (self.autopilot.p_hat().copy(), self.v_hat())
+        p, v = self.dead_reckoning
         a, dt = self.acc_meas, self.dt
         p += v * dt + 0.5 * a * dt * dt
         v += a * dt
@@ -522,8 +522,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         tick), and the controller sees the drift as a position error, which (51)
         bounds."""
         delta = p_now - self._dead_reckon()
-        self._dr = None
-        self.ap.reseat(delta)
+        self.dead_reckoning = None
+        self.autopilot.reseat(delta)
         self._note_reseat(delta)
 
     def _note_reseat(self, delta: np.ndarray) -> None:
@@ -574,7 +574,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         samples). Where the stream has no recent samples around the sample's time (a
         gap, or a timestamp from elsewhere) the reference is the estimate (asked of
         ``estimate()`` only then), with a coarser limit."""
-        limit = self.cmdr.settings.max_position_jump_m
+        limit = self.commander.settings.max_position_jump_m
         ref = track.expected(t_capture_s, now)
         if ref is None:
             ref, limit = estimate(), max(1.0, 5.0 * limit)

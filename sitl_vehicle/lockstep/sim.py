@@ -109,7 +109,7 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     dt = ls.dt
     n_ticks = int(round(sc.duration_s * sc.control_hz))
     landing_wanted = sc.mission_kind == "land_on_rover"
-    t_request, event_tick, land = None, None, core.cmdr.land
+    t_request, event_tick, land = None, None, core.commander.land
     events: list[tuple[float, str]] = []
     series = np.full((n_ticks, len(COLUMNS)), np.nan)
     dist = np.empty(7)
@@ -129,14 +129,14 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
         w_des = ls.step(k, t)
         for _, text in core.take_events():
             events.append((t, text))
-        if core.cmdr.land.phase is not LandingPhase.IDLE:
-            land = core.cmdr.land                # kept past the disarm that resets it
+        if core.commander.land.phase is not LandingPhase.IDLE:
+            land = core.commander.land                # kept past the disarm that resets it
         disturbance_eval(world.plant.dist, world.plant.gusts, t, dist)
         gd = core.guidance
         _log_row(series[k], t, world.x, ls.rv, core.p_meas, core.r_meas, core.eul_meas,
-                 core.ap.chi, core.ap.diag, core.off, dist, w_des, PHASE_CODE[land.phase],
+                 core.autopilot.chi, core.autopilot.diag, core.offset, dist, w_des, PHASE_CODE[land.phase],
                  gd.target[2] if gd is not None else math.nan,
-                 1.0 if core.cmdr.armed else 0.0)
+                 1.0 if core.commander.armed else 0.0)
         world.advance(w_des, t)
         cs = world.cs
         if event_tick is None and cs[CS_EVENT] != 0:

@@ -60,7 +60,7 @@ class MissionServer:
         elif typ in ("MISSION_ITEM_INT", "MISSION_ITEM"):
             self._item(msg, link, addr, src, mt)
         elif typ == "MISSION_REQUEST_LIST":
-            n = len(core.cmdr.mission) if mt == MISSION else len(self.fence_raw)
+            n = len(core.commander.mission) if mt == MISSION else len(self.fence_raw)
             link.send(M.MAVLink_mission_count_message(*src, n, mt), addr)
         elif typ in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             self._download(msg, link, addr, src, mt)
@@ -138,17 +138,17 @@ class MissionServer:
     def _convert(self, msg, mt: int):
         if mt == FENCE:
             return fence_item_to_local(msg, self.cfg.origin)
-        st = self.edge.core.cmdr.settings
+        st = self.edge.core.commander.settings
         item = mission_item_to_local(msg, self.cfg.origin, st.fence_min_ned_m,
                                      st.fence_max_ned_m)
         p = item.p_ned
         if p is not None and all(math.isfinite(v) for v in p[0:2]) and \
-                breached(p, self.edge.core.cmdr.fence):
+                breached(p, self.edge.core.commander.fence):
             raise ValueError("mission item outside the geofence plan")
         return item
 
     def _download(self, msg, link, addr, src, mt: int) -> None:
-        cmdr = self.edge.core.cmdr
+        cmdr = self.edge.core.commander
         if mt == MISSION and 0 <= msg.seq < len(cmdr.mission):
             it = cmdr.mission[msg.seq]
             raw, current = it.raw, int(it.seq == cmdr.mission_seq)

@@ -107,7 +107,7 @@ class DroneServer:
         verdict = self.core.mocap_in(p, tc / 1e6 if tc else None, now)
         if verdict == "ok" and tc and len(self.mocap_latency) < 200000:
             # capture (our own world's clock) to arrival, and to the tick that uses it
-            self.mocap_latency.append((now - tc / 1e6, self.core.k * self.core.dt - tc / 1e6))
+            self.mocap_latency.append((now - tc / 1e6, self.core.tick * self.core.dt - tc / 1e6))
 
     def _rover_in(self, msg) -> None:
         if msg.position_valid != 1 or msg.frame != M.MAV_FRAME_LOCAL_NED:

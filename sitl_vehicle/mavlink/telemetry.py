@@ -68,7 +68,7 @@ class DroneTelemetry:
         return int(self.core.t * 1000) & 0xFFFFFFFF
 
     def msg_heartbeat(self):
-        c = self.core.cmdr
+        c = self.core.commander
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED | \
             M.MAV_MODE_FLAG_GUIDED_ENABLED
         if c.mode.value[0] == 4:
@@ -97,9 +97,9 @@ class DroneTelemetry:
         if not self.core.mocap_ok():
             # the global position is motion capture on the origin: no mocap, no GPS either
             health &= ~(S.MAV_SYS_STATUS_SENSOR_VISION_POSITION | S.MAV_SYS_STATUS_SENSOR_GPS)
-        if inp is None or self.core.cmdr.prearm_failures(inp):
+        if inp is None or self.core.commander.prearm_failures(inp):
             health &= ~S.MAV_SYS_STATUS_PREARM_CHECK
-        if self.core.cmdr.fence_breached:
+        if self.core.commander.fence_breached:
             health &= ~S.MAV_SYS_STATUS_GEOFENCE
         return present, health
 
@@ -120,7 +120,7 @@ class DroneTelemetry:
                                                 int(self.world.battery_j / 14.8 / 3.6), -1, pct)
 
     def msg_extended_sys_state(self):
-        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(self.core.cmdr.landed))
+        return M.MAVLink_extended_sys_state_message(M.MAV_VTOL_STATE_UNDEFINED, int(self.core.commander.landed))
 
     def _est(self):
         return self.core.p_hat(), self.core.v_hat()
@@ -170,18 +170,18 @@ class DroneTelemetry:
                                          float(self.cfg.origin.alt_m - p[2]), float(-v[2]))
 
     def msg_mission_current(self):
-        n = len(self.core.cmdr.mission)
+        n = len(self.core.commander.mission)
         state = (M.MISSION_STATE_NO_MISSION if n == 0 else
-                 M.MISSION_STATE_ACTIVE if self.core.cmdr.mode is FlightMode.AUTO_MISSION else
-                 M.MISSION_STATE_COMPLETE if self.core.cmdr.mission_seq >= n else
+                 M.MISSION_STATE_ACTIVE if self.core.commander.mode is FlightMode.AUTO_MISSION else
+                 M.MISSION_STATE_COMPLETE if self.core.commander.mission_seq >= n else
                  M.MISSION_STATE_NOT_STARTED)
-        return M.MAVLink_mission_current_message(min(self.core.cmdr.mission_seq, max(n - 1, 0)), n,
-                                                 state, int(self.core.cmdr.mode is
+        return M.MAVLink_mission_current_message(min(self.core.commander.mission_seq, max(n - 1, 0)), n,
+                                                 state, int(self.core.commander.mode is
                                                             FlightMode.AUTO_MISSION))
 
     def msg_ehgo(self):
         """The EHGO's own estimates as DEBUG_VECT and NAMED_VALUE_FLOAT (README)."""
-        c = self.core.ap.chi
+        c = self.core.autopilot.chi
         us = int(self.core.t * 1e6)
         out = [M.MAVLink_debug_vect_message(b"SIG_RHO", us, *map(float, c[SIG_RHO:SIG_RHO + 3])),
                M.MAVLink_debug_vect_message(b"VSIG_XI", us, *map(float, c[VARSIGMA:VARSIGMA + 3])),
@@ -193,7 +193,7 @@ class DroneTelemetry:
         resid = self.core.residual_m()
         out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_RES", resid))
         out.append(M.MAVLink_named_value_float_message(ms, b"EHGO_SAT",
-                                                       float(self.core.ap.diag[D_NSAT])))
+                                                       float(self.core.autopilot.diag[D_NSAT])))
         if inp is not None:
             out.append(M.MAVLink_named_value_float_message(
                 ms, b"MOCAP_AGE", float(min(inp.mocap_age_s, 1e6))))

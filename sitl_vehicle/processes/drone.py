@@ -180,7 +180,7 @@ class DroneVehicle:
         t0 = self.t0_ns = time.monotonic_ns()
         k0 = 0
         while not self.stop:
-            k = self.core.k
+            k = self.core.tick
             deadline = t0 + (k - k0) * period_ns
             now = time.monotonic_ns()
             if now < deadline:
@@ -252,7 +252,7 @@ class DroneVehicle:
             self._poll(0.05)
 
     def _publish_tick(self, k: int, t: float) -> None:
-        c = self.core.cmdr
+        c = self.core.commander
         main, sub = c.mode.value
         self.tick_payload = encode({"k": k, "t_us": int(round(t * 1e6)),
                                     "seq": self.last_pose_seq, "armed": int(c.armed),
@@ -334,13 +334,13 @@ class DroneVehicle:
                   f"{np.percentile(lat[:, 0], 99):.2f} ms, capture to use p50 "
                   f"{np.percentile(lat[:, 1], 50):.2f} ms p99 "
                   f"{np.percentile(lat[:, 1], 99):.2f} ms (wall)", flush=True)
-        if self.core.k:
-            print("PROFILE drone " + json.dumps({k: round(v / self.core.k * 1e6, 1)
+        if self.core.tick:
+            print("PROFILE drone " + json.dumps({k: round(v / self.core.tick * 1e6, 1)
                                                  for k, v in self.profile.items()}) +
                   " us per tick", flush=True)
         if self.lockstep:
             wall = max(time.monotonic() - self.wall_start, 1e-9)
-            print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {self.core.k} ticks in "
+            print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {self.core.tick} ticks in "
                   f"{wall:.1f} s wall ({self.t / wall:.1f}x real time), lockstep: "
                   f"{self.barrier_wait_s:.1f} s waiting for the bridge, {self.overruns} "
                   "late ticks", flush=True)
@@ -405,8 +405,8 @@ class DroneVehicle:
             for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
         self._drain_zenoh()
-        core, cmdr = self.core, self.core.cmdr
-        k = core.k
+        core, cmdr = self.core, self.core.commander
+        k = core.tick
         if not math.isfinite(self.speed) and self.gcs_heard_wall is not None and \
                 time.monotonic() - self.gcs_heard_wall < GCS_WALL_S:
             # at --speed max a ground station's heartbeat is judged in wall time: a
@@ -441,7 +441,7 @@ class DroneVehicle:
 
     def _outputs(self, t: float, was_armed: bool, was_mode) -> None:
         """Events as STATUSTEXT, telemetry, mission progress, the truth log."""
-        core, cmdr = self.core, self.core.cmdr
+        core, cmdr = self.core, self.core.commander
         for severity, text in core.take_events():
             self.say(text, severity)
         if cmdr.armed != was_armed or cmdr.mode is not was_mode:
@@ -477,7 +477,7 @@ class DroneVehicle:
         """MAV_CMD_INJECT_FAILURE on the world side (failures.py): this drone's motion
         capture or one of its rotors."""
         from sitl_vehicle.world.failures import UNIT_MOTOR, UNIT_VIO, inject_mocap, inject_motor
-        if not self.core.cmdr.settings.failure_injection:
+        if not self.core.commander.settings.failure_injection:
             return MavResult.DENIED, "failure injection is off: set SYS_FAILURE_EN to 1"
         em, dist = self.world.emulator, self.world.plant.dist
         if p[0] == UNIT_VIO:
@@ -524,7 +524,7 @@ class DroneVehicle:
             pass
 
     def _log_truth(self, t: float) -> None:
-        x, c = self.world.x, self.core.cmdr
+        x, c = self.world.x, self.core.commander
         self.truth_f.write(f"{t:.3f}," + ",".join(f"{v:.6g}" for v in x) +
                            f",{int(self.world.cs[CS_MODE])},{c.mode.px4_name},{int(c.armed)}\n")
 
