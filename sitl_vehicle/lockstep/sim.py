@@ -30,9 +30,9 @@ from sitl_vehicle.core.guidance import LandingPhase
 from sitl_vehicle.core.modes import FlightMode, MavResult
 from sitl_vehicle.lockstep.metrics import compute_metrics
 from sitl_vehicle.lockstep.record import (COLUMNS, EVENT_EXIT, PHASE_CODE, ExitReason,
-                                          SimResult, cols)
+                                          SimResult, cols, plant_state)
 from sitl_vehicle.world.mocap import MocapEmulator
-from sitl_vehicle.world.plant import CS_EVENT, CS_EVENT_T, N_STATE, TouchdownEvent, disturbance_eval
+from sitl_vehicle.world.plant import CS_EVENT, CS_EVENT_T, TouchdownEvent, disturbance_eval
 from sitl_vehicle.world.rover import make_path, rover_pva
 from sitl_vehicle.world.setup import core_setup, make_params, world_from_scenario
 from sitl_vehicle.world.world import DroneWorld
@@ -110,7 +110,7 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     dt = ls.dt
     n_ticks = int(round(sc.duration_s * sc.control_hz))
     landing_wanted = sc.mission_kind == "land_on_rover"
-    t_request, event_tick, land = None, None, core.cmdr.land
+    t_request, event_tick, land = None, None, core.commander.land
     events: list[tuple[float, str]] = []
     series = np.full((n_ticks, len(COLUMNS)), np.nan)
     dist = np.empty(7)
@@ -120,7 +120,7 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     for k in range(n_ticks):
         t = k * dt
         if landing_wanted and t >= max(sc.hover_s - 1e-9, t_retry) and event_tick is None \
-                and core.inputs is not None and core.cmdr.mode is not FlightMode.AUTO_PRECLAND:
+                and core.inputs is not None and core.commander.mode is not FlightMode.AUTO_PRECLAND:
             # asked at hover_s, and again each RETRY_S while refused or aborted (as a
             # ground station would: the vehicle says when it cannot, and holds)
             res, text = core.command("land", True)
@@ -133,23 +133,23 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
         w_des = ls.step(k, t)
         for _, text in core.take_events():
             events.append((t, text))
-        if core.cmdr.land.phase is not LandingPhase.IDLE:
-            land = core.cmdr.land                # kept past the disarm that resets it
+        if core.commander.land.phase is not LandingPhase.IDLE:
+            land = core.commander.land                # kept past the disarm that resets it
         disturbance_eval(world.plant.dist, world.plant.gusts, t, dist)
         gd = core.guidance
         _log_row(series[k], t, world.x, ls.rv, core.p_meas, core.r_meas, core.eul_meas,
-                 core.ap.chi, core.ap.diag, core.off, dist, w_des, PHASE_CODE[land.phase],
+                 core.autopilot.chi, core.autopilot.diag, core.offset, dist, w_des, PHASE_CODE[land.phase],
                  gd.target[2] if gd is not None else math.nan,
-                 1.0 if core.cmdr.armed else 0.0)
+                 1.0 if core.commander.armed else 0.0)
         world.advance(w_des, t)
         cs = world.cs
         if event_tick is None and cs[CS_EVENT] != 0:
             event_tick = k
             exit_reason = EVENT_EXIT[TouchdownEvent(int(cs[CS_EVENT]))]
             events.append((float(cs[CS_EVENT_T]), f"touchdown: {exit_reason.value}"))
-        x = world.x
-        if not math.isfinite(x.sum()) or abs(x[6]) > 1.4 or abs(x[7]) > 1.4 or \
-                abs(x[0]) + abs(x[1]) + abs(x[2]) > 1e4:
+        s, p = world.state, world.state.position
+        if not math.isfinite(s.x.sum()) or abs(s.roll) > 1.4 or abs(s.pitch) > 1.4 or \
+                abs(p[0]) + abs(p[1]) + abs(p[2]) > 1e4:
             exit_reason = ExitReason.DIVERGED
             events.append((t, "diverged: attitude or position out of bounds"))
             k_end = k + 1
@@ -195,13 +195,13 @@ def _lumped_model_error(series: np.ndarray, plant, v) -> None:
     """Fill the truth of what the observer's rotor model leaves out of thrust and
     torque (battery scale, rotor efficiency): the lumped translational disturbance
     it should estimate (sigma_rho truth) and the torque error (rotational truth)."""
-    xs = series[:, cols("x", N_STATE)]
+    xs = plant_state(series)
     scale = series[:, cols("dist", 7)][:, 6]
-    w2 = xs[:, 12:18] ** 2
+    w2 = xs.rotor_speeds ** 2
     ct = v.thrust_coeff_N_per_radps2
     ft_true = ct * (w2 * plant.dist[27:33] * scale[:, None]) @ plant.alloc.T
     ft_nom = ct * w2 @ plant.alloc.T
-    phi, th, ps = xs[:, 6], xs[:, 7], xs[:, 8]
+    phi, th, ps = xs.roll, xs.pitch, xs.yaw
     r3v = np.stack([np.cos(phi) * np.sin(th) * np.cos(ps) + np.sin(phi) * np.sin(ps),
                     np.cos(phi) * np.sin(th) * np.sin(ps) - np.sin(phi) * np.cos(ps),
                     np.cos(phi) * np.cos(th)], axis=1)
