@@ -277,3 +277,20 @@ def test_speed_factor_runs_vehicle_time_faster(make_stack):
     _takeoff(g, 1.5, speed=4.0)
     # the same climb as at real time (about 3 s of vehicle time) takes under 1.5 s of wall
     assert time.monotonic() - t0 < 2.5
+
+
+def test_timesync_answers_on_the_vehicle_clock(make_stack):
+    """TIMESYNC (tc1 = 0) is answered with the vehicle's own time in ns, as PX4 answers
+    with its boot time: a motion-capture source synced by it stamps its poses on the
+    vehicle's clock, and the vehicle then measures their latency (EHGO_EV_SYNC)."""
+    st = make_stack(rover=False, bridge=False)
+    g = Gcs(st)
+    g.recv(["HEARTBEAT"], 10)
+    ts1 = 123456789
+    g.m.mav.timesync_send(0, ts1)
+    r = g.recv(["TIMESYNC"], 5, cond=lambda m: m.ts1 == ts1 and m.tc1 != 0)
+    assert r is not None
+    sys_t = g.recv(["SYSTEM_TIME"], 5)
+    assert sys_t is not None
+    # the vehicle's boot time, not the wall clock (1.8e18 ns): within 2 s of its time_boot_ms
+    assert abs(r.tc1 / 1e9 - sys_t.time_boot_ms / 1e3) < 2.0, (r.tc1, sys_t.time_boot_ms)

@@ -83,7 +83,11 @@ class DroneServer:
                 self.missions.handle(msg, link, addr)
         elif typ == "TIMESYNC":
             if msg.tc1 == 0:
-                link.send(M.MAVLink_timesync_message(int(time.time() * 1e9), msg.ts1), addr)
+                # answered on the vehicle's own clock, as PX4 answers on its boot time:
+                # a source synced by it stamps its poses on our clock, and its latency is
+                # measured (EHGO_EV_SYNC); the wall clock put it 1.8e9 s off
+                link.send(M.MAVLink_timesync_message(
+                    int(round(self.edge.now_vehicle_s() * 1e9)), msg.ts1), addr)
         elif typ == "FILE_TRANSFER_PROTOCOL":
             if msg.target_system in (0, self.cfg.system_id):
                 reply = ftp_reply(bytes(msg.payload))
