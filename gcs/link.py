@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections import deque
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
@@ -137,6 +138,9 @@ class GcsLink:
         self.lockstep = False     # answer the vehicle's lockstep ticks (gcs mission run)
         self.clock_sysid = 1      # whose ticks (the drone's)
         self.ticks = 0
+        self._staged: list = []             # lockstep: read, not yet released (this tick)
+        self._ready: deque = deque()        # lockstep: released, not yet handed out
+        self._pending_tick = None           # lockstep: the TICK released, not yet answered
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
 
@@ -175,15 +179,12 @@ class GcsLink:
         tb = getattr(msg, "time_boot_ms", None)
         if tb is not None and msg.get_type() in VEHICLE_TIME_TYPES:
             self.vehicle_ms[msg.get_srcSystem()] = (tb, time.monotonic())
-        if self.lockstep and msg.get_type() == "NAMED_VALUE_INT":
-            name = msg.name if isinstance(msg.name, str) else msg.name.decode("ascii", "replace")
-            if name.rstrip("\x00") == TICK_NAME:
-                # a lockstep tick (sitl_vehicle/sync.py): everything read before it has
-                # been seen, whatever we send in answer went out before this
-                self.m.mav.named_value_int_send(msg.time_boot_ms, MARKER_NAME.encode(),
-                                                msg.value)
-                self.vehicle_ms[msg.get_srcSystem()] = (msg.time_boot_ms, time.monotonic())
-                self.ticks += 1
+        if self.lockstep and self._is_tick(msg):
+            # a lockstep tick (sitl_vehicle/sync.py), the last of its batch: answered
+            # at the next pump, after whatever the caller sends on what it has read
+            self._pending_tick = msg
+            self.vehicle_ms[msg.get_srcSystem()] = (msg.time_boot_ms, time.monotonic())
+            self.ticks += 1
         if msg.get_type() == "STATUSTEXT":
             text = self._reassemble(msg)
             if text is not None:
@@ -211,18 +212,92 @@ class GcsLink:
         """Read one message (or none within timeout), keeping the heartbeat going."""
         if time.monotonic() - self._last_hb > 0.5:
             self.heartbeat()
+        if self.lockstep:
+            return self._pump_lockstep(timeout)
         msg = self.m.recv_match(blocking=True, timeout=timeout)
         if msg is not None and msg.get_type() != "BAD_DATA":
             self._note(msg)
             return msg
         return None
 
+    def _is_tick(self, msg) -> bool:
+        if msg.get_type() != "NAMED_VALUE_INT" or msg.get_srcSystem() != self.clock_sysid:
+            return False
+        name = msg.name if isinstance(msg.name, str) else msg.name.decode("ascii", "replace")
+        return name.rstrip("\x00") == TICK_NAME
+
+    def _pump_lockstep(self, timeout: float):
+        """In the lockstep the messages are handed out a tick at a time: everything that
+        came before the vehicle's TICK k (its outputs of tick k-1 and, first, what the
+        other systems and components sent meanwhile: the rover's answers, the bridge's
+        texts, whose arrival among the vehicle's messages is the machine's timing), then
+        the TICK. It is answered only when the caller asks for more, and the next batch
+        is then awaited whole (up to STALLED_S of wall time, the vehicle's own lockstep
+        bound being shorter): what the caller sends or asks the bridge on what it has
+        read lands on tick k every run, and what it reads does not depend on which
+        process was faster."""
+        if not self._ready:
+            answered = self.answer_tick()
+            self._read_batch(STALLED_S if answered else timeout)
+        if not self._ready:
+            return None
+        msg = self._ready.popleft()
+        self._note(msg)
+        return msg
+
+    def _read_batch(self, bound_s: float) -> None:
+        t_end = time.monotonic() + bound_s
+        while True:
+            if time.monotonic() - self._last_hb > 0.5:
+                self.heartbeat()
+            rem = t_end - time.monotonic()
+            msg = self.m.recv_match(blocking=True, timeout=min(max(rem, 0.0), 0.5))
+            if msg is None or msg.get_type() == "BAD_DATA":
+                if rem <= 0.0:
+                    return
+                continue
+            self._staged.append(msg)
+            if self._is_tick(msg):
+                clock = (self.clock_sysid, AUTOPILOT)
+                mine = [m for m in self._staged
+                        if (m.get_srcSystem(), m.get_srcComponent()) == clock]
+                others = sorted((m for m in self._staged
+                                 if (m.get_srcSystem(), m.get_srcComponent()) != clock),
+                                key=lambda m: (m.get_srcSystem(), m.get_srcComponent()))
+                self._ready.extend(others + mine)
+                self._staged = []
+                return
+            if rem <= 0.0:
+                return
+
+    def answer_tick(self) -> bool:
+        """Answer the last TICK handed out (LOCKSTEP = k): the vehicle steps on."""
+        t = self._pending_tick
+        if t is None:
+            return False
+        self._pending_tick = None
+        self.m.mav.named_value_int_send(t.time_boot_ms, MARKER_NAME.encode(), t.value)
+        return True
+
+    def leave_lockstep(self) -> None:
+        """Out of the lockstep: the last tick answered, what was read handed out as it
+        comes (the vehicle drops us from its ticks when our token goes)."""
+        self.answer_tick()
+        self.lockstep = False
+        for msg in [*self._ready, *self._staged]:
+            self._note(msg)
+        self._ready.clear()
+        self._staged = []
+
     def drain(self, timeout: float = 0.2) -> None:
         """Read everything queued (waiting up to timeout for the first message), so
         what is kept in ``last`` is current, not a backlog from seconds ago."""
+        if self.lockstep:           # to the end of this tick's batch (its TICK)
+            n = self.ticks
+            while self.ticks == n and self.pump(timeout) is not None:
+                pass
+            return
         self.pump(timeout)
-        if self.lockstep:
-            return                  # one message at a time: each tick's state is seen
         for _ in range(10000):
             if self.pump(0.0) is None:
                 return

@@ -45,7 +45,7 @@ class LockstepGcs:
             g.pump(0.05)
 
     def close(self) -> None:
-        self.g.lockstep = False
+        self.g.leave_lockstep()
         self.peers.close()
 
 

@@ -3,8 +3,10 @@ bridge changes nothing, and a seeded mission gives the same touchdown idle or be
 CPU-bound work. Real processes; what happened is measured on the truth."""
 import json
 import math
+import os
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -56,22 +58,64 @@ def test_pausing_any_process_while_following_and_landing_changes_nothing(tmp_pat
         f.close()
 
 
-def _mission(tmp_path, name: str, load: int) -> dict:
+def _mission(tmp_path, name: str, load: int, seed: int = 7, speed: str = "max",
+             others: bool = False) -> dict:
+    """``gcs up --seed``, then the landing mission's JSON; ``others``: a ``gcs status``
+    first, and during the mission a ``gcs watch`` and a pymavlink client sending its
+    heartbeat, message requests and parameter reads to both vehicles."""
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
     session = tmp_path / f"{name}.json"
+    stop, extra = threading.Event(), []
     try:
-        r = gcs(session, "up", "--speed", "max", "--seed", "7", "--port-offset",
+        r = gcs(session, "up", "--speed", speed, "--seed", str(seed), "--port-offset",
                 str(free_offset()), "--run-dir", str(tmp_path / name))
         assert r.returncode == 0, r.stdout + r.stderr
+        if others:
+            assert gcs(session, "status").returncode == 0
+            extra.append(subprocess.Popen([sys.executable, "-m", "gcs.cli", "--session",
+                                           str(session), "watch", "--duration", "60"],
+                                          cwd=ROOT, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL))
+            port = json.loads(session.read_text())["ports"]["gcs_clients"]
+            t = threading.Thread(target=_chatter, args=(port, stop), daemon=True)
+            t.start()
+            extra.append(t)
         r = gcs(session, "mission", "run", str(ROOT / "configs/missions/land_on_rover.toml"),
                 "--json")
         assert r.returncode == 0, r.stdout + r.stderr
         return json.loads(r.stdout.strip().splitlines()[-1])
     finally:
+        stop.set()
+        for e in extra:
+            if isinstance(e, subprocess.Popen):
+                e.terminate()
+            e.join(5) if isinstance(e, threading.Thread) else e.wait(10)
         gcs(session, "down")
         for p in busy:
             p.kill()
             p.wait()
+
+
+def _chatter(port: int, stop: threading.Event) -> None:
+    """A third-party client on the link: heartbeat, REQUEST_MESSAGE (AUTOPILOT_VERSION,
+    the rover's position) and PARAM_REQUEST_READ, every 0.2 s of wall time."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+    m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254,
+                                   source_component=190, dialect="common")
+    try:
+        t_end = time.monotonic() + 120.0
+        while not stop.is_set() and time.monotonic() < t_end:
+            m.mav.heartbeat_send(6, 8, 0, 0, 0)
+            m.mav.command_long_send(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)
+            m.mav.command_long_send(2, 1, 512, 0, 32, 0, 0, 0, 0, 0, 0)
+            m.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+            while m.recv_match(blocking=True, timeout=0.05) is not None and \
+                    not stop.is_set():
+                pass
+            stop.wait(0.2)
+    finally:
+        m.close()
 
 
 def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
@@ -88,3 +132,18 @@ def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
            difference=math.hypot(*d[0:2]), idle_ned=idle["touchdown_error_m"],
            loaded_ned=loaded["touchdown_error_m"])
     assert math.hypot(*d[0:2]) < 0.001, (idle, loaded)
+
+
+def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
+    """Issue 25 item 1: one 'gcs status' before the mission moved the arm from 0.51 s to
+    0.01 s of vehicle time (the rover's answer to the path command raced the drone's
+    first SYS_STATUS to the ground station). Alone, and with a status before and a
+    watch and a chattering pymavlink client during: the same touchdown and time."""
+    alone = _mission(tmp_path, "alone", 0, seed=1, speed="2")
+    crowd = _mission(tmp_path, "crowd", 0, seed=1, speed="2", others=True)
+    report("lockstep", "seeded mission alone vs status, watch and a client",
+           f"{alone['vehicle_time_s']} s vs {crowd['vehicle_time_s']} s vehicle time",
+           alone_ned=alone["touchdown_error_m"], crowd_ned=crowd["touchdown_error_m"])
+    assert alone["passed"] and crowd["passed"], (alone, crowd)
+    assert alone["touchdown_error_m"] == crowd["touchdown_error_m"], (alone, crowd)
+    assert alone["vehicle_time_s"] == crowd["vehicle_time_s"], (alone, crowd)
