@@ -13,7 +13,7 @@ from .common import EXIT_OK, CliError, Progress, say
 from .link import M, VehicleTimer, armed, mode_name, result_name
 from .params import get_one, value_of
 from .session import with_link
-from .supervisor import supervisor_request, supervisor_state
+from .supervisor import TouchdownLog, supervisor_request, supervisor_state, touchdown_line
 
 DEFAULT_HOME_AMSL_M = 488.0   # the origin in configs/sitl/drone.toml, without a HOME_POSITION
 FAILURE_UNITS = {"mocap": M.FAILURE_UNIT_SENSOR_VIO, "vio": M.FAILURE_UNIT_SENSOR_VIO,
@@ -170,35 +170,45 @@ def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeo
     req = {"action": "land"}
     if offset is not None:
         req["z_offset_m"] = offset
-    r = supervisor_request(session, req)
-    if not r["accepted"]:
-        raise CliError(f"the landing supervisor refused: {r['reason']}")
-    say("landing on the rover: tracking it from above")
-    if not wait:
-        return EXIT_OK
-    timer = VehicleTimer(g, sysid, timeout_s)
-    phase = "approach"
-    while not timer.expired():
-        g.drain(0.1)
-        st = supervisor_state(session)
-        if st["phase"] != phase:
-            phase = st["phase"]
-            say(f"  supervisor: {phase}")
-        if phase == "landed":
-            _say_touchdown(st["result"])
+    log = TouchdownLog(session) if wait else None
+    try:
+        r = supervisor_request(session, req)
+        if not r["accepted"]:
+            raise CliError(f"the landing supervisor refused: {r['reason']}")
+        say("landing on the rover: tracking it from above")
+        if not wait:
             return EXIT_OK
-        if phase == "aborted":
-            raise CliError(f"the landing was aborted: {st['reason']}")
-        g.drain(0.2)
+        timer = VehicleTimer(g, sysid, timeout_s)
+        phase = "approach"
+        while not timer.expired():
+            g.drain(0.1)
+            st = supervisor_state(session)
+            if st["phase"] != phase:
+                phase = st["phase"]
+                say(f"  supervisor: {phase}")
+            if phase == "landed":
+                session["touchdown"] = touchdown(log, st["result"])
+                say(touchdown_line(session["touchdown"]["error_m"],
+                                   session["touchdown"]["source"], st["result"]))
+                return EXIT_OK
+            if phase == "aborted":
+                raise CliError(f"the landing was aborted: {st['reason']}")
+            g.drain(0.2)
+    finally:
+        if log is not None:
+            log.close()
     raise CliError(f"timed out after {timeout_s:.0f} s (vehicle time) waiting for the landing")
 
 
-def _say_touchdown(res: dict) -> None:
-    e = res["touchdown_error_m"]
-    say(f"landed on the rover: touchdown error [{e[0] * 100:.1f}, {e[1] * 100:.1f}, "
-        f"{e[2] * 100:.1f}] cm ({res['touchdown_horizontal_error_m'] * 100:.1f} cm "
-        f"horizontal), handoff {res['t_handoff_s'] - res['t_request_s']:.1f} s and "
-        f"touchdown {res['t_touchdown_s'] - res['t_request_s']:.1f} s after the request")
+def touchdown(log, result: dict) -> dict:
+    """The touchdown error (gcs.supervisor.TOUCHDOWN_DEFINITION) from the world's truth;
+    the supervisor's own measure (motion capture at the vehicle's first ON_GROUND) only
+    where the world publishes none (a vehicle that is not ours)."""
+    rel = log.on_rover(wait_s=2.0) if log is not None else None
+    if rel is not None:
+        return {"error_m": [float(v) for v in rel], "source": "truth"}
+    return {"error_m": [float(v) for v in result["touchdown_error_m"]],
+            "source": "motion capture at the landed state"}
 
 
 def do_failure(g, session, sysid, args) -> int:

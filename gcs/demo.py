@@ -11,7 +11,8 @@ from .actions import do_takeoff, land_on_rover
 from .common import EXIT_FAILED, EXIT_OK, CliError, say
 from .link import VehicleTimer
 from .logs import plot_run
-from .session import (cmd_down, link_for, save_session, session_path, speed_text,
+from .mission import in_lockstep
+from .session import (cmd_down, held, link_for, save_session, session_path, speed_text,
                       start_system)
 from .supervisor import close_zenoh
 
@@ -34,13 +35,19 @@ def cmd_demo(args) -> int:
     rc = EXIT_FAILED
     try:
         say(f"demo: up in {time.monotonic() - t0:.1f} s; logs in {session['run_dir']}")
-        do_takeoff(session, g, session["drone_id"], args.alt)
-        hover_s = 3.0
-        timer = VehicleTimer(g, session["drone_id"], hover_s)
-        while not timer.expired():
-            g.drain(0.05)
-        say(f"demo: hovered {hover_s:g} s; requesting the landing on the moving rover")
-        land_on_rover(session, g, session["drone_id"], wait=True)
+
+        def fly():
+            do_takeoff(session, g, session["drone_id"], args.alt)
+            hover_s = 3.0
+            timer = VehicleTimer(g, session["drone_id"], hover_s)
+            while not timer.expired():
+                g.drain(0.05)
+            say(f"demo: hovered {hover_s:g} s; requesting the landing on the moving rover")
+            land_on_rover(session, g, session["drone_id"], wait=True)
+        if held(session):           # vehicle time starts with a lockstep ground station
+            in_lockstep(session, g, fly)
+        else:
+            fly()
         rc = EXIT_OK
     except CliError as e:
         say(f"demo: FAILED: {e}")

@@ -119,7 +119,8 @@ def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
     finally:
         landed = any(c["name"] == "landed_on_rover_within_m" and c["ok"]
                      for c in result["checks"])
-        rel = watch.touchdown()
+        td = session.get("touchdown")               # what land_on_rover printed
+        rel = td["error_m"] if td else watch.touchdown()
         if landed and rel is not None:
             result["touchdown_error_m"] = rel
         t_v1 = g.vehicle_s(sysid)
@@ -206,8 +207,10 @@ def check(session, g, sysid, c) -> tuple[bool, str]:
         st = supervisor_state(session)
         if st["phase"] != "landed" or not st.get("result"):
             return False, f"(supervisor: {st['phase']})"
-        e = st["result"]["touchdown_horizontal_error_m"]
-        return e <= c["value"], f"(touchdown {e * 100:.1f} cm from the centre)"
+        td = session.get("touchdown")               # the one touchdown error (truth)
+        e = math.hypot(*td["error_m"][0:2]) if td else \
+            st["result"]["touchdown_horizontal_error_m"]
+        return e <= c["value"], f"(touchdown {e * 100:.3f} cm from the centre)"
     return _holds(session, g, sysid, k, c), ""       # the other checks are conditions
 
 

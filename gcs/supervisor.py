@@ -3,6 +3,7 @@ supervisor's requests (land, abort, status)."""
 from __future__ import annotations
 
 import json
+import math
 import time
 
 from sitl_vehicle.zenoh_io import open_session, query_json
@@ -68,6 +69,59 @@ def supervisor_request(session: dict, payload: dict, timeout: float = 5.0) -> di
 
 def supervisor_state(session: dict) -> dict:
     return supervisor_request(session, {"action": "status"})["state"]
+
+
+TOUCHDOWN_DEFINITION = ("the drone's position (the point of the airframe that rests on "
+                        "the surface) minus the centre of the platform's top, NED, from the "
+                        "world's truth at the first contact")
+
+
+class TouchdownLog:
+    """The touchdowns the vehicle's world records (<ns>/truth/drone/touchdown: where the
+    drone was relative to the platform's top centre at the first contact, 1 kHz): the
+    one touchdown error every command prints (TOUCHDOWN_DEFINITION). Open it before the
+    landing: a touchdown is published once."""
+
+    def __init__(self, session: dict, drone: str = "drone"):
+        self.events: list[dict] = []
+
+        def on(sample):
+            try:
+                self.events.append(json.loads(bytes(sample.payload.to_bytes())))
+            except ValueError:
+                pass
+        self.sub = zenoh_session(session).declare_subscriber(
+            f"{session['namespace']}/truth/{drone}/touchdown", on)
+
+    def on_rover(self, wait_s: float = 0.0) -> list[float] | None:
+        """Drone minus platform top (NED, m) at the last touchdown on the rover, or None;
+        waiting up to ``wait_s`` of wall time for one (it is published at the contact,
+        seconds before the supervisor reports the landing: a bound, not a pace)."""
+        t_end = time.monotonic() + wait_s
+        while True:
+            ev = [e for e in self.events if e.get("kind") == "landed_on_rover"]
+            if ev or time.monotonic() >= t_end:
+                return ev[-1]["rel_ned_m"] if ev else None
+            time.sleep(0.02)
+
+    def close(self) -> None:
+        try:
+            self.sub.undeclare()
+        except Exception:
+            pass
+
+
+def touchdown_line(err_m: list[float], source: str, result: dict | None = None) -> str:
+    """The touchdown error as every command prints it: cm, to the JSON's 0.01 mm."""
+    h = math.hypot(err_m[0], err_m[1])
+    text = (f"landed on the rover: touchdown error [{err_m[0] * 100:.3f}, "
+            f"{err_m[1] * 100:.3f}, {err_m[2] * 100:.3f}] cm ({h * 100:.3f} cm horizontal"
+            f"{'' if source == 'truth' else ', ' + source})")
+    if result and result.get("t_handoff_s") is not None:
+        text += (f", handoff {result['t_handoff_s'] - result['t_request_s']:.1f} s and "
+                 f"touchdown {result['t_touchdown_s'] - result['t_request_s']:.1f} s after "
+                 "the request")
+    return text
 
 
 class TruthWatch:

@@ -83,7 +83,7 @@ def _mission(tmp_path, name: str, load: int, seed: int = 7, speed: str = "max",
         r = gcs(session, "mission", "run", str(ROOT / "configs/missions/land_on_rover.toml"),
                 "--json")
         assert r.returncode == 0, r.stdout + r.stderr
-        return json.loads(r.stdout.strip().splitlines()[-1])
+        return dict(json.loads(r.stdout.strip().splitlines()[-1]), stdout=r.stdout)
     finally:
         stop.set()
         for e in extra:
@@ -147,3 +147,19 @@ def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
     assert alone["passed"] and crowd["passed"], (alone, crowd)
     assert alone["touchdown_error_m"] == crowd["touchdown_error_m"], (alone, crowd)
     assert alone["vehicle_time_s"] == crowd["vehicle_time_s"], (alone, crowd)
+
+
+def test_the_touchdown_error_printed_is_the_json_s(tmp_path):
+    """Issue 25 item 2: one touchdown error (gcs.supervisor.TOUCHDOWN_DEFINITION: the
+    drone's position minus the platform top's centre at the first contact, from the
+    world's truth). The mission's text said z -2.3 cm (the supervisor's motion capture
+    at the vehicle's first ON_GROUND) where its JSON said 0.00027 m."""
+    from gcs.supervisor import touchdown_line
+    res = _mission(tmp_path, "td", 0, seed=2)
+    assert res["passed"] and res["touchdown_error_m"] is not None, res
+    line = next(ln for ln in res["stdout"].splitlines() if "touchdown error" in ln)
+    assert line.startswith(touchdown_line(res["touchdown_error_m"], "truth")), (line, res)
+    assert abs(res["touchdown_error_m"][2]) < 0.005, res     # on the platform's top
+    check = next(c for c in res["checks"] if c["name"] == "landed_on_rover_within_m")
+    assert check["detail"] == (f"touchdown {math.hypot(*res['touchdown_error_m'][0:2]) * 100:.3f}"
+                               " cm from the centre"), (check, res)
