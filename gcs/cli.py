@@ -188,6 +188,7 @@ def _add_session(sub) -> None:
                          "signed messages; gcs and the bridge sign with it (kept in the "
                          "session)")
     _secure_flag(up)
+    _tlog_limit(up)
     up.add_argument("--scenario", metavar="FILE",
                     help="scenario TOML (e.g. configs/scenarios/experiment_like.toml), passed "
                          "as an absolute path to the vehicle and the rover")
@@ -221,6 +222,12 @@ def _add_secure(sub) -> None:
     p.set_defaults(func=cmd_secure)
 
 
+def _tlog_limit(p) -> None:
+    p.add_argument("--tlog-max-mb", type=float, default=0.0, metavar="MB",
+                   help="rotate each tlog at MB megabytes (NAME.tlog.1, .2, .3 kept; the "
+                        "vehicles' log.tlog_max_mb); default 0: no limit")
+
+
 def _outs(p) -> None:
     p.add_argument("--out", action="append", metavar="udp:HOST:PORT",
                    help="the link process also forwards the whole MAVLink stream both ways "
@@ -244,6 +251,7 @@ def _add_link(sub) -> None:
     lk.add_argument("--vehicle", action="append", metavar="HOST:PORT",
                     help="a vehicle's address, sent the heartbeat before it is heard")
     lk.add_argument("--tlog", metavar="FILE", help="write every frame once into this .tlog")
+    _tlog_limit(lk)
     lk.add_argument("--status", metavar="FILE",
                     help="status file (JSON), rewritten every second")
     lk.add_argument("--signing-key", metavar="HEX",

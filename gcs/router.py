@@ -72,6 +72,7 @@ class Router:
     status_path: Path | None = None
     signing_key: bytes | None = None
     sysid: int = 255
+    tlog_max_mb: float = 0.0                 # rotate the tlog at this size (0: never)
 
     def __post_init__(self):
         self.sel = selectors.DefaultSelector()
@@ -100,7 +101,7 @@ class Router:
         self.counts = {"vehicles": Counts(), "clients": Counts(), "outs": Counts(),
                        "tcp": Counts()}
         self.loss = LossCounter()
-        self.tlog_w = Tlog(self.tlog) if self.tlog else None
+        self.tlog_w = Tlog(self.tlog, max_mb=self.tlog_max_mb) if self.tlog else None
         self.mav = M.MAVLink(None, srcSystem=self.sysid, srcComponent=ROUTER_COMPID)
         if self.signing_key:
             setup_signing(self.mav, self.signing_key, ROUTER_LINK_ID, sign_outgoing=True)

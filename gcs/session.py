@@ -165,7 +165,8 @@ def start_system(args) -> dict:
         raise
 
 
-def link_argv(ports: dict, run_dir: Path, outs, key: str | None) -> list[str]:
+def link_argv(ports: dict, run_dir: Path, outs, key: str | None,
+              tlog_max_mb: float = 0.0) -> list[str]:
     """The link process's command line (gcs/router.py)."""
     argv = [sys.executable, "-m", "gcs.cli", "link", "--listen", f"127.0.0.1:{ports['gcs']}",
             "--clients", f"127.0.0.1:{ports['gcs_clients']}",
@@ -175,6 +176,8 @@ def link_argv(ports: dict, run_dir: Path, outs, key: str | None) -> list[str]:
             "--tlog", str(run_dir / "gcs.tlog"), "--status", str(run_dir / "link.json")]
     for o in outs:
         argv += ["--out", o]
+    if tlog_max_mb:
+        argv += ["--tlog-max-mb", f"{tlog_max_mb:g}"]
     if key:
         argv += ["--signing-key", key]
     return argv
@@ -232,11 +235,14 @@ def process_argvs(args, ports: dict, run_dir: Path, outs=(), sec=None) -> dict[s
             argv += ["--set", f"security.signing_key={args.signing_key}"]
     for role, argv in ((("drone", drone), ("rover", rover), ("bridge", bridge)) if sec else ()):
         argv += ["--set", f"zenoh.config={json.dumps(sec['configs'][role])}"]
+    mb = getattr(args, "tlog_max_mb", None) or 0.0
+    for argv in (drone, rover) if mb else ():      # before --set-*: those win
+        argv += ["--set", f"log.tlog_max_mb={mb:g}"]
     for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
                         (args.set_bridge, bridge)):
         for kv in extra or []:
             argv += ["--set", kv]
-    return {"link": link_argv(ports, run_dir, outs, args.signing_key), "vehicle": drone,
+    return {"link": link_argv(ports, run_dir, outs, args.signing_key, mb), "vehicle": drone,
             "rover": rover, "bridge": bridge}
 
 
@@ -426,7 +432,8 @@ def cmd_link(args) -> int:
         tlog = Path(args.tlog) if args.tlog else \
             (Path(session["run_dir"]) / "gcs.tlog" if session else None)
         r = Router(listen, clients, tcp, outs, vehicles, tlog, status,
-                   bytes.fromhex(key) if key else None)
+                   bytes.fromhex(key) if key else None,
+                   tlog_max_mb=getattr(args, "tlog_max_mb", None) or 0.0)
     except ValueError as e:
         say(f"gcs link: {e}")
         return EXIT_BAD_INPUT

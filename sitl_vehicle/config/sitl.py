@@ -97,6 +97,20 @@ class DroneSitlConfig:
     zenoh: ZenohEndpoints
     log_dir: str
     signing_key: bytes | None = None
+    tlog_max_mb: float = 0.0      # [log] tlog_max_mb: rotate a tlog at this size (0: never)
+    tlog_keep: int = 3            # [log] tlog_keep: rotated parts kept (NAME.tlog.1 ..)
+
+
+def _log(top: _Table) -> dict:
+    """[log]: dir, and the optional tlog_max_mb (0: no limit) and tlog_keep (3)."""
+    t = top.table("log")
+    out = {"log_dir": t.string("dir")}
+    if "tlog_max_mb" in t.data:
+        out["tlog_max_mb"] = t.num("tlog_max_mb", 0.0, 1e6)
+    if "tlog_keep" in t.data:
+        out["tlog_keep"] = t.integer("tlog_keep", 0, 1000)
+    t.done()
+    return out
 
 
 def _signing_key(top: _Table) -> bytes | None:
@@ -206,8 +220,7 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
                                             "api_local_port", "bridge_port")),
         rates=_rates(top.table("rates"), RATE_KEYS),
         settings=_settings(top.table("failsafe"), top.table("flight")),
-        zenoh=_zenoh(top.table("zenoh")),
-        log_dir=top.table("log").string("dir"), signing_key=_signing_key(top))
+        zenoh=_zenoh(top.table("zenoh")), signing_key=_signing_key(top), **_log(top))
     ident.done(), world.done()
     top.seen.add("log")
     top.done()
@@ -242,6 +255,8 @@ class RoverSitlConfig:
     log_dir: str
     failure_injection: bool = False
     signing_key: bytes | None = None
+    tlog_max_mb: float = 0.0
+    tlog_keep: int = 3
 
 
 ROVER_MODES = ("MANUAL", "AUTO", "HOLD")
@@ -272,8 +287,7 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
                                             "api_local_port")),
         rates=_rates(top.table("rates"), ("heartbeat", "local_position_ned",
                                           "global_position_int")),
-        zenoh=_zenoh(top.table("zenoh")), log_dir=top.table("log").string("dir"),
-        signing_key=_signing_key(top))
+        zenoh=_zenoh(top.table("zenoh")), signing_key=_signing_key(top), **_log(top))
     ident.done(), rv.done()
     top.seen.add("log")
     top.done()

@@ -18,21 +18,51 @@ from pymavlink.dialects.v20 import common as mavlink
 class Tlog:
     """A .tlog: each record an 8-byte big-endian microsecond timestamp and the raw
     MAVLink frame, readable by pymavlink's mavlogdump.py. Flushed every ``flush_s``
-    of wall time, so a killed process leaves its log readable up to about then."""
+    of wall time, so a killed process leaves its log readable up to about then.
 
-    def __init__(self, path: str | Path, flush_s: float = 0.5):
+    ``max_mb`` > 0 bounds a long run's logs (config ``log.tlog_max_mb``): a file that
+    reaches it is rotated to NAME.tlog.1 (the one before to .2, and so on), keeping the
+    ``keep`` newest of those; the disk then holds at most (keep + 1) x max_mb."""
+
+    def __init__(self, path: str | Path, flush_s: float = 0.5, max_mb: float = 0.0,
+                 keep: int = 3):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.f = open(self.path, "ab", buffering=1 << 16)
+        self.max_bytes, self.keep = max(0, int(max_mb * 1e6)), max(0, int(keep))
+        self.rotations = 0
+        self._open()
         self.flush_s = flush_s
         self._last_flush = time.monotonic()
 
+    def _open(self) -> None:
+        self.f = open(self.path, "ab", buffering=1 << 16)
+        self.size = self.f.tell()
+
     def write(self, frame: bytes) -> None:
+        if self.max_bytes and self.size + 8 + len(frame) > self.max_bytes and self.size:
+            self._rotate()
         self.f.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+        self.size += 8 + len(frame)
         now = time.monotonic()
         if now - self._last_flush >= self.flush_s:
             self.f.flush()
             self._last_flush = now
+
+    def part(self, i: int) -> Path:
+        return self.path.with_name(f"{self.path.name}.{i}")
+
+    def _rotate(self) -> None:
+        self.f.close()
+        if self.keep == 0:
+            self.path.unlink(missing_ok=True)
+        else:
+            self.part(self.keep).unlink(missing_ok=True)
+            for i in range(self.keep - 1, 0, -1):
+                if self.part(i).exists():
+                    os.replace(self.part(i), self.part(i + 1))
+            os.replace(self.path, self.part(1))
+        self.rotations += 1
+        self._open()
 
     def close(self) -> None:
         self.f.flush()

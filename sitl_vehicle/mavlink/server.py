@@ -19,6 +19,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.core.modes import MavResult
+from sitl_vehicle.histogram import LogHistogram
 from sitl_vehicle.mavlink.decode import (CoreCommand, Refused, decode_command, decode_setpoint,
                                         decode_setpoint_global)
 from sitl_vehicle.mavlink.missions import MissionServer
@@ -39,7 +40,8 @@ class DroneServer:
         self.core = edge.core
         self.params = ParamServer(edge, cfg.system_id)
         self.missions = MissionServer(edge, cfg)
-        self.mocap_latency: list[tuple[float, float]] = []
+        # capture to arrival and to use (vehicle s): fixed-size, however long the flight
+        self.mocap_latency = LogHistogram(1e-6, 100.0, 1e-3, columns=2)
         self.rejected_decode = 0        # mocap/rover samples refused before the core
         self._setpoint_warned = -math.inf
 
@@ -105,9 +107,9 @@ class DroneServer:
         tc = getattr(msg, MOCAP_TIME_FIELD[typ], 0)
         now = self.edge.now_vehicle_s()
         verdict = self.core.mocap_in(p, tc / 1e6 if tc else None, now)
-        if verdict == "ok" and tc and len(self.mocap_latency) < 200000:
+        if verdict == "ok" and tc:
             # capture (our own world's clock) to arrival, and to the tick that uses it
-            self.mocap_latency.append((now - tc / 1e6, self.core.k * self.core.dt - tc / 1e6))
+            self.mocap_latency.add(now - tc / 1e6, self.core.k * self.core.dt - tc / 1e6)
 
     def _rover_in(self, msg) -> None:
         if msg.position_valid != 1 or msg.frame != M.MAV_FRAME_LOCAL_NED:

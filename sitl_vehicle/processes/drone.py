@@ -35,6 +35,7 @@ from sitl_vehicle.core.flight_core import FlightCore
 from sitl_vehicle.recording import Recorder
 from sitl_vehicle.core.guidance import offset_filter_step, paper_reference_step
 from sitl_vehicle.core.modes import MavResult
+from sitl_vehicle.histogram import LogHistogram
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.server import DroneServer
 from sitl_vehicle.mavlink.statustext import Announcer
@@ -100,7 +101,7 @@ class DroneVehicle:
         self.t = 0.0
         self.overruns = 0
         self.clock_slips = 0
-        self.jitter_us: list[float] = []
+        self.jitter_us = LogHistogram(0.1, 1e9, 1e-3)     # per tick, fixed-size
         self.stop = False
         self.links: list[UdpLink] = []
         self.announcer = Announcer("", self.send_all, lambda: self.t)
@@ -110,7 +111,8 @@ class DroneVehicle:
     def open(self) -> None:
         c = self.cfg
         sysid = c.system_id
-        self.tlog = Tlog(self.log_dir / f"drone{sysid}.tlog")
+        self.tlog = Tlog(self.log_dir / f"drone{sysid}.tlog", max_mb=c.tlog_max_mb,
+                         keep=c.tlog_keep)
         self.links = [
             UdpLink("gcs", c.ports["gcs_local_port"], c.ports["gcs_port"], sysid, tlog=self.tlog),
             UdpLink("api", c.ports["api_local_port"], c.ports["api_port"], sysid, tlog=self.tlog,
@@ -187,7 +189,7 @@ class DroneVehicle:
                 self._wait(deadline)
                 now = time.monotonic_ns()
             late = now - deadline
-            self.jitter_us.append(late / 1e3)
+            self.jitter_us.add(late / 1e3)
             if late > period_ns:
                 self.overruns += 1
             if late > max(5 * period_ns, STALL_PAUSE_NS):
@@ -327,13 +329,12 @@ class DroneVehicle:
             print("signing: " + ", ".join(f"{k} {sum(c[k] for c in counts)}"
                                           for k in ("good", "bad", "rejected",
                                                     "unsigned_allowed")), flush=True)
-        if self.server.mocap_latency:
-            lat = np.array(self.server.mocap_latency) / self.speed * 1e3
+        lat = self.server.mocap_latency
+        if len(lat):
+            ms = [lat.quantile(q, c) / self.speed * 1e3 for c in (0, 1) for q in (0.5, 0.99)]
             print(f"motion capture: {len(lat)} samples, capture to arrival p50 "
-                  f"{np.percentile(lat[:, 0], 50):.2f} ms p99 "
-                  f"{np.percentile(lat[:, 0], 99):.2f} ms, capture to use p50 "
-                  f"{np.percentile(lat[:, 1], 50):.2f} ms p99 "
-                  f"{np.percentile(lat[:, 1], 99):.2f} ms (wall)", flush=True)
+                  f"{ms[0]:.2f} ms p99 {ms[1]:.2f} ms, capture to use p50 {ms[2]:.2f} ms "
+                  f"p99 {ms[3]:.2f} ms (wall)", flush=True)
         if self.core.k:
             print("PROFILE drone " + json.dumps({k: round(v / self.core.k * 1e6, 1)
                                                  for k, v in self.profile.items()}) +
@@ -344,11 +345,11 @@ class DroneVehicle:
                   f"{wall:.1f} s wall ({self.t / wall:.1f}x real time), lockstep: "
                   f"{self.barrier_wait_s:.1f} s waiting for the bridge, {self.overruns} "
                   "late ticks", flush=True)
-        elif self.jitter_us:
-            j = np.array(self.jitter_us)
+        elif len(self.jitter_us):
+            j = self.jitter_us
             print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {len(j)} ticks, "
-                  f"{self.overruns} overruns, jitter p50 {np.percentile(j, 50):.0f} us "
-                  f"p99 {np.percentile(j, 99):.0f} us, {self.clock_slips} clock slips",
+                  f"{self.overruns} overruns, jitter p50 {j.quantile(0.5):.0f} us "
+                  f"p99 {j.quantile(0.99):.0f} us, {self.clock_slips} clock slips",
                   flush=True)
 
     def _warm_up(self) -> None:

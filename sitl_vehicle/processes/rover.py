@@ -102,7 +102,8 @@ class RoverVehicle:
 
     def open(self) -> None:
         c = self.cfg
-        self.tlog = Tlog(self.log_dir / f"rover{c.system_id}.tlog")
+        self.tlog = Tlog(self.log_dir / f"rover{c.system_id}.tlog", max_mb=c.tlog_max_mb,
+                         keep=c.tlog_keep)
         self.links = [UdpLink("gcs", c.ports["gcs_local_port"], c.ports["gcs_port"],
                               c.system_id, tlog=self.tlog),
                       UdpLink("api", c.ports["api_local_port"], c.ports["api_port"],
