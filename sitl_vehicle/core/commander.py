@@ -17,6 +17,10 @@ import numpy as np
 
 from sitl_vehicle.config import GuidanceParams, VehicleSettings
 from sitl_vehicle.core.failsafes import Failsafes, outside_fence
+from sitl_vehicle.core.mission_flight import (MAV_CMD_NAV_LAND, MAV_CMD_NAV_LOITER_TIME,  # noqa: F401
+                                              MAV_CMD_NAV_RTL, MAV_CMD_NAV_TAKEOFF,
+                                              MAV_CMD_NAV_WAYPOINT, MISSION_COMMANDS,
+                                              MissionFlight, MissionItem, MissionState)
 from sitl_vehicle.core.geometry import hypot_xy, norm
 from sitl_vehicle.core.guidance import LandingPhase, LandingState, landing_start, landing_step
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult, Motors, RefSource
@@ -63,19 +67,6 @@ class Guidance:
     yaw_rate: float = math.nan
 
 
-@dataclass
-class MissionItem:
-    seq: int
-    command: int                 # MAV_CMD
-    p_ned: tuple[float, float, float] | None
-    param1: float = 0.0
-    param2: float = 0.0
-    frame: int = 1
-    raw: tuple = ()              # the MISSION_ITEM_INT fields, for download
-
-
-MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL = 16, 19, 20
-MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 21, 22
 # Latency of the motion capture above which a landing on the rover is refused: with
 # 100 ms a descent was taken for a touchdown (fell 3.9 m/s), 125-150 ms never settle
 # (lockstep, random rover 0.5-1 m/s, measured); up to 75 ms it lands.
@@ -83,12 +74,10 @@ LAND_MAX_LATENCY_MS = 80
 # the blind touchdown's impact counts this near the surface by the dead-reckoned height
 # (centimetres off): a jolt higher up (a gust) is no touchdown
 IMPACT_NEAR_M = 0.5
-MISSION_COMMANDS = {MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME, MAV_CMD_NAV_RTL,
-                    MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF}
 
 
 @dataclass
-class Commander(Failsafes):
+class Commander(Failsafes, MissionFlight):
     settings: VehicleSettings
     guidance: GuidanceParams
     armed: bool = False
@@ -106,6 +95,10 @@ class Commander(Failsafes):
     mission_seq: int = 0
     mission_t0: float | None = None
     mission_reached: list[int] = field(default_factory=list)
+    mstate: MissionState = field(default_factory=MissionState)
+    # a switch to AUTO.LOITER since the last tick (MAVSDK's goto_location sends one
+    # before its DO_REPOSITION): (tick time, mode, hold), undone if the goto is refused
+    loiter_undo: tuple | None = None
     rtl_phase: int = 0
     failsafes: set = field(default_factory=set)   # active: mocap_land, gcs, fence
     fence: tuple = ()            # the uploaded fence plan (fence.FenceZone), beside the box
@@ -216,11 +209,15 @@ class Commander(Failsafes):
                 return MavResult.DENIED, "mission refused: not armed"
             if self.mission_seq >= len(self.mission):
                 self.mission_seq = 0
+            if self.mission_seq == 0:
+                self.mstate = MissionState()
             self.mission_t0 = None
         if mode in (FlightMode.AUTO_LAND, FlightMode.AUTO_RTL, FlightMode.AUTO_LOITER,
                     FlightMode.POSCTL) and not self.armed:
             self._set_mode(mode)
             return MavResult.ACCEPTED, f"mode {mode.px4_name}"
+        if mode is FlightMode.AUTO_LOITER and self.mode is not mode:
+            self.loiter_undo = (inp.t_s, self.mode, self.hold_ned.copy(), self.t_still)
         self._enter(inp, mode)
         return MavResult.ACCEPTED, f"mode {mode.px4_name}"
 
@@ -271,6 +268,17 @@ class Commander(Failsafes):
         return res, text
 
     def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
+        res, text = self._reposition(inp, p_ned)
+        undo, self.loiter_undo = self.loiter_undo, None
+        if res is not MavResult.ACCEPTED and undo is not None and undo[0] == inp.t_s:
+            # a refused goto changes nothing: the switch to AUTO.LOITER just before it
+            # (MAVSDK's goto_location) is undone within the same tick
+            _, mode, hold, self.t_still = undo
+            self.hold_ned = hold
+            self._set_mode(mode, "the goto was refused")
+        return res, text
+
+    def _reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
         if not self.armed or not self.in_air:
             return MavResult.DENIED, "reposition refused: not flying"
         z = float(p_ned[2])
@@ -287,6 +295,7 @@ class Commander(Failsafes):
     # ------------------------------------------------------------------ the tick
     def tick(self, inp: Inputs) -> Guidance:
         self.last = inp
+        self.loiter_undo = None
         st = self.settings
         g = self.guidance
         vxy, vz = g.max_speed_mps[0], g.max_speed_mps[2]
@@ -458,79 +467,3 @@ class Commander(Failsafes):
                 self._touchdown(inp, on_rover=True)
         return Guidance(RefSource.ROVER, np.array([0.0, 0.0, cmd.target_z_offset_m]),
                         np.array([vxy, vxy, cmd.z_speed_mps]), Motors.FLY, snap_z=cmd.snap_z)
-
-    # ------------------------------------------------------------------ missions
-    def set_mission(self, items: list[MissionItem]) -> None:
-        self.mission = items
-        self.mission_seq = 0
-        self.mission_t0 = None
-        self.mission_reached = []
-
-    def _mission_next(self, inp: Inputs) -> None:
-        self.mission_reached.append(self.mission_seq)
-        self._say(f"mission item {self.mission_seq} reached")
-        self.mission_seq += 1
-        self.mission_t0 = None
-        if self.mission_seq >= len(self.mission):
-            self._say("mission complete")
-            self._enter(inp, FlightMode.AUTO_LOITER, "mission complete", hold=self.hold_ned)
-
-    def _mission(self, inp: Inputs) -> Guidance:
-        g = self.guidance
-        vxy, vz = g.max_speed_mps[0], g.max_speed_mps[2]
-        if self.mission_seq >= len(self.mission):
-            self._enter(inp, FlightMode.AUTO_LOITER, "mission complete")
-            return self._hold(self.hold_ned, vxy, vz)
-        it = self.mission[self.mission_seq]
-        if self.mission_t0 is None:
-            self.mission_t0 = inp.t_s
-            if it.command == MAV_CMD_NAV_TAKEOFF:
-                h = it.p_ned and -it.p_ned[2]
-                h = h if h and h > 0.2 else self.settings.takeoff_alt_m
-                self.hold_ned = inp.p_ned.copy()
-                self.hold_ned[2] = -h
-                if not self.in_air:
-                    self.landed = LandedState.TAKEOFF
-            elif it.command in (MAV_CMD_NAV_WAYPOINT,) and it.p_ned is not None:
-                self.hold_ned = np.array(it.p_ned, float)
-            elif it.command == MAV_CMD_NAV_LOITER_TIME:
-                if it.p_ned is not None:
-                    self.hold_ned = np.array(it.p_ned, float)
-                else:
-                    self.hold_ned = inp.p_ned.copy()
-            elif it.command == MAV_CMD_NAV_LAND:
-                if int(it.param2) == 2:
-                    late = self._landing_latency_problem()
-                    if late is not None:      # as the command is refused: hold, say why
-                        self._enter(inp, FlightMode.AUTO_LOITER,
-                                    f"mission: landing on the rover refused: {late}")
-                        return self._hold(self.hold_ned, vxy, vz)
-                    self.mission_reached.append(self.mission_seq)
-                    self._enter(inp, FlightMode.AUTO_PRECLAND, "mission: land on the rover")
-                    return self._precland(inp, vxy, vz)
-                self.mission_reached.append(self.mission_seq)
-                self._enter(inp, FlightMode.AUTO_LAND, "mission: land")
-                self.hold_ned[0:2] = (it.p_ned[0:2] if it.p_ned is not None
-                                      else inp.p_ned[0:2])
-                return self._land_here(inp, vxy)
-            elif it.command == MAV_CMD_NAV_RTL:
-                self.mission_reached.append(self.mission_seq)
-                self._enter(inp, FlightMode.AUTO_RTL, "mission: return")
-                return self._rtl(inp, vxy, vz)
-        err = norm(inp.p_ned - self.hold_ned)
-        if it.command == MAV_CMD_NAV_TAKEOFF:
-            if inp.p_ned[2] < -0.3:
-                self.landed = LandedState.IN_AIR
-            if abs(inp.p_ned[2] - self.hold_ned[2]) < 0.1:
-                self._mission_next(inp)
-        elif it.command == MAV_CMD_NAV_WAYPOINT:
-            if err < max(0.1, it.param2 if it.param2 > 0 else 0.1):
-                hold = it.param1 if it.param1 > 0 else 0.0
-                if inp.t_s - self.mission_t0 >= hold:
-                    self._mission_next(inp)
-            else:
-                self.mission_t0 = inp.t_s
-        elif it.command == MAV_CMD_NAV_LOITER_TIME:
-            if inp.t_s - self.mission_t0 >= max(0.0, it.param1):
-                self._mission_next(inp)
-        return self._hold(self.hold_ned, vxy, vz)

@@ -117,6 +117,9 @@ def mission_item_to_local(m, origin, fence_min, fence_max) -> MissionItem:
     frame, cmd = m.frame, m.command
     if cmd not in MISSION_COMMANDS:
         raise ValueError(f"mission command {cmd} not supported")
+    if cmd == M.MAV_CMD_NAV_DELAY and not m.param1 >= 0:
+        raise ValueError("NAV_DELAY until a time of day (param1 -1): the vehicle has no "
+                         "clock of day; give the delay in seconds")
     is_int = m.get_type() == "MISSION_ITEM_INT"
     x, y, z = m.x, m.y, m.z
     p = None
@@ -138,7 +141,8 @@ def mission_item_to_local(m, origin, fence_min, fence_max) -> MissionItem:
     if p is not None and cmd in (M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_TIME) and \
             any(not fence_min[i] <= p[i] <= fence_max[i] for i in range(3)):
         raise ValueError("mission item outside the geofence")
-    return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, item_raw(m))
+    return MissionItem(m.seq, cmd, p, float(m.param1), float(m.param2), frame, item_raw(m),
+                       float(m.param3), float(m.param4))
 
 
 def item_raw(m) -> tuple:
