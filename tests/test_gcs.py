@@ -97,6 +97,21 @@ def test_demo_end_to_end(tmp_path):
     assert not (tmp_path / "s.json").exists()          # everything stopped
 
 
+def test_seeded_demo_flies_and_prints_the_truth_touchdown(tmp_path):
+    """gcs demo --seed held vehicle time at 0 for ever (it waits for a lockstep ground
+    station: the demo now is one); its touchdown line is the world's contact, z within a
+    plant step of the platform top (the supervisor's motion capture read -2.3 cm)."""
+    r = subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(tmp_path / "s.json"),
+                        "demo", "--speed", "max", "--seed", "4", "--port-offset",
+                        str(free_offset()), "--run-dir", str(tmp_path / "demo")],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    line = next(ln for ln in r.stdout.splitlines() if "touchdown error [" in ln)
+    z_cm = float(line.split("[", 1)[1].split("]", 1)[0].split(",")[2])
+    assert abs(z_cm) < 0.05, line
+    assert not (tmp_path / "s.json").exists()
+
+
 def test_signed_session_signs_every_command_and_an_unsigned_one_is_dropped(tmp_path):
     """Issue 6 item 10, the ground station's side: `gcs up --signing-key` keeps the key
     in the session and every later `gcs` command signs with it (pymavlink): a
