@@ -61,8 +61,8 @@ def test_pausing_any_process_while_following_and_landing_changes_nothing(tmp_pat
 def _mission(tmp_path, name: str, load: int, seed: int = 7, speed: str = "max",
              others: bool = False) -> dict:
     """``gcs up --seed``, then the landing mission's JSON; ``others``: a ``gcs status``
-    first, and during the mission a ``gcs watch`` and a pymavlink client sending its
-    heartbeat, message requests and parameter reads to both vehicles."""
+    first, and from before the mission to its end a ``gcs watch``, MAVSDK and a
+    pymavlink client sending its heartbeat, message requests and parameter reads."""
     busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(load)]
     session = tmp_path / f"{name}.json"
     stop, extra = threading.Event(), []
@@ -77,6 +77,10 @@ def _mission(tmp_path, name: str, load: int, seed: int = 7, speed: str = "max",
                                           cwd=ROOT, stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL))
             port = json.loads(session.read_text())["ports"]["gcs_clients"]
+            extra.append(subprocess.Popen([sys.executable, "-c", MAVSDK_CLIENT, str(port)],
+                                          cwd=ROOT, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL))
+            time.sleep(2.0)                     # MAVSDK's requests while time is held
             t = threading.Thread(target=_chatter, args=(port, stop), daemon=True)
             t.start()
             extra.append(t)
@@ -94,6 +98,25 @@ def _mission(tmp_path, name: str, load: int, seed: int = 7, speed: str = "max",
         for p in busy:
             p.kill()
             p.wait()
+
+
+MAVSDK_CLIENT = """
+import sys, time
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.telemetry import Telemetry
+m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+m.add_any_connection(f"udpout://127.0.0.1:{sys.argv[1]}")
+t_end, tel = time.monotonic() + 60.0, None
+while time.monotonic() < t_end:
+    s = next((s for s in m.get_systems() if s.has_autopilot() and s.get_system_id() == 1),
+             None)
+    if s is not None and tel is None:
+        tel = Telemetry(s)
+    if tel is not None:
+        tel.flight_mode()
+    time.sleep(0.2)
+m.destroy()
+"""
 
 
 def _chatter(port: int, stop: threading.Event) -> None:
@@ -137,8 +160,9 @@ def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
 def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
     """Issue 25 item 1: one 'gcs status' before the mission moved the arm from 0.51 s to
     0.01 s of vehicle time (the rover's answer to the path command raced the drone's
-    first SYS_STATUS to the ground station). Alone, and with a status before and a
-    watch and a chattering pymavlink client during: the same touchdown and time."""
+    first SYS_STATUS to the ground station). Alone, and with a status before, and a
+    watch, MAVSDK (Telemetry) and a chattering pymavlink client on the link from before
+    the mission to its end: the same touchdown and time."""
     alone = _mission(tmp_path, "alone", 0, seed=1, speed="2")
     crowd = _mission(tmp_path, "crowd", 0, seed=1, speed="2", others=True)
     report("lockstep", "seeded mission alone vs status, watch and a client",
