@@ -153,3 +153,19 @@ def test_a_refused_goto_during_takeoff_changes_nothing():
     s2.tick()
     assert s2.c.cmd_reposition(s2.now(), [500.0, 0.0, -2.0])[0] is MavResult.DENIED
     assert s2.c.mode is M.AUTO_LOITER
+
+
+def test_a_mission_started_on_the_ground_climbs_to_its_first_waypoint():
+    """MAVSDK's mission example arms and starts a mission of waypoints, no takeoff item:
+    PX4 climbs to the first; the landed state goes TAKEOFF, then IN_AIR."""
+    from sitl_vehicle.core.modes import LandedState, Motors
+    s = _mission_sim([_item(0, WP, (1.0, 0.0, -1.5)), _item(1, RTL)])
+    g = s.tick()
+    assert g.motors is Motors.FLY and g.target.tolist() == [1.0, 0.0, -1.5]
+    assert s.c.landed is LandedState.TAKEOFF
+    s.p[:] = (0.5, 0.0, -0.8)
+    s.tick()
+    assert s.c.landed is LandedState.IN_AIR and s.c.mode is M.AUTO_MISSION
+    s.p[:] = (1.0, 0.0, -1.5)
+    s.tick(2)
+    assert s.c.mode is M.AUTO_RTL
