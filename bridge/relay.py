@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.codecs import DecodeError, MocapPose, decode_pose
+from sitl_vehicle.mavlink.links import signing_now
 
 COMPANION_COMPONENT = 191       # MAV_COMP_ID_ONBOARD_COMPUTER
 RELEARN_S, STEADY_S = 0.5, 0.05  # as the vehicle's tracks (core/tracks.py)
@@ -152,6 +153,7 @@ class MocapRelay:
                 pose.t_us, self.rover_id, M.MAV_FRAME_LOCAL_NED, 0.0, 0.0, 0.0, 0.6, 0.6,
                 x, y, z, list(pose.q_wxyz), M.LANDING_TARGET_TYPE_VISION_OTHER, 1)
         with self.lock:
+            signing_now(self.mav)
             buf = msg.pack(self.mav)
             self.mav.seq = (self.mav.seq + 1) % 256      # pack() does not advance it
             try:
@@ -162,6 +164,7 @@ class MocapRelay:
     def send_mavlink(self, msg) -> None:
         with self.lock:
             try:
+                signing_now(self.mav)
                 buf = msg.pack(self.mav)
                 self.mav.seq = (self.mav.seq + 1) % 256
                 self.sock.sendto(buf, self.addr)

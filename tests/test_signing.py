@@ -85,3 +85,31 @@ def test_signing_refuses_unsigned_wrong_and_replayed(make_stack):
           f"count; the vehicle counted {rej.value:.0f} refused frames (every retry counts)")
     good.close()
     plain.close()
+
+
+def test_a_ground_station_that_opens_its_link_late_takes_the_vehicle_s_frames():
+    """pymavlink adds 1 (10 us) to the signing timestamp per message: a vehicle sending
+    hundreds a second fell a second behind every second, and a gcs command run more than
+    60 s after `gcs up --secure` took the whole stream for replays ("no vehicle heard").
+    The vehicle's links keep the timestamp on the wall clock."""
+    import socket
+    from sitl_vehicle.mavlink.links import SIGNING_EPOCH, UdpLink
+    key = bytes(range(32))
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.settimeout(2.0)
+    ln = UdpLink("gcs", 0, rx.getsockname()[1], 1)
+    try:
+        ln.enable_signing(key, link_id=1)
+        ln.mav.signing.timestamp -= 300 * 100_000           # as after 5 min of sending
+        ln.send(M.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))
+        data = rx.recv(65535)
+    finally:
+        ln.close()
+        rx.close()
+    late = M.MAVLink(None)                                  # a ground station opened now
+    setup_signing(late, key, 7, sign_outgoing=False)
+    late.signing.timestamp = int((time.time() - SIGNING_EPOCH) * 1e5)
+    msgs = late.parse_buffer(data) or []
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT"], msgs
+    assert late.signing.goodsig_count == 1 and late.signing.reject_count == 0

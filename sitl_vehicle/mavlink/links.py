@@ -73,6 +73,17 @@ class Tlog:
 SIGNING_EPOCH = 1420070400     # MAVLink 2 signing timestamps: 10 us units since 2015-01-01
 
 
+def signing_now(mav) -> None:
+    """Keep a signing stream's timestamp on the wall clock (as the MAVLink 2 signing spec
+    asks): pymavlink only adds 1 per message, so a vehicle sending 400 a second fell
+    behind by about a second every second, and a ground station that opened its link
+    more than 60 s after the start took everything it sent for replays ("no vehicle
+    heard" from any gcs command a minute after `gcs up --secure`)."""
+    sg = mav.signing
+    if sg.sign_outgoing:
+        sg.timestamp = max(sg.timestamp, int((time.time() - SIGNING_EPOCH) * 1e5))
+
+
 def setup_signing(mav, key: bytes, link_id: int, sign_outgoing: bool, allow=None) -> None:
     if len(key) != 32:
         raise ValueError("a MAVLink signing key is 32 bytes (64 hex digits)")
@@ -162,6 +173,8 @@ class UdpLink:
         return t
 
     def send(self, msg, addr: tuple[str, int] | None = None) -> None:
+        if self.signed:
+            signing_now(self.mav)
         try:
             buf = msg.pack(self.mav)
         except (struct.error, OverflowError, ValueError, TypeError):
