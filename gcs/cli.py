@@ -182,7 +182,7 @@ def _add_session(sub) -> None:
     for who in ("drone", "rover", "bridge"):
         up.add_argument(f"--set-{who}", action="append", metavar="KEY=VALUE",
                         help=f"override a key of the {who}'s config (repeatable), e.g. "
-                             "mavlink.tlog=false")
+                             "log.tlog_max_mb=50")
     up.add_argument("--signing-key", metavar="HEX",
                     help="MAVLink 2 signing key, 64 hex digits: the vehicle then takes only "
                          "signed messages; gcs and the bridge sign with it (kept in the "

@@ -28,7 +28,7 @@ class LogHistogram:
         self.max = np.full(columns, -math.inf)
 
     def _bin(self, v: float) -> int:
-        if not v >= self.lo:               # NaN counts below, as numpy sorts it... first
+        if not v >= self.lo:               # below lo: zero, negative (and NaN)
             return 0
         if v >= self.hi:
             return self.nbins + 1
@@ -68,7 +68,7 @@ class LogHistogram:
             a, z = self._edges(b)
             # the bin's middle (geometric for the log bins), never outside what was seen
             mid = math.sqrt(a * z) if 0.0 < a and math.isfinite(z) else (
-                lo_v if b == 0 else hi_v)
+                0.0 if b == 0 else hi_v)
             vals.append(min(max(mid, lo_v), hi_v))
         frac = rank - math.floor(rank)
         return vals[0] + (vals[1] - vals[0]) * frac
