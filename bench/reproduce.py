@@ -91,9 +91,9 @@ ROWS = [
      ["gains.observer.motor_tau_s=0.0295"]),
     ("d", "paper's law, observer tau_m x2", "paper_sec5", PAPER, PG,
      ["gains.observer.motor_tau_s=0.118"]),
-    ("e", "our controller, eps 0.01", "paper_sec5", None, None, eps(0.01)),
-    ("e", "our controller, eps 0.02", "paper_sec5", None, None, eps(0.02)),
-    ("e", "our controller, eps 0.05", "paper_sec5", None, None, eps(0.05)),
+    ("e", "our controller, eps 0.01 fixed", "paper_sec5", None, None, eps(0.01) + FIXED_EPS),
+    ("e", "our controller, eps 0.02 fixed", "paper_sec5", None, None, eps(0.02) + FIXED_EPS),
+    ("e", "our controller, eps 0.05 fixed", "paper_sec5", None, None, eps(0.05) + FIXED_EPS),
     ("e", "paper's law, eps 0.01", "paper_sec5", PAPER, PG, eps(0.01)),
     ("e", "paper's law, eps 0.05", "paper_sec5", PAPER, PG, eps(0.05)),
 ] + [("f", f"{label}, {how}", "paper_sec5", None, None, ov + extra)

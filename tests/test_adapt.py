@@ -75,3 +75,11 @@ def test_a_stream_on_another_clock_falls_back_to_ev_delay():
         tr.add(t_cap, 0.01 * k + 0.05, np.array([0.01 * k, 0.0, 0.0]))
     assert not tr.synced and tr.latency_s == 0.05
     assert tr.last_t == pytest.approx(0.49)                  # least offset, less the delay
+
+
+def test_new_floors_in_flight_start_where_the_noise_is_not_at_the_prior():
+    # EHGO_EPS_T set in flight: the schedule is rebuilt on the measured noise (from the
+    # prior it stepped the observer 0.03 -> 0.07 -> 0.03 and moved a hover 3.1 cm)
+    s = EpsSchedule((0.03, 0.02, 0.03), sigma=(1e-5, 1e-5))
+    assert s.current == pytest.approx((0.03, 0.02, 0.03))
+    assert EpsSchedule((0.03, 0.02, 0.03)).current[0] == pytest.approx(EPS_REF_T)

@@ -100,10 +100,14 @@ class EpsSchedule:
 
     STEP_DOWN = 4.0
 
-    def __init__(self, floors: tuple[float, float, float], settle: int = 25):
+    def __init__(self, floors: tuple[float, float, float], settle: int = 25,
+                 sigma: tuple[float | None, float | None] = (None, None)):
+        """``sigma``: the noise already measured (new floors in flight, a parameter
+        set): the schedule starts where it is, not at the prior (which stepped a hover's
+        observer from 0.03 to 0.07 and back: 3.1 cm, measured)."""
         self.floors = floors
         self.settle = settle
-        self.current = self.target(None, None)
+        self.current = self.target(*sigma)
         self._lower = 0
 
     def target(self, sigma_drone: float | None, sigma_rover: float | None
@@ -152,8 +156,8 @@ class AdaptiveObserver:
             return make_model(self.vehicle, g)
         floors = (g.eps_translational, g.eps_rotational, g.eps_rover)
         if self.eps_sched is None or self.eps_sched.floors != floors:
-            self.eps_sched = EpsSchedule(floors)
-            self.eps_sched.update(self.noise["drone"].sigma_m, self.noise["rover"].sigma_m)
+            self.eps_sched = EpsSchedule(floors, sigma=(self.noise["drone"].sigma_m,
+                                                        self.noise["rover"].sigma_m))
         e = self.eps_sched.current
         return make_model(self.vehicle, replace(g, eps_translational=e[0],
                                                 eps_rotational=e[1], eps_rover=e[2]))
