@@ -146,11 +146,19 @@ def test_a_refused_goto_during_takeoff_changes_nothing():
     s.p[2] = -1.5
     s.tick()
     assert s.c.mode is M.AUTO_LOITER                  # the takeoff completes as asked
-    # a switch to HOLD on its own, or a refused goto a tick later, stays as it is
+    # the two can arrive ticks apart (a busy machine): a refused goto within
+    # LOITER_UNDO_S of the switch undoes it; a switch to HOLD on its own, or a refused
+    # goto later than that, stays as it is
+    s3 = airborne(Sim())
+    assert s3.set_mode(M.POSCTL)[0] is MavResult.ACCEPTED
+    assert s3.set_mode(M.AUTO_LOITER)[0] is MavResult.ACCEPTED
+    s3.tick(3)
+    assert s3.c.cmd_reposition(s3.now(), [500.0, 0.0, -2.0])[0] is MavResult.DENIED
+    assert s3.c.mode is M.POSCTL
     s2 = airborne(Sim())
     assert s2.set_mode(M.POSCTL)[0] is MavResult.ACCEPTED
     assert s2.set_mode(M.AUTO_LOITER)[0] is MavResult.ACCEPTED
-    s2.tick()
+    s2.tick(60)
     assert s2.c.cmd_reposition(s2.now(), [500.0, 0.0, -2.0])[0] is MavResult.DENIED
     assert s2.c.mode is M.AUTO_LOITER
 

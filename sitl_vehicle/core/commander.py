@@ -76,6 +76,8 @@ class Guidance:
 # 100 ms a descent was taken for a touchdown (fell 3.9 m/s), 125-150 ms never settle
 # (lockstep, random rover 0.5-1 m/s, measured); up to 75 ms it lands.
 LAND_MAX_LATENCY_MS = 80
+# a switch to AUTO.LOITER is undone by a goto refused within this (vehicle s) after it
+LOITER_UNDO_S = 0.5
 # the blind touchdown's impact counts this near the surface by the dead-reckoned height
 # (centimetres off): a jolt higher up (a gust) is no touchdown
 IMPACT_NEAR_M = 0.5
@@ -280,9 +282,12 @@ class Commander(Failsafes, MissionFlight):
     def cmd_reposition(self, inp: Inputs, p_ned: np.ndarray) -> tuple[MavResult, str]:
         res, text = self._reposition(inp, p_ned)
         undo, self.loiter_undo = self.loiter_undo, None
-        if res is not MavResult.ACCEPTED and undo is not None and undo[0] == inp.t_s:
+        if res is not MavResult.ACCEPTED and undo is not None and \
+                inp.t_s - undo[0] <= LOITER_UNDO_S + 1e-9 and self.mode is FlightMode.AUTO_LOITER:
             # a refused goto changes nothing: the switch to AUTO.LOITER just before it
-            # (MAVSDK's goto_location) is undone within the same tick
+            # (MAVSDK's goto_location) is undone, when nothing else moved the mode since
+            # (the two can arrive ticks apart: on a busy machine they did, and a takeoff
+            # was left half-way for a hold 1 m up)
             _, mode, hold, self.t_still = undo
             self.hold_ned = hold
             self._set_mode(mode, "the goto was refused")
@@ -305,7 +310,8 @@ class Commander(Failsafes, MissionFlight):
     # ------------------------------------------------------------------ the tick
     def tick(self, inp: Inputs) -> Guidance:
         self.last = inp
-        self.loiter_undo = None
+        if self.loiter_undo is not None and inp.t_s - self.loiter_undo[0] > LOITER_UNDO_S:
+            self.loiter_undo = None
         st = self.settings
         g = self.guidance
         vxy, vz = g.max_speed_mps[0], g.max_speed_mps[2]
