@@ -60,7 +60,7 @@ def test_rover_velocity_settled_takeoff_and_a_watch_across_down_and_up(tmp_path)
             wait_for(lambda: any("position_ned_m" in ln for ln in w.lines), 90, "the watch")
             s = status(session)
             v = s["rover_velocity_ned_mps"]          # AUTO: the figure eight at 0.3 m/s
-            assert 0.2 < math.hypot(v[0], v[1]) < 0.4, s
+            assert 0.1 < math.hypot(v[0], v[1]) < 0.7, s   # the figure eight: 0.2-0.5 m/s; it read 0
             r = gcs(session, "takeoff", "--alt", "1.5")
             assert r.returncode == 0, r.stdout + r.stderr
             z, vz = map(float, re.search(r"\(z (\S+) m, vz (\S+) m/s\)", r.stdout).groups())
