@@ -24,7 +24,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from gcs.ports import free_offset  # noqa: E402
+from gcs.protocol.ports import free_offset  # noqa: E402
 def gcs(session: Path, *args, timeout=600) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "gcs.cli", "--session", str(session), *args],
                           cwd=ROOT, capture_output=True, text=True, timeout=timeout)

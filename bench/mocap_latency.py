@@ -32,7 +32,7 @@ def measure(seconds: float, secure: bool) -> dict | None:
     with tempfile.TemporaryDirectory() as tmp:
         sec = None
         if secure:
-            from gcs.secure import prepare
+            from gcs.stack.secure import prepare
             sec = prepare(Path(tmp), "sitl")
         st = Stack(Path(tmp), realtime=True, secure=sec)   # the wall-clock transport
         try:

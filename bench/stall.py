@@ -1,5 +1,5 @@
 """Motion-capture outages on the wall clock (a stalled process): the cases of
-tests/test_stall.py (stalls of the bridge and the rover, a burst of old samples), flown
+tests/processes/test_stall.py (stalls of the bridge and the rover, a burst of old samples), flown
 ``--runs`` times in ``--realtime`` mode on real processes; prints each case's figures
 and the medians over the runs (the README's reliability rows).
 

@@ -35,19 +35,19 @@ import os
 import sys
 import textwrap
 
-from .actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
-from .common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
+from gcs.commands.actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
+from gcs.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
                      CliError, JsonOut)
-from .demo import cmd_demo
-from .fence import cmd_fence
-from .logs import cmd_log
-from .mission import cmd_mission
-from .mode_rate import cmd_mode, cmd_rate
-from .params import cmd_param
-from .rover import PATHS, ROVER_MODES, cmd_rover
-from .session import cmd_down, cmd_link, cmd_up
-from .status import cmd_status
-from .supervisor import close_zenoh
+from gcs.commands.demo import cmd_demo
+from gcs.commands.fence import cmd_fence
+from gcs.commands.logs import cmd_log
+from gcs.commands.mission import cmd_mission
+from gcs.commands.mode_rate import cmd_mode, cmd_rate
+from gcs.commands.params import cmd_param
+from gcs.commands.rover import PATHS, ROVER_MODES, cmd_rover
+from gcs.stack.session import cmd_down, cmd_link, cmd_up
+from gcs.commands.status import cmd_status
+from gcs.stack.supervisor import close_zenoh
 
 FORMATTER = argparse.RawDescriptionHelpFormatter
 
@@ -98,7 +98,7 @@ def _speed(text: str) -> float:
 
 
 def _instance(text: str) -> int:
-    from .ports import check_instance
+    from gcs.protocol.ports import check_instance
     try:
         return check_instance(int(text))
     except ValueError as e:
@@ -107,7 +107,7 @@ def _instance(text: str) -> int:
 
 
 def _url(text: str) -> str:
-    from .link import URL_SCHEMES
+    from gcs.protocol.link import URL_SCHEMES
     if not text.startswith(URL_SCHEMES) or text.count(":") < 2 and \
             not text.startswith("serial:"):
         raise argparse.ArgumentTypeError(f"{text!r}: expected udpin:HOST:PORT, "
@@ -220,7 +220,7 @@ def _secure_flag(p) -> None:
 
 
 def _add_secure(sub) -> None:
-    from .secure import cmd_secure
+    from gcs.stack.secure import cmd_secure
     p = command(sub, "secure", "the certificates and zenoh configs of a secured deployment "
                 "across machines (a zenoh router between)",
                 "gcs secure init deploy/ --router tls/192.168.1.10:7447")

@@ -1,6 +1,6 @@
 """Recording a flight core's inputs and outputs, and feeding them to another core:
 the proof that the lockstep runner and the drone process fly the same code (both
-recordings replay bit for bit in a fresh core, tests/test_replay.py). A file of
+recordings replay bit for bit in a fresh core, tests/lockstep/test_replay.py). A file of
 pickles: a header with the CoreSetup, then (k, name, args) for every input method
 called before tick k, and (k, 'out', w_des) for every tick."""
 from __future__ import annotations

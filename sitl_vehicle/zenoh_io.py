@@ -15,7 +15,7 @@ def open_session(listen=(), connect=(), mode: str = "peer", config: str | None =
     router named in ``connect``) or 'router' (a router of our own, as zenohd). Scouting by multicast is always off: endpoints
     are explicit, loopback by default. ``config``: a zenoh config file (JSON5) read
     first, e.g. the TLS certificates and access control of a secured session
-    (gcs/secure.py writes them); the endpoints and the settings here override it."""
+    (gcs/stack/secure.py writes them); the endpoints and the settings here override it."""
     cfg = zenoh.Config.from_file(str(config)) if config else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     cfg.insert_json5("scouting/multicast/enabled", "false")

@@ -1,4 +1,4 @@
-"""Fault injection in flight, shared by tests/test_faults.py (a case per fault, with
+"""Fault injection in flight, shared by tests/processes/test_faults.py (a case per fault, with
 assertions), tests/stalllib.py and bench/latency.py.
 
 A Flight is a real stack (vehicle, rover, bridge: separate processes, real MAVLink
@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gcs.link import VehicleTimer
+from gcs.protocol.link import VehicleTimer
 from harness import Gcs, Stack
 from pymavlink.dialects.v20 import common as MAV
 from sitl_vehicle.codecs import decode_truth
@@ -227,7 +227,7 @@ class Flight:
         return None
 
     def mode(self) -> str:
-        from gcs.link import mode_name
+        from gcs.protocol.link import mode_name
         hb = self.g.last.get((self.st.drone_id, "HEARTBEAT"))
         return mode_name(hb.custom_mode) if hb is not None else "?"
 

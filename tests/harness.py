@@ -14,9 +14,10 @@ from pathlib import Path
 
 os.environ.setdefault("MAVLINK20", "1")     # before mavutil: MAVLink 2 framing
 from pymavlink import mavutil  # noqa: E402,F401
+from pymavlink.dialects.v20 import common as _MAV  # noqa: E402
 
-from gcs.link import GcsLink  # noqa: E402
-from gcs.ports import free_offset  # noqa: E402,F401  (the tests' port plans)
+from gcs.protocol.link import GcsLink  # noqa: E402
+from gcs.protocol.ports import free_offset  # noqa: E402,F401  (the tests' port plans)
 
 ROOT = Path(__file__).resolve().parent.parent
 PY = sys.executable
@@ -136,7 +137,7 @@ class Stack:
     drone_id: int = 1
     rover_id: int = 2
     realtime: bool = False        # wall-clock mode for all three (no lockstep)
-    secure: dict | None = None    # gcs/secure.py prepare(): tls/ endpoints, role configs
+    secure: dict | None = None    # gcs/stack/secure.py prepare(): tls/ endpoints, role configs
 
     def __post_init__(self):
         (gcs, gcs_l, api, api_l, bridge, z_drone, z_rover, r_gcs_l, r_api_l,
@@ -256,3 +257,19 @@ class Gcs(GcsLink):
 
 
 NAN = math.nan
+
+
+HOME_ALT = 488.0       # the home altitude of the vehicle's default origin (AMSL, m)
+
+
+def takeoff(g: "Gcs", alt=1.5, speed=1.0, tol=0.05):
+    """Wait for the pre-arm checks, arm, take off to ``alt`` and wait for the hover."""
+    assert g.wait(lambda m: True, 10, types=("HEARTBEAT",)) is not None
+    # wait until the vehicle has motion capture (pre-arm check bit healthy)
+    ok = g.wait(lambda m: m.onboard_control_sensors_health & _MAV.MAV_SYS_STATUS_PREARM_CHECK,
+                15, types=("SYS_STATUS",))
+    assert ok is not None, g.texts
+    assert g.command(400, 1) == _MAV.MAV_RESULT_ACCEPTED, g.texts
+    assert g.command(22, 0, 0, 0, NAN, NAN, NAN, HOME_ALT + alt) == _MAV.MAV_RESULT_ACCEPTED
+    hov = g.wait(lambda m: abs(m.z + alt) < tol and abs(m.vz) < tol, 30 / speed)
+    assert hov is not None, g.texts

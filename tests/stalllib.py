@@ -1,4 +1,4 @@
-"""Motion-capture outages on the wall clock (a stalled process), shared by tests/test_stall.py
+"""Motion-capture outages on the wall clock (a stalled process), shared by tests/processes/test_stall.py
 (the cases, with their bounds) and bench/stall.py (the same cases, several runs, the
 README figures). A Flight (faultlib.py) in ``--realtime`` mode: a stall is a SIGSTOP of
 a process for that much wall time, a burst is 200 ODOMETRY samples with old capture

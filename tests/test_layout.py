@@ -2,7 +2,8 @@
 source: no import circles (lazy imports inside functions count), the flight core
 imports nothing of the edges, config is a leaf, gcs and bridge never import a process
 (sitl_vehicle.processes: protocol lives in mavlink/), no private (underscore) name is
-imported from another package, and no source file is over 600 lines."""
+imported from another package, no source file is over 600 lines, and gcs/ is layered
+by purpose."""
 import ast
 from pathlib import Path
 
@@ -140,3 +141,24 @@ def test_no_private_name_imported_across_packages():
                 if private and src_pkg != pkg:
                     bad.append(f"{name} imports {base}.{a.name}")
     assert not bad, bad
+
+
+def test_gcs_layers_import_only_downwards():
+    """gcs/ by purpose, each layer importing only the layers below it: files (plan,
+    parameter and mission-file formats: text in, values out) < protocol (the MAVLink
+    link, its router, the mission protocol, the port plan) < stack (gcs up/down, the
+    secured mode, the zenoh side) < commands (one module per command family) < cli;
+    gcs.common (errors, output) is shared by all."""
+    order = ["gcs.files", "gcs.protocol", "gcs.stack", "gcs.commands", "gcs.cli"]
+    top = {m for m in _modules() if m.startswith("gcs.") and m.count(".") == 1}
+    assert top <= {"gcs.cli", "gcs.common", *order}, f"gcs/ top level: {sorted(top)}"
+
+    def layer(m):
+        return next((i for i, p in enumerate(order) if m == p or m.startswith(p + ".")), None)
+
+    for m, deps in _graph().items():
+        lm = layer(m)
+        if lm is None:
+            continue
+        bad = [d for d in deps if (ld := layer(d)) is not None and ld > lm]
+        assert not bad, f"{m} imports {bad} from a layer above it"

@@ -143,7 +143,7 @@ class AttitudeEstimate:
 
 # The values of configs/sitl/drone.toml (no latency, jitter, loss, dropouts, freezes or
 # glitches), used where a scenario file leaves out [mocap], [rover.mocap] or
-# [attitude_estimate]; tests/test_config.py checks they are drone.toml's.
+# [attitude_estimate]; tests/config/test_config.py checks they are drone.toml's.
 DEFAULT_MOCAP_RATE_HZ = 100.0
 DEFAULT_MOCAP = MocapFaults(position_std_m=1.0e-5, attitude_std_deg=0.05)
 DEFAULT_ATTITUDE_ESTIMATE = AttitudeEstimate(noise_std_deg=0.1, bias_deg=(0.0, 0.0, 0.0),

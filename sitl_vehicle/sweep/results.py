@@ -19,7 +19,7 @@ from sitl_vehicle.config import ConfigError
 from sitl_vehicle.sweep.plan import Axis, RunSpec
 
 # every key lockstep.metrics.compute_metrics and lockstep.sim.run put in metrics.json
-# (landing and hover); tests/test_sweep.py checks a run's keys are among them
+# (landing and hover); tests/sweep/test_sweep.py checks a run's keys are among them
 METRIC_KEYS = (
     "scenario", "success", "exit_reason", "t_request_s", "t_handoff_s", "t_converged_s",
     "t_touchdown_s", "touchdown_error_m", "touchdown_horizontal_error_m",

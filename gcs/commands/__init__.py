@@ -1,0 +1,1 @@
+"""gcs.commands: the gcs subcommands, one module per command family."""

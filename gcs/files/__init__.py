@@ -1,0 +1,1 @@
+"""gcs.files: file formats: QGroundControl plans, parameter files, the mission TOML check."""
