@@ -50,7 +50,7 @@ def out_of_order(st: BodyStats, seq: int, t_us: int) -> bool:
     behind the last forwarded one. Only a little (SEQ_WINDOW, T_WINDOW_US): a peer
     allowed to publish motion capture that sent poses numbered 10,000,000 on made every
     later real pose "out of order" for good (the real stream locked out, the drone
-    dragged 32 m off by the drifting poses, tests/processes/test_secure.py); a wrapped uint32
+    dragged 32 m off by the drifting poses, tests/processes/test_secured_stack.py); a wrapped uint32
     counter is far behind too."""
     if st.last_seq < 0:
         return False

@@ -162,3 +162,64 @@ def test_gcs_layers_import_only_downwards():
             continue
         bad = [d for d in deps if (ld := layer(d)) is not None and ld > lm]
         assert not bad, f"{m} imports {bad} from a layer above it"
+
+
+# tests/<dir>/ holds the tests of one package; a file is named after a module (or a
+# subpackage, or the package itself) of it, or of sitl_vehicle's top level, or is one
+# of these named groups of scenarios (tests/processes/ holds only groups: the system
+# over real processes)
+TEST_DIRS = {"core": "sitl_vehicle/core", "world": "sitl_vehicle/world",
+             "mavlink": "sitl_vehicle/mavlink", "lockstep": "sitl_vehicle/lockstep",
+             "sweep": "sitl_vehicle/sweep", "config": "sitl_vehicle/config",
+             "gcs": "gcs", "bridge": "bridge", "processes": None}
+GROUPS = {
+    "bridge/test_bridge_stall.py": "the relay and the supervisor after a stall of the bridge",
+    "gcs/test_gcs_walk.py": "a new user's walk through gcs, the parts without processes",
+    "lockstep/test_replay.py": "recordings of both runners replayed (sitl_vehicle/recording.py)",
+    "lockstep/test_reproduce.py": "bench/reproduce.py, one seed of one row",
+    "lockstep/test_scenarios.py": "seeded scenarios: metrics and exit reasons",
+    "lockstep/test_soak.py": "memory and logs bounded on a long flight",
+    "processes/test_clients.py": "MAVProxy and other third-party clients on the link",
+    "processes/test_faults.py": "injected faults and the fault report",
+    "processes/test_fuzz.py": "random and mutated frames while hovering",
+    "processes/test_gcs.py": "the gcs command line against a running system",
+    "processes/test_gcs_commands.py": "gcs's flight commands, modes and rates",
+    "processes/test_gcs_link.py": "the link process: clients, transports, link loss",
+    "processes/test_gcs_walk_processes.py": "a new user's walk, the parts with processes",
+    "processes/test_lockstep.py": "the processes in lockstep: determinism under load",
+    "processes/test_mavsdk_mission.py": "MAVSDK's Mission plugin",
+    "processes/test_offboard_clients.py": "offboard control from pymavlink, MAVProxy, MAVSDK",
+    "processes/test_secured_stack.py": "gcs up --secure: TLS, access control, signing",
+    "processes/test_signing.py": "MAVLink 2 signing on the vehicle",
+    "processes/test_sitl_vehicle_cli.py": "the sitl-vehicle command line",
+    "processes/test_stall.py": "stalled processes on the wall clock",
+    "processes/test_sweep_processes.py": "sweeps on a pool and on Dask",
+    "processes/test_toolbox.py": "missions, fences and parameter files on one stack",
+    "processes/test_vehicle_mavlink.py": "the real-time vehicle over pymavlink",
+    "processes/test_vehicle_mavsdk.py": "the vehicle flown by MAVSDK",
+    "processes/test_vehicle_more.py": "the rover's modes, other motion-capture messages",
+}
+
+
+def test_every_test_file_maps_to_a_module_or_a_group():
+    tests = ROOT / "tests"
+    top = {f.stem for f in (ROOT / "sitl_vehicle").glob("*.py")}
+    bad = []
+    for f in sorted(tests.rglob("test_*.py")):
+        rel = f.relative_to(tests).as_posix()
+        if f.parent == tests:
+            ok = f.stem[5:] in {"layout"}              # the house rules themselves
+        elif rel in GROUPS:
+            ok = True
+        else:
+            pkg = TEST_DIRS.get(f.parent.name)
+            name = f.stem[5:]
+            ok = pkg is not None and (
+                name == Path(pkg).name or name in top
+                or any(p.stem == name for p in (ROOT / pkg).rglob("*.py"))
+                or any(p.is_dir() and p.name == name for p in (ROOT / pkg).rglob("*")))
+        if not ok:
+            bad.append(rel)
+    assert not bad, f"test files named after no module and in no group: {bad}"
+    stale = [g for g in GROUPS if not (tests / g).exists()]
+    assert not stale, f"groups without a file: {stale}"

@@ -255,7 +255,7 @@ def test_supervisor_never_fights_a_failsafe():
 def test_a_sender_far_ahead_does_not_lock_the_real_stream_out():
     """bridge.relay.out_of_order: a repeat or a reorder is out of order; a pose behind
     a sender that jumped far ahead (sequence numbers from 10,000,000, as the spoofer of
-    tests/processes/test_secure.py) is judged on its own, as is a wrapped counter."""
+    tests/processes/test_secured_stack.py) is judged on its own, as is a wrapped counter."""
     from bridge.relay import BodyStats, out_of_order
     st = BodyStats(last_seq=5000, last_t_us=50_000_000)
     assert not out_of_order(BodyStats(), 0, 0)                     # the first pose
