@@ -288,6 +288,18 @@ class Autopilot:
         return self.chi[0:3] + self.chi[PC1:PC1 + 3]
 
 
+def chain_predict(c: np.ndarray, tau_s: float) -> np.ndarray:
+    """The rover block's model (30c-d: an integrator chain p, v, a, jerk with the jerk
+    held) advanced by ``tau_s`` (back in time for tau_s < 0), exactly: a new (4, 3)."""
+    t2, t3 = tau_s * tau_s / 2.0, tau_s ** 3 / 6.0
+    out = np.empty((4, 3))
+    out[0] = c[0] + tau_s * c[1] + t2 * c[2] + t3 * c[3]
+    out[1] = c[1] + tau_s * c[2] + t2 * c[3]
+    out[2] = c[2] + tau_s * c[3]
+    out[3] = c[3]
+    return out
+
+
 class RoverEstimator:
     """The rover block run on its own (same matrices as block 3), always on, so
     that a switch to tracking the rover starts from a converged estimate.
@@ -295,30 +307,59 @@ class RoverEstimator:
     The rover block is lightly damped (damping ratio ~0.1 with Table 2's alpha,
     docs/paper_notes.md item 8) and rings for seconds after a poor start, so it is
     initialised from the first two samples: position, and velocity by a finite
-    difference (P3: "initialise it well")."""
+    difference (P3: "initialise it well").
+
+    With a motion-capture latency (``lead_s`` > 0) the filter runs on the samples at
+    their own time, ``lead_s`` behind the tick (``c_d``), and ``c`` is its model's
+    prediction to the tick (chain_predict): fed the samples extrapolated to the tick
+    from the last two instead, a 50 ms latency multiplied their noise by 8 (the
+    extrapolation over 5 sample periods), and with 1 mm of noise the estimate's
+    acceleration stood 3 m/s^2 off when a landing started from it (a 62 deg tilt
+    within 0.4 s, measured)."""
 
     def __init__(self, mats: EhgoMatrices, dt_s: float):
         self.mats = mats
         self.dt_s = dt_s
-        self.c = np.zeros((4, 3))
+        self.c = np.zeros((4, 3))       # the estimate at the tick
+        self.c_d = self.c               # the filter's own state (lead_s behind c)
+        self.lead_s = 0.0
         self.y_prev = np.zeros(3)
         self.n_samples = 0
 
     def restart(self, c: np.ndarray) -> None:
-        """Take ``c`` (4, 3: p, v, a, jerk) as the estimate, its position as the
-        first-order hold's last sample, so the next update has no step in it."""
+        """Take ``c`` (4, 3: p, v, a, jerk, at the tick) as the estimate, its position
+        as the first-order hold's last sample, so the next update has no step in it."""
         self.c[:] = c
-        self.y_prev = self.c[0].copy()
+        if self.lead_s > 0.0:
+            self.c_d = chain_predict(self.c, -self.lead_s)
+        self.y_prev = self.c_d[0].copy()
+
+    def set_lead(self, lead_s: float) -> None:
+        """Run the filter ``lead_s`` behind the tick from now on (0: at the tick)."""
+        if lead_s == self.lead_s:
+            return
+        if lead_s > 0.0:
+            self.c_d = chain_predict(self.c, -lead_s)
+            if self.n_samples:
+                self.y_prev = self.c_d[0].copy()
+        else:
+            self.c_d = self.c
+            self.y_prev = self.c[0].copy()
+        self.lead_s = lead_s
 
     def update(self, y: np.ndarray) -> None:
+        """``y``: the rover's position at the tick, or ``lead_s`` before it."""
         y = np.asarray(y, float)
+        f = self.c_d
         if self.n_samples < 2:
             if self.n_samples == 1:
-                self.c[1] = (y - self.y_prev) / self.dt_s
-            self.c[0] = y
-            self.c[2:] = 0.0
+                f[1] = (y - self.y_prev) / self.dt_s
+            f[0] = y
+            f[2:] = 0.0
         else:
-            update_rover_estimator(self.c, self.mats.phi_c, self.mats.q0_c,
+            update_rover_estimator(f, self.mats.phi_c, self.mats.q0_c,
                                    self.mats.q1_c, self.y_prev, y)
         self.y_prev = y.copy()
         self.n_samples += 1
+        if self.lead_s > 0.0:
+            self.c[:] = chain_predict(f, self.lead_s)

@@ -14,6 +14,10 @@ from sitl_vehicle.core.autopilot import RoverEstimator
 from sitl_vehicle.core.tracks import SampledTrack
 
 REACQUIRE_GAP_TICKS = 5     # a rover gap this long (50 ms) restarts its estimate
+# a stream this late (its latency, measured or EHGO_EV_DELAY) is filtered at its own
+# time and predicted to the tick (autopilot.RoverEstimator.lead_s); below it, the
+# samples are taken as they are resampled to the tick
+LEAD_MIN_S = 0.002
 
 
 class RoverTrack:
@@ -29,6 +33,9 @@ class RoverTrack:
         # is rebased onto (it is at the previous tick too)
         self.before = (np.zeros((4, 3)), np.zeros(3), 0)
         self.last_gap_s = 0.0        # the gap the last restart ended
+        # the last measurement of the tick fed (at the tick, whatever the estimator's
+        # lead): the first-order hold's last sample of an EHGO rebased onto the estimate
+        self.r_prev = np.zeros(3)
 
     def restart_on_next(self) -> None:
         """The jump gate reopened on the rover's stream: the next sample restarts the
@@ -45,15 +52,18 @@ class RoverTrack:
         est = self.est
         r_meas = track.at(t) if rover_age <= timeout_s else None
         if block3 is not None and self.gap_ticks == 0 and est.n_samples >= 2:
-            self.before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
+            self.before = (est.c.copy(), self.r_prev.copy() if est.lead_s > 0.0 else
+                           est.y_prev.copy(), est.n_samples)
             # fused with the drone's samples at their own time (fusion.DelayedFusion):
             # the standalone estimate is the EHGO's block 3 meanwhile, the same filter
             # on the same samples (fed the late samples as current, or counting them as
             # a gap and restarting on them, it would be off by centimetres). After a
             # real gap (past LATE_MAX_S) the estimate restarts on the samples as before.
             est.restart(block3)
+            self.r_prev = est.c[0].copy()
             return est.c[0] + est.c[1] * self.dt, False, True
         restarted = False
+        bridged = False
         if r_meas is None and est.n_samples >= 2:
             # a gap: position and velocity of the estimate only; extrapolating its own
             # acceleration and jerk open loop would let a kicked estimate run away
@@ -62,6 +72,7 @@ class RoverTrack:
                 self.gap_since = t - rover_age      # its newest sample's time
             self.gap_ticks += 1
             r_meas = est.c[0] + est.c[1] * self.dt
+            bridged = True
         elif r_meas is not None:
             # unseen for REACQUIRE_GAP_TICKS or more, counting the time it was late
             # before the gap (predicted then, not fed): a restart, not a step
@@ -70,9 +81,17 @@ class RoverTrack:
                 self._restart(t, track)
                 restarted = True
             self.gap_ticks = 0
-        self.before = (est.c.copy(), est.y_prev.copy(), est.n_samples)
+        self.before = (est.c.copy(), self.r_prev.copy() if est.lead_s > 0.0 else
+                       est.y_prev.copy(), est.n_samples)
         if r_meas is not None:
-            est.update(r_meas)
+            lead = track.latency_s if track.latency_s >= LEAD_MIN_S else 0.0
+            est.set_lead(lead)
+            y = None
+            if lead > 0.0:
+                # the sample at its own time; through a gap, the filter's own prediction
+                y = est.c_d[0] + est.c_d[1] * self.dt if bridged else track.at(t - lead)
+            est.update(r_meas if y is None else y)
+            self.r_prev = np.asarray(r_meas, float)
         return r_meas, restarted, False
 
     def _restart(self, t: float, track: SampledTrack) -> None:
