@@ -111,6 +111,8 @@ SPECS: list[ParamSpec] = [
               "noise, EHGO_EPS_* its floor (core/adapt.py); 0: EHGO_EPS_* as they are"),
     ParamSpec("COM_ENVELOPE", INT, 0, 1, "1: the safety envelope (core/envelope.py): a landing "
               "that takes the loop out of it holds, a rover too fast to follow is refused"),
+    ParamSpec("CTL_GAMMA_AUTO", INT, 0, 1, "1: gamma1, gamma2 scheduled on the observer's "
+              "epsilon, CTL_GAMMA* their floor (core/adapt.py); 0: CTL_GAMMA* as they are"),
 ]
 # COM_OBL_RC_ACT (PX4's numbers) <-> the action's name
 OBL_ACTIONS = {0: "hold", 3: "rtl", 4: "land", 5: "hold"}
@@ -161,6 +163,7 @@ class ParamStore:
             "EHGO_EV_SYNC": int(st.mocap_clock_sync),
             "EHGO_EPS_AUTO": int(gains.eps_schedule),
             "COM_ENVELOPE": int(gains.envelope),
+            "CTL_GAMMA_AUTO": int(gains.gamma_schedule),
             "GF_ACTION": FS_ACTION_NAMES.index(st.fence_action),
             "GF_X_MIN": st.fence_min_ned_m[0], "GF_Y_MIN": st.fence_min_ned_m[1],
             "GF_Z_MIN": st.fence_min_ned_m[2], "GF_X_MAX": st.fence_max_ned_m[0],
@@ -243,6 +246,7 @@ class ParamStore:
             observer_motor_tau_s=v["EHGO_TAU_M"], lag_compensation_tau_s=v["CTL_LAG_TAU"],
             thrust_deficit_filter_s=v["CTL_DEFICIT_T"],
             eps_schedule=bool(v["EHGO_EPS_AUTO"]), envelope=bool(v["COM_ENVELOPE"]),
+            gamma_schedule=bool(v["CTL_GAMMA_AUTO"]),
             saturation=SaturationBounds(v["SAT_RHO1"], v["SAT_RHO2"], v["SAT_SIGRHO"],
                                         v["SAT_XI1"], v["SAT_XI2"], v["SAT_VARSIG"],
                                         v["SAT_PC1"], v["SAT_PC2"], v["SAT_PC3"],

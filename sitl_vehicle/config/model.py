@@ -114,6 +114,12 @@ class GainParams:
     # epsilon scheduled on the measured motion-capture noise (core/adapt.py), the
     # eps_* above its floor; false: the eps_* flown as they are (the paper's observer)
     eps_schedule: bool = False
+    # the translational gains (23) scheduled on the observer's epsilon (core/adapt.py),
+    # ``gamma`` their floor; false: ``gamma`` flown as it is (the paper's law)
+    gamma_schedule: bool = False
+    # the vertical axis's gamma when it differs from the horizontal (the schedule keeps
+    # the file's there); None: ``gamma`` on all three axes
+    gamma_z: tuple[float, float] | None = None
     # the safety envelope (core/envelope.py): the loop monitor and the rover-motion
     # refusal; false (a file without [envelope]): the paper's law with nothing around it
     envelope: bool = False
@@ -135,6 +141,7 @@ def _gains(t: _Table) -> GainParams:
         beta=r.vec("beta", 2, 0.0, 1e4, lo_open=True),
         max_tilt_deg=r.num("max_tilt_deg", 1.0, 80.0),
         gamma=tr.vec("gamma", 2, 0.0, 1e4, lo_open=True),
+        gamma_schedule=tr.boolean("gamma_schedule", False),
         position_error_bound_m=tr.num("position_error_bound_m", 0.0, 1e3, lo_open=True),
         observer_rate_hz=ob.integer("rate_hz", 1, 10000),
         alpha3=ob.vec("alpha3", 3, 0.0, 1e4, lo_open=True),

@@ -22,6 +22,31 @@ and 2 m/s): at each noise of 10 um - 3 mm the eps_t it gives is the best of the 
 within one grid step. Below about 20 um the law reaches the floor: the gains file's
 own epsilon (Table 2's 0.02), so a clean motion capture flies the paper's observer.
 
+The translational loop follows the observer. Its gains gamma1, gamma2 of (23) set
+the loop's natural frequency omega (gamma1 = omega^2, gamma2 = 2 zeta omega): the
+position error a lagging estimate leaves is the estimate's error over gamma1, so a
+stiff loop tracks a fast rover closely, but it must stay slower than the observer that
+feeds it (a slow observer, on a noisy motion capture, under a stiff loop diverged). So
+omega follows the scheduled eps_t:
+
+    omega(eps_t) = clip(OMEGA_REF * (EPS_REF_T / eps_t)^OMEGA_POW, sqrt(gamma1_file),
+                        min(OMEGA_MAX, OMEGA_ROTOR / tau_rotor))
+    gamma1 = omega^2,  gamma2 = max(gamma2_file, 2 ZETA omega)
+
+Only the horizontal axes: the vertical keeps the file's gamma (the platform's height
+does not move; under the paper_step rule the offset's 1 m step, bounded by (51) to
+gamma1 delta_rho, slammed a stiff loop onto the platform). OMEGA_REF = 3.16 rad/s at
+eps_t = 0.07 (1 mm), OMEGA_MAX = 4 rad/s (gamma (16, 5.8): a
+stiffer loop, (16, 8) or (25, 8), diverged against the attitude loop even on a clean
+motion capture), ZETA = 0.72, OMEGA_POW = 0.8; read off a sweep of gamma (3, 1.8) /
+(6, 3.4) / (10, 4.5) / (16, 6) x noise 0.1-3 mm x latency 0-50 ms on random_rover at
+2 m/s, tuning seeds 101-109 (docs/robust_default.md). At 1 mm and no latency the
+landings came down within 2.8 cm (5.1 cm median, 8.5 cm worst with the file's (3, 1.8)).
+The loop must also stay slower than the rotors: tau_rotor is the lag compensation's
+tau_c when it is on, else the observer's tau_m (17); with a slow ESC (0.15 s, no
+compensation) a hover under (16, 6) diverged and under (10, 4.5) wobbled 8.5 cm, and
+(6, 3.4) held within 0.7 cm: OMEGA_ROTOR = 0.37.
+
 The noise is measured on the samples themselves, not on the observer's innovation
 (which the observer's own gain shapes): the third difference of positions sampled at
 a steady rate, d3 = y_k - 3 y_(k-1) + 3 y_(k-2) - y_(k-3), is the noise's
@@ -39,6 +64,7 @@ import numpy as np
 from sitl_vehicle.core.autopilot import make_model
 
 SIGMA_REF_M, EPS_REF_T, R_RATIO, EPS_MAX = 1e-3, 0.07, 0.6, 0.1
+OMEGA_REF, OMEGA_POW, OMEGA_MAX, ZETA, OMEGA_ROTOR = 3.16, 0.8, 4.0, 0.72, 0.37
 SLOW_FACTOR = 1.4         # the loop monitor's slow-down (AdaptiveObserver._slow_observer)
 # the noise assumed before it is measured: a lab's worst (a fast observer on a noisy
 # motion capture diverges within a second; a slow one on a clean one only lags)
@@ -87,6 +113,19 @@ def eps_for_noise(sigma_m: float, floor: float, ratio: float = 1.0) -> float:
     """The scheduled epsilon of a block for noise ``sigma_m`` (module docstring)."""
     eps = ratio * EPS_REF_T * (max(sigma_m, 1e-9) / SIGMA_REF_M) ** 0.25
     return min(max(eps, floor), max(EPS_MAX, floor))
+
+
+def gamma_for_eps(eps_t: float, gamma_floor: tuple[float, float],
+                  rotor_tau_s: float) -> tuple[float, float]:
+    """The translational gains (gamma1, gamma2) of (23) for the translational block's
+    epsilon ``eps_t`` and the rotors' response time ``rotor_tau_s`` (module docstring),
+    never softer than ``gamma_floor``."""
+    w_top = min(OMEGA_MAX, OMEGA_ROTOR / max(rotor_tau_s, 1e-6))
+    w = OMEGA_REF * (EPS_REF_T / eps_t) ** OMEGA_POW
+    w = min(w, w_top)
+    if w <= math.sqrt(gamma_floor[0]):
+        return tuple(gamma_floor)          # the gains file's, as it is
+    return (max(w * w, gamma_floor[0]), max(2.0 * ZETA * w, gamma_floor[1]))
 
 
 class EpsSchedule:
@@ -153,14 +192,20 @@ class AdaptiveObserver:
         g = self.params.gains()
         if not g.eps_schedule:
             self.eps_sched = None
-            return make_model(self.vehicle, g)
-        floors = (g.eps_translational, g.eps_rotational, g.eps_rover)
-        if self.eps_sched is None or self.eps_sched.floors != floors:
-            self.eps_sched = EpsSchedule(floors, sigma=(self.noise["drone"].sigma_m,
-                                                        self.noise["rover"].sigma_m))
-        e = self.eps_sched.current
-        return make_model(self.vehicle, replace(g, eps_translational=e[0],
-                                                eps_rotational=e[1], eps_rover=e[2]))
+        else:
+            floors = (g.eps_translational, g.eps_rotational, g.eps_rover)
+            if self.eps_sched is None or self.eps_sched.floors != floors:
+                self.eps_sched = EpsSchedule(floors, sigma=(self.noise["drone"].sigma_m,
+                                                            self.noise["rover"].sigma_m))
+            e = self.eps_sched.current
+            g = replace(g, eps_translational=e[0], eps_rotational=e[1], eps_rover=e[2])
+        if g.gamma_schedule:
+            tau = g.lag_compensation_tau_s if g.lag_compensation_tau_s > 0.0 else \
+                g.observer_motor_tau_s
+            g = replace(g, gamma=gamma_for_eps(g.eps_translational, g.gamma, tau),
+                        gamma_z=g.gamma)
+        self.gamma_flown = g.gamma
+        return make_model(self.vehicle, g)
 
     def _schedule_eps(self) -> None:
         """The epsilons follow the measured noise (adapt.EpsSchedule); a change takes
@@ -172,9 +217,10 @@ class AdaptiveObserver:
         self.autopilot.set_model(self.model)
         self.rover_est.mats = self.model.mats
         e = self.eps_sched.current
+        gm = self.gamma_flown
         self._event("info", f"observer epsilon {e[0]:.3f} / {e[1]:.3f} / {e[2]:.3f} "
-                    f"(translational / rotational / rover) for motion-capture noise "
-                    f"{_mm(sd)} (drone), {_mm(sr)} (rover)")
+                    f"(translational / rotational / rover), gamma {gm[0]:.1f} / {gm[1]:.1f}, "
+                    f"for motion-capture noise {_mm(sd)} (drone), {_mm(sr)} (rover)")
 
     def _slow_observer(self) -> None:
         """The loop monitor saw the loop leaving its envelope: with the schedule on,

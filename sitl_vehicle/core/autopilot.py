@@ -17,7 +17,7 @@ from numba import njit
 from sitl_vehicle.config import GainParams, VehicleParams
 from sitl_vehicle.core.controller import (N_SC, N_TC, SC_ACT_MODEL, SC_AOBS, SC_B1, SC_B2,
                                           SC_CT, SC_DEFICIT_T, SC_DRHO, SC_DT, SC_G, SC_G1,
-                                          SC_G2, SC_LAG_TAU, SC_M, SC_TAU_OBS, SC_TILT,
+                                          SC_G1Z, SC_G2, SC_G2Z, SC_LAG_TAU, SC_M, SC_TAU_OBS, SC_TILT,
                                           SC_WMAX, SC_WMIN, TC_E1, TC_THETA_R,
                                           TC_THETA_R_DOT, TC_UT, TC_VFD, allocate,
                                           rotational_control, translational_control)
@@ -73,6 +73,7 @@ def make_model(v: VehicleParams, g: GainParams) -> AutopilotModel:
     sc[SC_M], sc[SC_G], sc[SC_CT] = v.mass_kg, v.gravity_mps2, v.thrust_coeff_N_per_radps2
     sc[SC_B1], sc[SC_B2] = g.beta
     sc[SC_G1], sc[SC_G2] = g.gamma
+    sc[SC_G1Z], sc[SC_G2Z] = g.gamma if g.gamma_z is None else g.gamma_z
     sc[SC_DRHO], sc[SC_TILT] = g.position_error_bound_m, math.radians(g.max_tilt_deg)
     sc[SC_WMIN], sc[SC_WMAX] = v.motor_speed_min_radps, v.motor_speed_max_radps
     sc[SC_AOBS] = math.exp(-dt / g.observer_motor_tau_s)

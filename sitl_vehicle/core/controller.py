@@ -31,7 +31,9 @@ SC_LAG_TAU = 13       # tau_c of the lag compensation through the rotor model (s
 SC_TAU_OBS = 14       # tau_m of the observer's rotor model (s)
 SC_DT = 15            # the control period (s)
 SC_DEFICIT_T = 16     # the thrust-deficit filter's time constant (s), 0: off
-N_SC = 17
+SC_G1Z, SC_G2Z = 17, 18   # gamma1, gamma2 of (23) on the vertical axis (the same as
+                          # SC_G1, SC_G2 but where the horizontal ones are scheduled)
+N_SC = 19
 
 # What translational_control writes into ``out`` (N_TC,), by index:
 TC_THETA_R = 0        # theta_r = (phi_r, theta_r, psi_r) of (23) (3)
@@ -60,11 +62,12 @@ def translational_control(chis: np.ndarray, offset: np.ndarray, thrust_N: float,
     is p_r = p_c1 + o. ``thrust_N``: the collective thrust of the simulated rotors now.
     Writes ``out`` (N_TC,): theta_r(3), theta_r_dot(3), v_fd, u_t(3), e1(3) at TC_*.
     """
-    m, g, g1, g2, drho = sc[SC_M], sc[SC_G], sc[SC_G1], sc[SC_G2], sc[SC_DRHO]
+    m, g, drho = sc[SC_M], sc[SC_G], sc[SC_DRHO]
     r3v = r3(eul[0], eul[1], eul[2])
     u = np.empty(3)
     ud = np.empty(3)
     for i in range(3):
+        g1, g2 = (sc[SC_G1], sc[SC_G2]) if i < 2 else (sc[SC_G1Z], sc[SC_G2Z])
         e1 = chis[RHO1 + i] - offset[i]
         s = math.tanh(e1 / drho)                       # (51): bounded position error
         e2 = chis[RHO2 + i] - offset[3 + i]

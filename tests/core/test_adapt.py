@@ -83,3 +83,20 @@ def test_new_floors_in_flight_start_where_the_noise_is_not_at_the_prior():
     s = EpsSchedule((0.03, 0.02, 0.03), sigma=(1e-5, 1e-5))
     assert s.current == pytest.approx((0.03, 0.02, 0.03))
     assert EpsSchedule((0.03, 0.02, 0.03)).current[0] == pytest.approx(EPS_REF_T)
+
+
+def test_the_translational_gains_follow_the_observer():
+    """gamma of (23) from the scheduled eps_t (core/adapt.py): stiff on a clean motion
+    capture, the sweep's (10, 4.5) at 1 mm, softer with more noise, never softer than the
+    gains file's and never faster than the rotors allow."""
+    from sitl_vehicle.core.adapt import gamma_for_eps
+    floor = (3.0, 1.8)
+    clean = gamma_for_eps(0.02, floor, 0.02)
+    assert clean == pytest.approx((16.0, 5.76))
+    at_1mm = gamma_for_eps(0.07, floor, 0.02)
+    assert at_1mm == pytest.approx((10.0, 4.55), rel=0.01)
+    at_3mm = gamma_for_eps(0.07 * 3 ** 0.25, floor, 0.02)
+    assert 6.0 < at_3mm[0] < at_1mm[0]
+    assert gamma_for_eps(1.0, floor, 0.02) == floor              # the file's is the floor
+    slow_esc = gamma_for_eps(0.02, floor, 0.15)                  # 0.37 / 0.15 s = 2.47 rad/s
+    assert slow_esc[0] == pytest.approx(2.467 ** 2, rel=0.01)

@@ -21,12 +21,13 @@ def ps():
 
 # ---------------------------------------------------------------- names and indices
 def test_names_are_the_spec_order_and_unique(ps):
-    assert len(ps.names) == 66
+    assert len(ps.names) == 67
     assert ps.names == [s.name for s in SPECS]
     assert len(set(ps.names)) == len(ps.names)
     assert set(ps.values) == set(ps.names)
     assert ps.names[0:3] == ["EHGO_EPS_T", "EHGO_EPS_R", "EHGO_EPS_C"]
-    assert ps.names[-4:] == ["COM_OBL_RC_ACT", "EHGO_EV_SYNC", "EHGO_EPS_AUTO", "COM_ENVELOPE"]
+    assert ps.names[-5:] == ["COM_OBL_RC_ACT", "EHGO_EV_SYNC", "EHGO_EPS_AUTO", "COM_ENVELOPE",
+                             "CTL_GAMMA_AUTO"]
 
 
 def test_indices_are_stable_across_stores_and_changes(ps):
@@ -43,7 +44,8 @@ def test_indices_are_stable_across_stores_and_changes(ps):
 
 def test_kinds_follow_the_specs():
     ints = sorted(s.name for s in SPECS if s.kind == INT)
-    assert ints == ["COM_DLL_EXCEPT", "COM_ENVELOPE", "COM_OBL_RC_ACT", "EHGO_ACT_MDL", "EHGO_EPS_AUTO", "EHGO_EV_SYNC",
+    assert ints == ["COM_DLL_EXCEPT", "COM_ENVELOPE", "COM_OBL_RC_ACT", "CTL_GAMMA_AUTO", "EHGO_ACT_MDL",
+                    "EHGO_EPS_AUTO", "EHGO_EV_SYNC",
                     "EHGO_LATE_FUSE", "FS_GCS_ACT",
                     "GF_ACTION", "LND_RULE", "SYS_FAILURE_EN"]
     assert all(s.kind in (INT, FLOAT) for s in SPECS)
