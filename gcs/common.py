@@ -30,11 +30,41 @@ class JsonOut:
 
 
 class CliError(Exception):
-    """A failure with a message a person can act on (exit 1)."""
+    """A failure with a message a person can act on (exit 1). gcs.api calls it
+    SitlError: the base of every failure the ground station raises."""
+
+
+SitlError = CliError
 
 
 class BadInput(CliError):
     """A value gcs itself can judge bad before asking the vehicle (exit 2)."""
+
+
+class Refused(CliError):
+    """The vehicle (COMMAND_ACK, PARAM_ERROR) or the landing supervisor said no;
+    ``reason`` is its own reason (the STATUSTEXTs that came with the answer)."""
+
+    def __init__(self, message: str, reason: str = ""):
+        super().__init__(message)
+        self.reason = reason or message
+
+
+class Timeout(CliError):
+    """What was awaited did not come within its bound (vehicle time), or no answer."""
+
+
+class NotRunning(CliError):
+    """No system runs there (no session, its processes gone, nothing heard)."""
+
+
+class CheckFailed(CliError):
+    """A scripted mission's check (or gcs.api's check) did not hold; ``result`` is the
+    mission's result (its checks with their details) when there is one."""
+
+    def __init__(self, message: str, result: dict | None = None):
+        super().__init__(message)
+        self.result = result
 
 
 def did_you_mean(name: str, known) -> str:
@@ -43,7 +73,16 @@ def did_you_mean(name: str, known) -> str:
     return f"; did you mean {' or '.join(near)}?" if near else ""
 
 
+class Output:
+    """Where say() and Progress write: stdout for the command line; gcs.api points it
+    at a transcript of its own (``sink``: a function of one line)."""
+    sink = None
+
+
 def say(text: str) -> None:
+    if Output.sink is not None:
+        Output.sink(text)
+        return
     print(text, flush=True)
 
 
@@ -60,6 +99,7 @@ class Progress:
     """
 
     def __init__(self, stream=None, every: float = 10.0):
+        self.quiet = stream is None and Output.sink is not None     # gcs.api: no lines
         self.stream = stream if stream is not None else sys.stdout
         isatty = getattr(self.stream, "isatty", None)
         self.tty = bool(isatty and isatty())
@@ -68,6 +108,8 @@ class Progress:
         self._last = -math.inf           # when the last plain line went out
 
     def update(self, text: str) -> None:
+        if self.quiet:
+            return
         if self.tty:
             pad = " " * max(0, self._width - len(text))
             self.stream.write("\r" + text + pad)
@@ -81,6 +123,10 @@ class Progress:
             self._last = now
 
     def done(self, text: str | None = None) -> None:
+        if self.quiet:
+            if text is not None:
+                say(text)
+            return
         if self.tty and self._width:
             self.stream.write("\r" + " " * self._width + "\r")
             self._width = 0

@@ -1,7 +1,8 @@
 """The flight commands: arm, disarm, takeoff, hold, rtl, goto, track, land (also on the
 rover, through the landing supervisor or directly), abort, and failure injection. Each
-waits for the vehicle's answer and prints it; a refusal is a CliError with the
-vehicle's reason. ``gcs mission`` runs its steps with the same functions."""
+waits for the vehicle's answer and says it (gcs.common.say: stdout, or gcs.api's
+transcript); a refusal raises Refused with the vehicle's reason, a wait past its bound
+Timeout. ``gcs mission`` and gcs.api run the same functions."""
 from __future__ import annotations
 
 import math
@@ -9,7 +10,7 @@ import time
 
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
 
-from gcs.common import EXIT_OK, BadInput, CliError, Progress, say
+from gcs.common import EXIT_OK, BadInput, CliError, Progress, Refused, Timeout, say
 from gcs.protocol.link import M, VehicleTimer, armed, mode_name, result_name
 from gcs.commands.params import get_one, value_of
 from gcs.stack.session import with_link
@@ -31,8 +32,9 @@ def report_result(g, res, what: str) -> int:
         say(f"{what}: accepted")
         return EXIT_OK
     if res is None:
-        raise CliError(f"{what}: no answer from the vehicle")
-    raise CliError(f"the vehicle refused to {what}: {g.reason or result_name(res)}")
+        raise Timeout(f"{what}: no answer from the vehicle")
+    why = g.reason or result_name(res)
+    raise Refused(f"the vehicle refused to {what}: {why}", why)
 
 
 def wait_for(g, session, sysid, pred, vehicle_timeout_s: float, what: str, types):
@@ -52,7 +54,7 @@ def wait_for(g, session, sysid, pred, vehicle_timeout_s: float, what: str, types
                                 "time)")
     finally:
         progress.done()
-    raise CliError(f"timed out after {vehicle_timeout_s:.0f} s (vehicle time) waiting for {what}")
+    raise Timeout(f"timed out after {vehicle_timeout_s:.0f} s (vehicle time) waiting for {what}")
 
 
 # ---------------------------------------------------------------------- commands
@@ -61,14 +63,20 @@ def do_arm(session, g, sysid, arm=True):
     return report_result(g, res, "arm" if arm else "disarm")
 
 
-def do_takeoff(session, g, sysid, alt=1.5, wait=True):
+def do_takeoff(session, g, sysid, alt=1.5, wait=True) -> int:
+    takeoff(session, g, sysid, alt, wait)
+    return EXIT_OK
+
+
+def takeoff(session, g, sysid, alt=1.5, wait=True):
     """Arm if needed and take off ``alt`` m above where the vehicle stands. What gcs can
     check first (the height against the geofence's ceiling) is checked before arming;
-    when the vehicle refuses the takeoff after gcs armed it, gcs disarms it again."""
+    when the vehicle refuses the takeoff after gcs armed it, gcs disarms it again.
+    With ``wait`` returns the LOCAL_POSITION_NED of the settled hover (else None)."""
     try:
         wait_for(g, session, sysid, lambda m: m.onboard_control_sensors_health &
                  M.MAV_SYS_STATUS_PREARM_CHECK, 5, "the pre-arm checks", ("SYS_STATUS",))
-    except CliError:
+    except Timeout:
         say("  the vehicle reports pre-arm checks failing; trying anyway")
     lp = g.latest("LOCAL_POSITION_NED", sysid, 2)
     z0 = lp.z if lp is not None else 0.0           # the ground, or the rover's platform
@@ -83,9 +91,9 @@ def do_takeoff(session, g, sysid, alt=1.5, wait=True):
                     sysid=sysid)
     try:
         report_result(g, res, f"take off to {alt:.2f} m")
-    except CliError as e:
+    except Refused as e:
         if armed_here:
-            raise CliError(f"{e}; {disarm_again(g, sysid)}") from None
+            raise Refused(f"{e}; {disarm_again(g, sysid)}", e.reason) from None
         raise
     if wait:
         settled = ClimbSettled(g, sysid, z0, alt)
@@ -95,7 +103,8 @@ def do_takeoff(session, g, sysid, alt=1.5, wait=True):
         say((f"hovering at {alt:.2f} m" if abs(h - alt) < 0.05 else
              f"hovering at {h:.2f} m (the vehicle's takeoff height: it raises one below "
              "MIS_TAKEOFF_ALT, as PX4)") + f" (z {m.z:.3f} m, vz {m.vz:+.3f} m/s)")
-    return EXIT_OK
+        return m
+    return None
 
 
 SETTLE_Z_M = 0.03       # the climb has settled: z this close to the target ...
@@ -150,7 +159,7 @@ def check_takeoff_height(g, sysid, z0: float, alt: float) -> None:
     except CliError:
         return                        # a vehicle without our fence: it judges for itself
     if z0 - alt < ceiling_z:
-        raise CliError(f"takeoff to {alt:g} m refused before arming: above the geofence "
+        raise Refused(f"takeoff to {alt:g} m refused before arming: above the geofence "
                        f"(GF_Z_MIN {ceiling_z:g} m NED: at most {z0 - ceiling_z:.2f} m up "
                        "from here)")
 
@@ -201,7 +210,7 @@ def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeo
     try:
         r = supervisor_request(session, req)
         if not r["accepted"]:
-            raise CliError(f"the landing supervisor refused: {r['reason']}")
+            raise Refused(f"the landing supervisor refused: {r['reason']}", r["reason"])
         say("landing on the rover: tracking it from above")
         if not wait:
             return EXIT_OK
@@ -219,12 +228,12 @@ def land_on_rover(session, g, sysid, wait=True, direct=False, offset=None, timeo
                                    session["touchdown"]["source"], st["result"]))
                 return EXIT_OK
             if phase == "aborted":
-                raise CliError(f"the landing was aborted: {st['reason']}")
+                raise Refused(f"the landing was aborted: {st['reason']}", st["reason"])
             g.drain(0.2)
     finally:
         if log is not None:
             log.close()
-    raise CliError(f"timed out after {timeout_s:.0f} s (vehicle time) waiting for the landing")
+    raise Timeout(f"timed out after {timeout_s:.0f} s (vehicle time) waiting for the landing")
 
 
 def touchdown(log, result: dict) -> dict:
@@ -239,39 +248,61 @@ def touchdown(log, result: dict) -> dict:
 
 
 def do_failure(g, session, sysid, args) -> int:
+    return inject_failure(g, session, sysid, args.unit, args.type, args.motor, args.duration,
+                          args.value, args.rover)
+
+
+def inject_failure(g, session, sysid, unit: str, kind: str, instance: int = 0,
+                   duration_s: float | None = None, values=(), rover: bool = False) -> int:
     """MAV_CMD_INJECT_FAILURE, like PX4's ``failure <unit> <type> -i <instance>``."""
-    if args.rover:
+    if unit not in FAILURE_UNITS or kind not in FAILURE_TYPES:
+        raise BadInput(f"failure {unit} {kind}: the unit is one of {', '.join(FAILURE_UNITS)}, "
+                       f"the type one of {', '.join(FAILURE_TYPES)}")
+    if rover:
         sysid = session["rover_id"]
-    vals = list(args.value or [])
+    vals = list(values or [])
     if len(vals) > 3:
         raise BadInput("at most three --value numbers (param5..param7)")
     vals += [math.nan] * (3 - len(vals))
-    res = g.command(M.MAV_CMD_INJECT_FAILURE, FAILURE_UNITS[args.unit], FAILURE_TYPES[args.type],
-                    args.motor, args.duration if args.duration is not None else math.nan,
+    res = g.command(M.MAV_CMD_INJECT_FAILURE, FAILURE_UNITS[unit], FAILURE_TYPES[kind],
+                    instance, duration_s if duration_s is not None else math.nan,
                     *vals, sysid=sysid)
-    what = f"{args.unit} {args.type}" + (f" -i {args.motor}" if args.motor else "")
+    what = f"{unit} {kind}" + (f" -i {instance}" if instance else "")
     return report_result(g, res, f"inject failure {what}")
 
 
 # ---------------------------------------------------------------------- the subcommands
+def goto_and_wait(session, g, sysid, target, wait=True, tol_m=0.05, timeout_s=60.0):
+    """Go to a local NED position; with ``wait`` until within ``tol_m`` of it (returns
+    that LOCAL_POSITION_NED)."""
+    x, y, z = target
+    go_to(g, sysid, target, f"go to [{x}, {y}, {z}]")
+    if not wait:
+        return None
+    m = wait_for(g, session, sysid, lambda m: math.dist((m.x, m.y, m.z), target) < tol_m,
+                 timeout_s, "the position", ("LOCAL_POSITION_NED",))
+    say("arrived")
+    return m
+
+
+def land_and_wait(session, g, sysid, wait=True, timeout_s=60.0):
+    """MAV_CMD_NAV_LAND where it is; with ``wait`` until the vehicle is on the ground."""
+    land(g, sysid)
+    if wait:
+        wait_for(g, session, sysid, lambda m: m.landed_state == LandedState.ON_GROUND,
+                 timeout_s, "the landing", ("EXTENDED_SYS_STATE",))
+        say("landed")
+
+
 def _goto(session, g, sysid, args) -> int:
-    target = (args.x, args.y, args.z)
-    go_to(g, sysid, target, f"go to [{args.x}, {args.y}, {args.z}]")
-    if not args.no_wait:
-        wait_for(g, session, sysid, lambda m: math.dist((m.x, m.y, m.z), target) < 0.05,
-                 60, "the position", ("LOCAL_POSITION_NED",))
-        say("arrived")
+    goto_and_wait(session, g, sysid, (args.x, args.y, args.z), wait=not args.no_wait)
     return EXIT_OK
 
 
 def _land(session, g, sysid, args) -> int:
     if args.on_rover:
         return land_on_rover(session, g, sysid, wait=not args.no_wait, direct=args.direct)
-    land(g, sysid)
-    if not args.no_wait:
-        wait_for(g, session, sysid, lambda m: m.landed_state == LandedState.ON_GROUND, 60,
-                 "the landing", ("EXTENDED_SYS_STATE",))
-        say("landed")
+    land_and_wait(session, g, sysid, wait=not args.no_wait)
     return EXIT_OK
 
 

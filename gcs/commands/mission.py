@@ -13,7 +13,7 @@ from sitl_vehicle.core.modes import LandedState
 from gcs.commands.actions import (do_arm, do_takeoff, follow_rover, go_to, hold, land, land_on_rover,
                       return_to_launch)
 from gcs.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, BadInput,
-                     CliError, JsonOut, say)
+                     CheckFailed, CliError, JsonOut, Timeout, say)
 from gcs.protocol.link import M, VehicleTimer, armed, mode_name
 from gcs.files.mission_check import check_mission
 from gcs.commands.mission_plan import download, pause, read_plan_file, start, upload_plan
@@ -63,7 +63,7 @@ def _holds(session, g, sysid, cond: str, st: dict) -> bool:
         return hb is not None and not armed(hb)
     if cond == "mode":
         return hb is not None and mode_name(hb.custom_mode) == st["value"]
-    raise CliError(f"unknown condition {cond}")
+    raise BadInput(f"unknown condition {cond}")
 
 
 def cmd_mission(args) -> int:
@@ -73,20 +73,29 @@ def cmd_mission(args) -> int:
     if args.action in acts:
         return with_link(args, lambda s, g, sysid: acts[args.action](g, sysid))
     if args.action == "upload":
-        plan = read_plan_file(args.file) if args.file.endswith(".plan") else None
-        m = load_mission(args.file) if plan is None else None       # checked before the link
-
-        def up(s, g, sysid):
-            if plan is not None:
-                upload_plan(g, sysid, plan, args.file)
-            else:
-                upload(g, sysid, m, args.file)
-            return start(g, sysid) if args.start else EXIT_OK
-        return with_link(args, up)
+        plan, m = read_upload(args.file)                # checked before the link
+        return with_link(args, lambda s, g, sysid: upload_file(g, sysid, args.file, plan, m,
+                                                               args.start))
     m = load_mission(args.file)
     run = run_mission_json if getattr(args, "json", False) else run_mission
     return with_link(args, lambda s, g, sysid: in_lockstep(s, g, lambda: run(s, g, sysid, m,
                                                                               args.file)))
+
+
+def read_upload(path: str):
+    """A .plan (plan, None) or a mission TOML (None, its table), checked whole."""
+    plan = read_plan_file(path) if str(path).endswith(".plan") else None
+    return plan, (load_mission(path) if plan is None else None)
+
+
+def upload_file(g, sysid, path: str, plan, m, start_it: bool = False) -> int:
+    """Upload what read_upload read (a plan's geofence too); with ``start_it`` arm and
+    start it."""
+    if plan is not None:
+        upload_plan(g, sysid, plan, path)
+    else:
+        upload(g, sysid, m, path)
+    return start(g, sysid) if start_it else EXIT_OK
 
 
 def in_lockstep(session, g, fn):
@@ -102,20 +111,30 @@ def in_lockstep(session, g, fn):
 
 
 def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
-    """run_mission, then one JSON line: passed, checks, the touchdown error from the
+    """run_mission, then one JSON line (mission_result)."""
+    rc, result, _ = mission_result(session, g, sysid, m, path)
+    if "error" in result:
+        print(f"gcs: {result['error']}", file=sys.stderr, flush=True)
+    JsonOut.final(result)
+    return rc
+
+
+def mission_result(session, g, sysid, m: dict, path: str):
+    """run_mission and its result: passed, checks, the touchdown error from the
     truth (drone minus platform top at the contact, as the vehicle's world recorded
-    it: <ns>/truth/drone/touchdown), the
-    vehicle and wall time the mission took."""
+    it: <ns>/truth/drone/touchdown), the vehicle and wall time the mission took, the
+    exit code, and ``error`` (the message) when a step or check failed: (exit code,
+    result, the CliError or None)."""
     watch = TruthWatch(session)
     t_wall, t_v0 = time.monotonic(), g.vehicle_s(sysid)
     result = {"passed": False, "checks": [], "touchdown_error_m": None}
     rc = EXIT_INTERRUPTED             # unless the mission ends (Ctrl-C leaves it so)
+    err = None
     try:
         rc = run_mission(session, g, sysid, m, path, result["checks"])
         result["passed"] = rc == EXIT_OK
     except CliError as e:
-        result["error"] = str(e)
-        print(f"gcs: {e}", file=sys.stderr, flush=True)
+        result["error"], err = str(e), e
         rc = EXIT_BAD_INPUT if isinstance(e, BadInput) else EXIT_FAILED
     finally:
         landed = any(c["name"] == "landed_on_rover_within_m" and c["ok"]
@@ -130,8 +149,7 @@ def run_mission_json(session, g, sysid, m: dict, path: str) -> int:
         result["wall_time_s"] = round(time.monotonic() - t_wall, 3)
         watch.close()
         result["exit_code"] = rc
-        JsonOut.final(result)
-    return rc
+    return rc, result, err
 
 
 def run_mission(session, g, sysid, m: dict, path: str, checks: list | None = None) -> int:
@@ -140,7 +158,7 @@ def run_mission(session, g, sysid, m: dict, path: str, checks: list | None = Non
     total = VehicleTimer(g, sysid, m.get("timeout_s", 600.0))
     for i, st in enumerate(m.get("step", []), 1):
         if total.expired():
-            raise CliError(f"mission timed out after {m.get('timeout_s', 600)} s")
+            raise Timeout(f"mission timed out after {m.get('timeout_s', 600)} s")
         say(f"step {i}: {st['do']} " + " ".join(f"{k}={v}" for k, v in st.items() if k != "do"))
         _run_step(session, g, sysid, i, st)
     failed = []
@@ -152,7 +170,7 @@ def run_mission(session, g, sysid, m: dict, path: str, checks: list | None = Non
         if not ok:
             failed.append(c["kind"])
     if failed:
-        raise CliError(f"mission {m.get('name', path)}: {len(failed)} check(s) failed: "
+        raise CheckFailed(f"mission {m.get('name', path)}: {len(failed)} check(s) failed: "
                        f"{', '.join(failed)}")
     say(f"mission {m.get('name', path)}: all {len(m.get('check', []))} checks hold")
     return EXIT_OK
@@ -187,18 +205,25 @@ def _run_step(session, g, sysid, i: int, st: dict) -> None:
 
 
 def _wait_step(session, g, sysid, i: int, st: dict) -> None:
-    cond = st["until"]
-    limit = st.get("timeout_s", 60.0)
+    wait_until(session, g, sysid, st["until"], st, st.get("timeout_s", 60.0), f"step {i}: ")
+
+
+def wait_until(session, g, sysid, cond, st: dict, limit: float, where: str = "") -> float:
+    """Until the condition ``cond`` (mission_check.CONDITIONS, its keys in ``st``; or a
+    function of nothing, called after each batch of telemetry) holds, for at most
+    ``limit`` s of vehicle time (else Timeout); returns the vehicle time waited."""
     timer = VehicleTimer(g, sysid, limit)
     while True:
         g.drain(0.05)
         el = timer.elapsed()
-        if cond == "time" and el >= st["value"]:
-            return
-        if cond != "time" and _holds(session, g, sysid, cond, st):
-            return
+        if not callable(cond) and cond == "time" and el >= st["value"]:
+            return el
+        if callable(cond) and cond() or \
+                not callable(cond) and cond != "time" and _holds(session, g, sysid, cond, st):
+            return el
         if timer.expired():
-            raise CliError(f"step {i}: '{cond}' did not hold within {limit:g} s (vehicle time)")
+            what = getattr(cond, "__name__", "the condition") if callable(cond) else cond
+            raise Timeout(f"{where}'{what}' did not hold within {limit:g} s (vehicle time)")
 
 
 def check(session, g, sysid, c) -> tuple[bool, str]:

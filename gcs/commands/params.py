@@ -12,7 +12,7 @@ from pathlib import Path
 
 from sitl_vehicle.mavlink.px4 import pack_int_param, unpack_int_param
 
-from gcs.common import EXIT_OK, BadInput, CliError, did_you_mean, say
+from gcs.common import EXIT_OK, BadInput, CliError, Refused, Timeout, did_you_mean, say
 from gcs.protocol.link import AUTOPILOT, M
 from gcs.files.paramfile import ParamFileError, format_qgc, parse_param_file
 from gcs.stack.session import with_link
@@ -61,9 +61,10 @@ def get_one(g, sysid, name):
     g.m.mav.param_request_read_send(sysid, AUTOPILOT, name.encode(), BY_NAME)
     m = g.recv(["PARAM_VALUE", "PARAM_ERROR"], 3, sysid, cond=lambda m: m.param_id == name)
     if m is None:
-        raise CliError(f"no answer for parameter {name}")
+        raise Timeout(f"no answer for parameter {name}")
     if m.get_type() == "PARAM_ERROR":
-        raise CliError(f"the vehicle has no parameter {name}{did_you_mean(name, names(g, sysid))}")
+        raise Refused(f"the vehicle has no parameter {name}{did_you_mean(name, names(g, sysid))}",
+                      f"no parameter {name}")
     return m
 
 
@@ -101,14 +102,14 @@ def set_one(g, sysid, name, text, cur=None):
     g.m.mav.param_set_send(sysid, AUTOPILOT, name.encode(), wire, cur.param_type)
     m = g.recv(["PARAM_VALUE", "PARAM_ERROR"], 3, sysid, cond=lambda m: m.param_id == name)
     if m is None:
-        raise CliError(f"no answer setting {name}")
+        raise Timeout(f"no answer setting {name}")
     if m.get_type() == "PARAM_ERROR" or value_of(m) != want:
         # the reason is a STATUSTEXT, often in chunks ("... out of range [0.2, 100]" is
         # longer than one): wait for the whole line, not its first chunk
         g.recv(["STATUSTEXT"], 1.0, sysid, cond=lambda _: len(g.texts) > n)
         why = "; ".join(t.removeprefix("param set refused: ") for t in g.texts[n:]) or ("out of range" if m.get_type() == "PARAM_ERROR"
                                          else f"it stayed {value_of(m):g}")
-        raise CliError(f"the vehicle refused {name} = {text}: {why}")
+        raise Refused(f"the vehicle refused {name} = {text}: {why}", why)
     return m
 
 

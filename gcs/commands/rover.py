@@ -10,7 +10,7 @@ from sitl_vehicle.core.modes import MavResult
 from sitl_vehicle.mavlink.rover_server import CMD_SET_PATH, ROVER_MODES
 from sitl_vehicle.world.rover import CODES, EXTERNAL
 
-from gcs.common import EXIT_OK, BadInput, CliError, say
+from gcs.common import EXIT_OK, BadInput, CliError, Refused, say
 from gcs.stack.session import with_link
 
 # the scripted paths by name; EXTERNAL (a rover known from outside) is no path to set
@@ -31,7 +31,7 @@ def set_path(g, rover_id: int, name: str, speed: float, size: float) -> int:
         raise BadInput("--speed and --size must be positive")
     res = g.command(CMD_SET_PATH, PATHS[name], speed, size, sysid=rover_id)
     if res != MavResult.ACCEPTED:
-        raise CliError(f"the rover refused the path: {g.reason or res}")
+        raise Refused(f"the rover refused the path: {g.reason or res}", g.reason or str(res))
     say(f"rover: {name} at {speed:g} m/s, size {size:g} m (AUTO)")
     return EXIT_OK
 

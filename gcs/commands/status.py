@@ -28,7 +28,7 @@ def rover_mode_name(custom_mode: int) -> str:
     return ROVER_MODE_NAMES.get(custom_mode) or mode_name(custom_mode)
 
 
-def _vehicle_fields(L, d: int, namer=mode_name) -> dict:
+def vehicle_fields(L, d: int, namer=mode_name) -> dict:
     """(value, source message) of the vehicle's fields; ``namer`` names its modes."""
     out = {}
     hb = L.get((d, "HEARTBEAT"))
@@ -54,7 +54,7 @@ def _vehicle_fields(L, d: int, namer=mode_name) -> dict:
     return out
 
 
-def _rover_fields(L, d: int, r: int) -> dict:
+def rover_fields(L, d: int, r: int) -> dict:
     out = {}
     rp, rhb, lp = L.get((r, "LOCAL_POSITION_NED")), L.get((r, "HEARTBEAT")), \
         L.get((d, "LOCAL_POSITION_NED"))
@@ -81,8 +81,8 @@ def snapshot(session: dict, g, seconds: float = 1.0, zs=None, stats=None, sysid=
     t_end = time.monotonic() + seconds
     while time.monotonic() < t_end:
         g.pump(0.05)
-    fields = _vehicle_fields(g.last, d, rover_mode_name if d == r else mode_name)
-    fields.update(_rover_fields(g.last, d, r))
+    fields = vehicle_fields(g.last, d, rover_mode_name if d == r else mode_name)
+    fields.update(rover_fields(g.last, d, r))
     # the EHGO stream (DEBUG_VECT, NAMED_VALUE_FLOAT by name), kept by the Watcher
     fields.update({k: (v, f"ehgo {k}") for k, v in getattr(g, "ehgo", {}).items()})
     out: dict = {"time": time.time(), "system": "running"}

@@ -16,7 +16,7 @@ from pathlib import Path
 from sitl_vehicle.config import parse_key
 from sitl_vehicle.mavlink.links import setup_signing
 
-from gcs.common import EXIT_BAD_INPUT, EXIT_OK, BadInput, CliError, Progress, say
+from gcs.common import EXIT_BAD_INPUT, EXIT_OK, BadInput, CliError, NotRunning, Progress, say
 from gcs.protocol.link import GcsLink, M, link_id_for_client
 from gcs.protocol.ports import check_free, parse_hostport, port_plan
 
@@ -49,7 +49,7 @@ def gcs_hint(args, command: str) -> str:
 
 def load_session(path: Path, args=None) -> dict:
     if not path.exists():
-        raise CliError(f"no running system (no {path}); start one with "
+        raise NotRunning(f"no running system (no {path}); start one with "
                        f"{gcs_hint(args, 'up')}")
     try:
         return json.loads(path.read_text())
@@ -86,7 +86,9 @@ def save_session(path: Path, session: dict) -> None:
         os.chmod(path, 0o600)
 
 
-def cmd_up(args) -> int:
+def bring_up(args) -> tuple[Path, dict]:
+    """Start a system (start_system) and write its session file: ``gcs up`` and
+    gcs.api's Session.up. Returns the session file and the session."""
     sess_path = session_path(args)
     if sess_path.exists():
         s = load_session(sess_path, args)
@@ -97,6 +99,11 @@ def cmd_up(args) -> int:
         raise BadInput("--speed max needs the lockstep (drop --realtime)")
     session = start_system(args)
     save_session(sess_path, session)
+    return sess_path, session
+
+
+def cmd_up(args) -> int:
+    _, session = bring_up(args)
     pt = session["ports"]
     say(f"up: instance {session.get('instance', 0)}: vehicle sysid {session['drone_id']}, rover "
         f"sysid {session['rover_id']}, bridge on namespace {session['namespace']}; speed "
@@ -384,6 +391,15 @@ def cmd_down(args) -> int:
         say(f"down: the system of {path} had already stopped; its session file is removed "
             f"(logs in {s['run_dir']})")
         return EXIT_OK
+    stop_session(s)
+    path.unlink()
+    say(f"down: logs kept in {s['run_dir']}")
+    return EXIT_OK
+
+
+def stop_session(s: dict, grace_s: float = 10.0) -> None:
+    """Stop a session's processes, the link last started first: SIGTERM, then SIGKILL
+    after ``grace_s``; a pid is signalled only while its start time is the recorded one."""
     if link_alive(s):                       # a link run again by hand ('gcs link') too
         pid = json.loads(Path(s["link_status"]).read_text())["pid"]
         if pid not in [p["pid"] for p in s["procs"]]:
@@ -393,7 +409,7 @@ def cmd_down(args) -> int:
             os.kill(p["pid"], signal.SIGTERM)
     t0 = time.monotonic()
     for p in reversed(s["procs"]):
-        while proc_alive(p) and time.monotonic() - t0 < 10:
+        while proc_alive(p) and time.monotonic() - t0 < grace_s:
             try:
                 os.waitpid(p["pid"], os.WNOHANG)
             except ChildProcessError:
@@ -401,12 +417,9 @@ def cmd_down(args) -> int:
             time.sleep(0.05)
         if proc_alive(p):
             os.kill(p["pid"], signal.SIGKILL)
-            say(f"  {p['name']} did not stop in 10 s: killed")
+            say(f"  {p['name']} did not stop in {grace_s:g} s: killed")
         else:
             say(f"  {p['name']} stopped")
-    path.unlink()
-    say(f"down: logs kept in {s['run_dir']}")
-    return EXIT_OK
 
 
 def with_link(args, fn, role: str = "drone") -> int:
@@ -427,7 +440,7 @@ def open_link(args) -> tuple[dict, GcsLink]:
         path = session_path(args)
         session = load_session(path, args)
         if session.get("procs") and not any(proc_alive(p) for p in session["procs"]):
-            raise CliError(f"the system of {path} is gone (none of its processes runs); "
+            raise NotRunning(f"the system of {path} is gone (none of its processes runs); "
                            f"{gcs_hint(args, 'down')} clears it, {gcs_hint(args, 'up')} "
                            "starts a new one")
         session["flags"] = flags(args)          # for the hints; not saved
@@ -449,11 +462,11 @@ def find_vehicle(args, session: dict, g: GcsLink, role: str) -> int:
     sysid = getattr(args, "sysid", None) or session.get(f"{role}_id")
     if sysid:
         if g.recv(["HEARTBEAT"], 10, sysid) is None:
-            raise CliError(f"no {who} (sysid {sysid}) heard on {where} within 10 s")
+            raise NotRunning(f"no {who} (sysid {sysid}) heard on {where} within 10 s")
         return sysid
     found = g.first_autopilots(10.0)
     if not found:
-        raise CliError(f"no MAVLink vehicle heard on {where} within 10 s")
+        raise NotRunning(f"no MAVLink vehicle heard on {where} within 10 s")
     rovers = [s for s, t in found.items() if t == M.MAV_TYPE_GROUND_ROVER]
     others = [s for s in found if s not in rovers]
     pick = (rovers if role == "rover" else others) or ([] if role == "rover" else rovers)

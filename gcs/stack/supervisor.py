@@ -50,13 +50,15 @@ class LockstepGcs:
         self.peers.close()
 
 
-def close_zenoh() -> None:
-    for zs in _ZS.values():
+def close_zenoh(session: dict | None = None) -> None:
+    """Close this process's zenoh sessions (with ``session``: only that system's)."""
+    keys = list(_ZS) if session is None else \
+        [k for k in (session.get("ports", {}).get("z_bridge"),) if k in _ZS]
+    for k in keys:
         try:
-            zs.close()
+            _ZS.pop(k).close()
         except Exception:
             pass
-    _ZS.clear()
 
 
 def supervisor_request(session: dict, payload: dict, timeout: float = 5.0) -> dict:
