@@ -147,9 +147,11 @@ def test_gcs_layers_import_only_downwards():
     """gcs/ by purpose, each layer importing only the layers below it: files (plan,
     parameter and mission-file formats: text in, values out) < protocol (the MAVLink
     link, its router, the mission protocol, the port plan) < stack (gcs up/down, the
-    secured mode, the zenoh side) < commands (one module per command family) < cli;
-    gcs.common (errors, output) is shared by all."""
-    order = ["gcs.files", "gcs.protocol", "gcs.stack", "gcs.commands", "gcs.cli"]
+    secured mode, the zenoh side) < commands (one module per command family) < api (the
+    Python API over the commands) < pytest_plugin (the `sitl` fixture over the API) <
+    cli; gcs.common (errors, output) is shared by all."""
+    order = ["gcs.files", "gcs.protocol", "gcs.stack", "gcs.commands", "gcs.api",
+             "gcs.pytest_plugin", "gcs.cli"]
     top = {m for m in _modules() if m.startswith("gcs.") and m.count(".") == 1}
     assert top <= {"gcs.cli", "gcs.common", *order}, f"gcs/ top level: {sorted(top)}"
 
