@@ -39,6 +39,20 @@ __all__ = ["Session", "SitlError", "Refused", "Timeout", "NotRunning", "BadInput
 CONDITIONS = ("time_s", "altitude_above", "near", "hover", "landed", "disarmed", "mode")
 
 
+def shipped(name: str | os.PathLike, kind: str) -> Path:
+    """A file, or the name of one this package ships (configs/KIND/NAME.toml:
+    ``scenario="experiment_like"``, ``run_mission("land_on_rover")``); BadInput if neither."""
+    from sitl_vehicle.config import CONFIG_DIR
+    p = Path(name)
+    if p.is_file():
+        return p.resolve()
+    ours = CONFIG_DIR / kind / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
+    if len(p.parts) == 1 and ours.is_file():
+        return ours
+    known = sorted(f.stem for f in (CONFIG_DIR / kind).glob("*.toml"))
+    raise BadInput(f"{name}: no such file, nor a shipped {kind[:-1]} ({', '.join(known)})")
+
+
 def _up_args(**kw) -> argparse.Namespace:
     """What ``gcs up`` parses, with its defaults, for bring_up."""
     args = dict(instance=0, port_offset=0, out=[], signing_key=None, run_dir=None,
@@ -106,8 +120,7 @@ class Session:
         signing_key, tlog_max_mb, instance, port_offset."""
         from gcs.protocol.ports import free_offset
         from gcs.stack.session import bring_up
-        if scenario is not None and not Path(scenario).is_file():
-            raise BadInput(f"scenario {scenario}: file not found")
+        scenario = shipped(scenario, "scenarios") if scenario is not None else None
         run = Path(run_dir) if run_dir is not None else \
             Path("runs") / f"api-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
         run.mkdir(parents=True, exist_ok=True)
@@ -320,6 +333,7 @@ class Session:
         (what ``--json`` prints); with ``check`` a failed check raises CheckFailed (with
         ``.result``) and a failed step its own error (with ``.result`` too)."""
         from gcs.commands.mission import in_lockstep, load_mission, mission_result
+        path = shipped(path, "missions")
         m = load_mission(str(path))
         self._st.session.pop("touchdown", None)
 
