@@ -65,22 +65,11 @@ def wait_for(pred, timeout: float, what: str):
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
 
 
-@contextlib.contextmanager
 def mavsdk_autopilot(port: int, sysid: int = 1, timeout: float = 15.0):
-    """(Mavsdk, System) for the autopilot ``sysid`` heard on udpin ``port``, destroyed on
-    the way out. Pick by system id: the rover (2) has an autopilot too, and is often
-    discovered first. The explicit destroy matters: a Mavsdk left to the interpreter's
-    exit while a failed test's traceback still holds its System aborts the whole run."""
-    from mavsdk import ComponentType, Configuration, Mavsdk
-    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    try:
-        m.add_any_connection(f"udpin://127.0.0.1:{port}")
-        system = wait_for(lambda: next((s for s in m.get_systems() if s.has_autopilot()
-                                        and s.get_system_id() == sysid), None),
-                          timeout, f"MAVSDK's autopilot {sysid}")
-        yield m, system
-    finally:
-        m.destroy()
+    """(Mavsdk, System) for the autopilot ``sysid`` heard on udpin ``port``: gcs.api's
+    (gcs/api/clients.py), which a user's tests use too."""
+    from gcs.api.clients import mavsdk_autopilot as on_url
+    return on_url(f"udpin://127.0.0.1:{port}", sysid, timeout)
 
 
 @contextlib.contextmanager

@@ -25,6 +25,7 @@ import argparse
 import contextlib
 import math
 import os
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -95,6 +96,7 @@ class Session:
         self._g = None
         self._ls = None
         self._watch = None
+        self._lock = threading.RLock()      # the link: one reader at a time
         self.closed = False
         try:
             with self._quiet():
@@ -104,6 +106,7 @@ class Session:
                 self._watch = TruthWatch(session)
                 if self.seeded:
                     self._join()
+                    self._until_ready()
         except BaseException:
             self.close()
             raise
@@ -202,6 +205,12 @@ class Session:
         (``udpin://127.0.0.1:14540 + K``). In a seeded session use it inside
         ``with s.free_running():`` (vehicle time moves only while gcs reads)."""
         return f"udpin://127.0.0.1:{self._st.session['ports']['api']}"
+
+    def mavsdk(self, timeout_s: float = 15.0):
+        """``with s.mavsdk() as (mavsdk, system):`` MAVSDK 4.x on the vehicle
+        (gcs/api/clients.py); in a seeded session inside ``free_running()``."""
+        from gcs.api.clients import mavsdk_autopilot
+        return mavsdk_autopilot(self.mavsdk_url, self.sysid, timeout_s)
 
     @property
     def transcript(self) -> list[str]:
@@ -413,17 +422,14 @@ class Session:
     def telemetry(self) -> Telemetry:
         """A snapshot of the vehicle's and the rover's own telemetry, current to the
         last batch read (in the lockstep: this tick)."""
-        self._check()
-        with self._quiet():
-            self._g.drain(0.05)
-        return self._snapshot()
+        self._run(self._g.drain, 0.05)
+        with self._lock:
+            return self._snapshot()
 
     def truth(self) -> Truth:
         """The world's truth of the drone and the rover (what the mission checks use:
         not the autopilot's estimate), from the vehicles' truth streams."""
-        self._check()
-        with self._quiet():
-            self._g.drain(0.05)
+        self._run(self._g.drain, 0.05)
         w = self._watch
         d, r = w.latest.get("drone"), w.latest.get("rover")
         return Truth.of(d, r, w.touchdown())
@@ -453,15 +459,31 @@ class Session:
     def free_running(self):
         """Leave the lockstep for a while: vehicle time runs at the session's speed by
         itself, so another client (MAVSDK, MAVProxy) can fly it; seeded determinism holds
-        only outside this block. Not seeded: nothing to leave."""
+        only outside this block. Meanwhile a thread keeps reading the link (the calls
+        still work; an unread socket would fill and drop the vehicle's first TICK when
+        the block ends and this ground station joins again)."""
         self._check()
         was = self._ls is not None
-        self._leave()
+        with self._lock:
+            self._leave()
+        stop = threading.Event()
+
+        def read():
+            while not stop.is_set():
+                with self._lock:
+                    with contextlib.suppress(Exception):
+                        self._g.pump(0.02)
+                time.sleep(0)
+        reader = threading.Thread(target=read, name="gcs.api free_running", daemon=True)
+        reader.start()
         try:
             yield self
         finally:
+            stop.set()
+            reader.join(timeout=5.0)
             if was and not self.closed:
-                self._join()
+                with self._lock:
+                    self._join()
 
     # ------------------------------------------------------------------ inside
     def _join(self) -> None:
@@ -472,6 +494,16 @@ class Session:
         ls, self._ls = self._ls, None
         if ls is not None:
             ls.close()
+
+    def _until_ready(self, vehicle_s: float = 15.0) -> None:
+        """What ``gcs up`` waits for before it returns, on a seeded session in vehicle
+        time (the same tick every run): the vehicle has motion capture."""
+        from gcs.protocol.link import M
+        bit = M.MAV_SYS_STATUS_SENSOR_VISION_POSITION
+        if self._g.wait(lambda m: m.onboard_control_sensors_health & bit, vehicle_s,
+                        ("SYS_STATUS",), self.sysid) is None:
+            raise NotRunning(f"the vehicle has no motion capture after {vehicle_s:g} s of "
+                             f"vehicle time (logs in {self.run_dir})")
 
     def _find(self, sysid: int, who: str) -> int:
         if self._g.recv(["HEARTBEAT"], 15, sysid) is None:
@@ -502,7 +534,7 @@ class Session:
 
     def _run(self, fn, *a):
         self._check()
-        with self._quiet():
+        with self._lock, self._quiet():
             try:
                 return fn(*a)
             except CliError:
