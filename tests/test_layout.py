@@ -175,6 +175,7 @@ TEST_DIRS = {"core": "sitl_vehicle/core", "world": "sitl_vehicle/world",
              "sweep": "sitl_vehicle/sweep", "config": "sitl_vehicle/config",
              "gcs": "gcs", "bridge": "bridge", "processes": None}
 GROUPS = {
+    "processes/test_api.py": "gcs.api on the real stack, through the sitl fixture",
     "bridge/test_bridge_stall.py": "the relay and the supervisor after a stall of the bridge",
     "gcs/test_gcs_walk.py": "a new user's walk through gcs, the parts without processes",
     "lockstep/test_replay.py": "recordings of both runners replayed (sitl_vehicle/recording.py)",
