@@ -86,6 +86,26 @@ def test_missions_pass_fail_and_a_failure_injected_in_flight(sitl):
     assert math.hypot(d[0], d[1]) < 0.15 and d[2] > -0.05, d   # down near where it was
 
 
+def _landing(run_dir) -> tuple:
+    with Session.up(seed=6, speed="max", run_dir=run_dir) as s:
+        s.rover_path("figure8", speed_mps=0.3, size_m=1.2)
+        hover = s.takeoff(1.5)
+        s.goto(0.5, 0.5, -1.5)
+        td = s.land_on_rover()
+        t = s.vehicle_time_s()
+    with pytest.raises(NotRunning):
+        s.telemetry()                       # closed: the processes are gone
+    return hover, td, t
+
+
+def test_the_same_seed_and_calls_fly_the_same_flight(tmp_path):
+    (h1, td1, t1), (h2, td2, t2) = _landing(tmp_path / "a"), _landing(tmp_path / "b")
+    assert h1 == h2, (h1, h2)               # the settled hover: same tick, same state
+    # the touchdown: tests/processes/test_lockstep.py's bound (one residual of 0.02 mm)
+    assert max(abs(a - b) for a, b in zip(td1.error_m, td2.error_m)) <= 5e-5, (td1, td2)
+    assert td1.horizontal_m < 0.05 and t1 == t2, (td1, t1, t2)
+
+
 def test_a_closed_or_missing_session_is_not_running(tmp_path):
     with pytest.raises(NotRunning):
         Session.attach(tmp_path / "no-session.json")

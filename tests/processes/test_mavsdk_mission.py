@@ -9,21 +9,16 @@ import time
 
 import pytest
 
-from harness import mavsdk_autopilot, running_stack, wait_for
+from harness import wait_for
 
 import mavsdk  # noqa: E402,F401  (installed: the module is skipped otherwise)
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
-pytestmark = pytest.mark.processes
+# the `sitl` fixture's stack (gcs/pytest_plugin.py), not seeded, at speed 2
+pytestmark = [pytest.mark.processes, pytest.mark.sitl(seed=None, speed=2)]
 SPEED = 0.5          # m/s, the mission's (REF_VXY_MAX is 2.5)
-
-
-@pytest.fixture()
-def stack(tmp_path):
-    with running_stack(tmp_path, speed=2.0) as st:
-        yield st
 
 
 def _item(lat, lon, speed):
@@ -33,8 +28,8 @@ def _item(lat, lon, speed):
                        vehicle_action=MissionItem.VehicleAction.NONE)
 
 
-def test_mavsdk_mission_with_a_speed_and_rtl_after_flies(stack):
-    with mavsdk_autopilot(stack.ports["api"], 1) as (_m, system):
+def test_mavsdk_mission_with_a_speed_and_rtl_after_flies(sitl):
+    with sitl.mavsdk() as (_m, system):
         tel, act, mis = Telemetry(system), Action(system), Mission(system)
         wait_for(lambda: tel.health_all_ok(), 20, "health_all_ok")
         home = tel.position()

@@ -5,24 +5,20 @@ import time
 
 import pytest
 
-from harness import mavsdk_autopilot, running_stack, wait_for
+from harness import wait_for
 
 import mavsdk  # noqa: E402,F401  (installed: the module is skipped otherwise)
 from mavsdk.plugins.action import Action  # noqa: E402
 from mavsdk.plugins.param import Param  # noqa: E402
 from mavsdk.plugins.telemetry import Telemetry  # noqa: E402
 
-pytestmark = pytest.mark.processes
+# the stack of the `sitl` fixture (gcs/pytest_plugin.py), not seeded: vehicle time runs
+# by itself at speed 1 while MAVSDK flies it
+pytestmark = [pytest.mark.processes, pytest.mark.sitl(seed=None, speed=1)]
 
 
-@pytest.fixture()
-def stack(tmp_path):
-    with running_stack(tmp_path) as st:
-        yield st
-
-
-def test_mavsdk_flies_the_vehicle(stack):
-    with mavsdk_autopilot(stack.ports["api"]) as (_m, system):
+def test_mavsdk_flies_the_vehicle(sitl):
+    with sitl.mavsdk() as (_m, system):
         tel, act, par = Telemetry(system), Action(system), Param(system)
         assert system.get_system_id() == 1
         wait_for(lambda: tel.health_all_ok(), 15, "health_all_ok")
