@@ -52,7 +52,9 @@ def attitude_rate(session: dict, vehicle_s: float = 2.0) -> float:
     the session's link process, as every ground station)."""
     g = link_for(session, quiet=True)
     try:
-        assert g.recv(["HEARTBEAT"], 10, 1) is not None
+        # a message with the vehicle's time (a HEARTBEAT first in its datagram left
+        # t0 None: 2 of 3 runs on a loaded machine)
+        assert g.recv(["LOCAL_POSITION_NED"], 10, 1) is not None
         t0 = g.vehicle_s(1)
         n = 0
         t_end = time.monotonic() + 30
