@@ -21,9 +21,8 @@ sent), ``CheckFailed`` (a mission check or ``check_*`` that did not hold).
 """
 from __future__ import annotations
 
-import argparse
+import atexit
 import contextlib
-import math
 import os
 import threading
 import time
@@ -33,47 +32,12 @@ from pathlib import Path
 from gcs.common import (BadInput, CheckFailed, CliError, NotRunning, Output, Refused,
                         SitlError, Timeout)
 from gcs.api.results import Ack, Hover, MissionResult, Telemetry, Touchdown, Truth
+from gcs.api.setup import Transcript, number, shipped, speed_of, stop, up_args
 
 __all__ = ["Session", "SitlError", "Refused", "Timeout", "NotRunning", "BadInput",
            "CheckFailed", "Ack", "Hover", "MissionResult", "Telemetry", "Touchdown", "Truth"]
 
 CONDITIONS = ("time_s", "altitude_above", "near", "hover", "landed", "disarmed", "mode")
-
-
-def shipped(name: str | os.PathLike, kind: str) -> Path:
-    """A file, or the name of one this package ships (configs/KIND/NAME.toml:
-    ``scenario="experiment_like"``, ``run_mission("land_on_rover")``); BadInput if neither."""
-    from sitl_vehicle.config import CONFIG_DIR
-    p = Path(name)
-    if p.is_file():
-        return p.resolve()
-    ours = CONFIG_DIR / kind / (p.name if p.suffix == ".toml" else f"{p.name}.toml")
-    if len(p.parts) == 1 and ours.is_file():
-        return ours
-    known = sorted(f.stem for f in (CONFIG_DIR / kind).glob("*.toml"))
-    raise BadInput(f"{name}: no such file, nor a shipped {kind[:-1]} ({', '.join(known)})")
-
-
-def _up_args(**kw) -> argparse.Namespace:
-    """What ``gcs up`` parses, with its defaults, for bring_up."""
-    args = dict(instance=0, port_offset=0, out=[], signing_key=None, run_dir=None,
-                secure=False, speed=math.inf, realtime=False, lockstep_timeout=20.0,
-                scenario=None, drone_config=None, rover_config=None, rover_mode="AUTO",
-                set_drone=[], set_rover=[], set_bridge=[], seed=None, tlog_max_mb=0.0,
-                session=None)
-    unknown = set(kw) - set(args)
-    if unknown:
-        raise BadInput(f"unknown option(s) {sorted(unknown)}")
-    args.update(kw)
-    return argparse.Namespace(**args)
-
-
-def _speed(speed) -> float:
-    from sitl_vehicle.sync import parse_speed
-    try:
-        return parse_speed(str(speed))
-    except ValueError:
-        raise BadInput(f"speed {speed!r}: a factor in [0.05, 50] or 'max'") from None
 
 
 @dataclass
@@ -131,18 +95,19 @@ class Session:
         for k in ("set_drone", "set_rover", "set_bridge", "out"):
             if k in options:
                 options[k] = list(options[k])
-        args = _up_args(seed=seed, scenario=str(scenario) if scenario else None,
-                        speed=_speed(speed), run_dir=str(run),
+        args = up_args(seed=seed, scenario=str(scenario) if scenario else None,
+                        speed=speed_of(speed), run_dir=str(run),
                         session=str(run.resolve() / "session.json"), **options)
-        quiet = _Transcript()
+        quiet = Transcript()
         with quiet:
             path, session = bring_up(args)
         try:
             s = cls(session, path, owned=True)
         except BaseException:
-            _stop(session, path)
+            stop(session, path)
             raise
         s._st.transcript[:0] = quiet.lines
+        _OPEN.append(s)
         return s
 
     @classmethod
@@ -150,7 +115,7 @@ class Session:
         """The system a ``gcs up --session FILE`` started (not stopped by close())."""
         from gcs.stack.session import load_session, proc_alive
         path = Path(session_file)
-        with _Transcript():
+        with Transcript():
             session = load_session(path)
         if session.get("procs") and not any(proc_alive(p) for p in session["procs"]):
             raise NotRunning(f"the system of {path} is gone (none of its processes runs)")
@@ -168,6 +133,8 @@ class Session:
         if self.closed:
             return
         self.closed = True
+        if self in _OPEN:
+            _OPEN.remove(self)
         from gcs.stack.supervisor import close_zenoh
         with self._quiet():
             for f in (self._leave, getattr(self._watch, "close", None),
@@ -176,7 +143,7 @@ class Session:
                     with contextlib.suppress(Exception):
                         f()
             if self._st.owned:
-                _stop(self._st.session, self._st.session_file)
+                stop(self._st.session, self._st.session_file)
             close_zenoh(self._st.session)
 
     # ------------------------------------------------------------------ what it is
@@ -239,7 +206,7 @@ class Session:
         """Arm if needed, take off ``alt_m`` above where it stands and (``wait``) return
         once the climb has settled (``gcs takeoff``)."""
         from gcs.commands.actions import TAKEOFF_MAX_M, check_takeoff_height, takeoff
-        if _number("alt_m", alt_m, positive=True) > TAKEOFF_MAX_M:     # before the link
+        if number("alt_m", alt_m, positive=True) > TAKEOFF_MAX_M:     # before the link
             check_takeoff_height(None, None, 0.0, alt_m)
         m = self._run(takeoff, self._st.session, self._g, self.sysid, alt_m, wait)
         return None if m is None else Hover(round(-m.z, 4), (m.x, m.y, m.z), m.vz,
@@ -250,7 +217,7 @@ class Session:
         """MAV_CMD_DO_REPOSITION to local NED (``gcs goto``); with ``wait`` until within
         ``tol_m``, returning the telemetry there."""
         from gcs.commands.actions import goto_and_wait
-        target = tuple(_number(n, v) for n, v in (("north_m", north_m), ("east_m", east_m),
+        target = tuple(number(n, v) for n, v in (("north_m", north_m), ("east_m", east_m),
                                                   ("down_m", down_m)))
         self._run(goto_and_wait, self._st.session, self._g, self.sysid, target, wait, tol_m,
                   timeout_s)
@@ -260,7 +227,7 @@ class Session:
         """Follow the rover ``offset_m`` above it (DO_FOLLOW, ``gcs track``)."""
         from gcs.commands.actions import follow_rover
         return self._call("track", follow_rover, self._st.session, self._g, self.sysid,
-                          _number("offset_m", offset_m), f"track the rover {offset_m:.2f} m above")
+                          number("offset_m", offset_m), f"track the rover {offset_m:.2f} m above")
 
     def hold(self) -> Ack:
         from gcs.commands.actions import hold
@@ -394,7 +361,7 @@ class Session:
         if len(given) + (condition is not None) != 1:
             raise BadInput(f"wait_until: give exactly one condition (a function, or one of "
                            f"{', '.join(CONDITIONS)}), got {sorted(given) or 'none'}")
-        _number("timeout_s", timeout_s, positive=True)
+        number("timeout_s", timeout_s, positive=True)
         if condition is not None:
             def cond():
                 return bool(condition(self._snapshot()))
@@ -409,7 +376,7 @@ class Session:
               "hover": ("hover", {}), "landed": ("landed", {}), "disarmed": ("disarmed", {}),
               "mode": ("mode", {"value": v})}[k]
         if k in ("time_s", "altitude_above"):
-            _number(k, v)
+            number(k, v)
         if k == "near" and (len(v) != 3 or not all(isinstance(x, (int, float)) for x in v)):
             raise BadInput(f"near={v!r}: (north, east, down) in m")
         return self._run(wait_until, self._st.session, self._g, self.sysid, st[0], st[1],
@@ -555,31 +522,11 @@ class Session:
         return Telemetry.of({k: v[0] for k, v in f.items()}, self.vehicle_time_s())
 
 
-def _number(name: str, v, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or \
-            (positive and v <= 0):
-        raise BadInput(f"{name} = {v!r}: {'a positive' if positive else 'a finite'} number")
-    return float(v)
+_OPEN: list[Session] = []        # started here: stopped at the interpreter's exit at the latest
 
 
-def _stop(session: dict, path: Path | None) -> None:
-    from gcs.stack.session import stop_session
-    with _Transcript():
-        stop_session(session)
-    if path is not None:
-        with contextlib.suppress(OSError):
-            path.unlink()
-
-
-class _Transcript:
-    """say() into a list while inside (the module-level calls: up, attach, stop)."""
-
-    def __init__(self):
-        self.lines: list[str] = []
-
-    def __enter__(self):
-        self.prev, Output.sink = Output.sink, self.lines.append
-        return self
-
-    def __exit__(self, *exc):
-        Output.sink = self.prev
+@atexit.register
+def _close_all() -> None:
+    for s in list(_OPEN):
+        with contextlib.suppress(Exception):
+            s.close()
