@@ -91,16 +91,24 @@ class Session:
         run = Path(run_dir) if run_dir is not None else \
             Path("runs") / f"api-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
         run.mkdir(parents=True, exist_ok=True)
-        options.setdefault("port_offset", free_offset())
+        pick = "port_offset" not in options          # ours to choose (and choose again)
         for k in ("set_drone", "set_rover", "set_bridge", "out"):
             if k in options:
                 options[k] = list(options[k])
-        args = up_args(seed=seed, scenario=str(scenario) if scenario else None,
-                        speed=speed_of(speed), run_dir=str(run),
-                        session=str(run.resolve() / "session.json"), **options)
         quiet = Transcript()
-        with quiet:
-            path, session = bring_up(args)
+        for attempt in range(3):
+            if pick:
+                options["port_offset"] = free_offset()
+            args = up_args(seed=seed, scenario=str(scenario) if scenario else None,
+                           speed=speed_of(speed), run_dir=str(run),
+                           session=str(run.resolve() / "session.json"), **options)
+            try:
+                with quiet:
+                    path, session = bring_up(args)
+                break
+            except CliError as e:       # a port taken since free_offset looked (a
+                if not pick or attempt == 2 or "in use" not in str(e):   # parallel start)
+                    raise
         try:
             s = cls(session, path, owned=True)
         except BaseException:
