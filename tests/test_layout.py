@@ -147,9 +147,11 @@ def test_gcs_layers_import_only_downwards():
     """gcs/ by purpose, each layer importing only the layers below it: files (plan,
     parameter and mission-file formats: text in, values out) < protocol (the MAVLink
     link, its router, the mission protocol, the port plan) < stack (gcs up/down, the
-    secured mode, the zenoh side) < commands (one module per command family) < cli;
-    gcs.common (errors, output) is shared by all."""
-    order = ["gcs.files", "gcs.protocol", "gcs.stack", "gcs.commands", "gcs.cli"]
+    secured mode, the zenoh side) < commands (one module per command family) < api (the
+    Python API over the commands) < pytest_plugin (the `sitl` fixture over the API) <
+    cli; gcs.common (errors, output) is shared by all."""
+    order = ["gcs.files", "gcs.protocol", "gcs.stack", "gcs.commands", "gcs.api",
+             "gcs.pytest_plugin", "gcs.cli"]
     top = {m for m in _modules() if m.startswith("gcs.") and m.count(".") == 1}
     assert top <= {"gcs.cli", "gcs.common", *order}, f"gcs/ top level: {sorted(top)}"
 
@@ -173,6 +175,7 @@ TEST_DIRS = {"core": "sitl_vehicle/core", "world": "sitl_vehicle/world",
              "sweep": "sitl_vehicle/sweep", "config": "sitl_vehicle/config",
              "gcs": "gcs", "bridge": "bridge", "processes": None}
 GROUPS = {
+    "processes/test_api.py": "gcs.api on the real stack, through the sitl fixture",
     "bridge/test_bridge_stall.py": "the relay and the supervisor after a stall of the bridge",
     "gcs/test_gcs_walk.py": "a new user's walk through gcs, the parts without processes",
     "lockstep/test_replay.py": "recordings of both runners replayed (sitl_vehicle/recording.py)",
