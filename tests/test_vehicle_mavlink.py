@@ -279,18 +279,33 @@ def test_speed_factor_runs_vehicle_time_faster(make_stack):
     assert time.monotonic() - t0 < 2.5
 
 
+def _timesync(g: Gcs, ts1: int):
+    """A TIMESYNC request (tc1 = 0) sent as a client sends it (MAVSDK, PX4's own
+    timesync): again every 0.5 s until answered, for up to 10 s; the answer, or None."""
+    t_end = time.monotonic() + 10.0
+    while time.monotonic() < t_end:
+        g.m.mav.timesync_send(0, ts1)
+        r = g.recv(["TIMESYNC"], 0.5, cond=lambda m: m.ts1 == ts1)
+        if r is not None:
+            return r
+    return None
+
+
 def test_timesync_answers_on_the_vehicle_clock(make_stack):
     """TIMESYNC (tc1 = 0) is answered with the vehicle's own time in ns, as PX4 answers
     with its boot time: a motion-capture source synced by it stamps its poses on the
-    vehicle's clock, and the vehicle then measures their latency (EHGO_EV_SYNC)."""
-    st = make_stack(rover=False, bridge=False)
+    vehicle's clock, and the vehicle then measures their latency (EHGO_EV_SYNC). Never
+    with tc1 = 0, which is a request (CI: one asked at vehicle time 0 had that answer,
+    and read as a request it was no answer): asked while vehicle time is held at 0
+    (--lockstep-wait for a bridge that never comes), then while it runs."""
+    st = make_stack(rover=False, bridge=False, drone_extra=("--lockstep-wait", "4"))
     g = Gcs(st)
-    g.recv(["HEARTBEAT"], 10)
-    ts1 = 123456789
-    g.m.mav.timesync_send(0, ts1)
-    r = g.recv(["TIMESYNC"], 5, cond=lambda m: m.ts1 == ts1 and m.tc1 != 0)
-    assert r is not None
-    sys_t = g.recv(["SYSTEM_TIME"], 5)
+    assert g.recv(["HEARTBEAT"], 10) is not None
+    r0 = _timesync(g, 111111)
+    assert r0 is not None and r0.tc1 > 0, r0
+    sys_t = g.recv(["SYSTEM_TIME"], 15, cond=lambda m: m.time_boot_ms >= 1000)
     assert sys_t is not None
+    r = _timesync(g, 123456789)
+    assert r is not None and r.tc1 > 0, r
     # the vehicle's boot time, not the wall clock (1.8e18 ns): within 2 s of its time_boot_ms
     assert abs(r.tc1 / 1e9 - sys_t.time_boot_ms / 1e3) < 2.0, (r.tc1, sys_t.time_boot_ms)

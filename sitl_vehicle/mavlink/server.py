@@ -87,9 +87,11 @@ class DroneServer:
             if msg.tc1 == 0:
                 # answered on the vehicle's own clock, as PX4 answers on its boot time:
                 # a source synced by it stamps its poses on our clock, and its latency is
-                # measured (EHGO_EV_SYNC); the wall clock put it 1.8e9 s off
+                # measured (EHGO_EV_SYNC); the wall clock put it 1.8e9 s off. Never
+                # tc1 = 0, which is a request, not an answer (at vehicle time 0 the peer
+                # read it as one and never had its answer): PX4's boot time is never 0
                 link.send(M.MAVLink_timesync_message(
-                    int(round(self.edge.now_vehicle_s() * 1e9)), msg.ts1), addr)
+                    max(1, int(round(self.edge.now_vehicle_s() * 1e9))), msg.ts1), addr)
         elif typ == "FILE_TRANSFER_PROTOCOL":
             if msg.target_system in (0, self.cfg.system_id):
                 reply = ftp_reply(bytes(msg.payload))
