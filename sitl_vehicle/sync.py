@@ -10,6 +10,9 @@ runs its landing supervisor at t and sends the vehicle the marker NAMED_VALUE_IN
 ``LOCKSTEP`` = k over the same MAVLink link as the poses; the drone steps its flight
 core and its plant only then. zenoh delivers a session's samples in order, and one
 UDP link on loopback keeps its order, so every pose of tick k is in before the step.
+The drone's world steps on the rover's truth of the tick before (the platform), which
+comes to it straight from the rover, not through the bridge: the rover's 'done' names
+its time, and the drone waits for it at the next tick (up to SEQ_WAIT_S).
 
 A ground station may take part too (``gcs mission run``: token ``gcs``): the drone then
 sends it NAMED_VALUE_INT ``TICK`` = k on the ground-station link before each tick and
@@ -65,7 +68,14 @@ def encode(obj: dict) -> bytes:
 
 def decode(payload) -> dict | None:
     try:
-        d = json.loads(bytes(payload.to_bytes()).decode())
+        return decode_bytes(bytes(payload.to_bytes()))
+    except AttributeError:
+        return None
+
+
+def decode_bytes(data: bytes) -> dict | None:
+    try:
+        d = json.loads(data.decode())
     except (ValueError, UnicodeDecodeError, AttributeError):
         return None
     return d if isinstance(d, dict) else None

@@ -56,6 +56,7 @@ class Inbox:
     def __init__(self, maxlen: int = 1000):
         self.q: deque = deque(maxlen=maxlen)
         self.lock = threading.Lock()
+        self.arrived = threading.Event()      # set at every sample (a bounded wait for one)
 
     def callback(self, key: str):
         def cb(sample):
@@ -65,6 +66,7 @@ class Inbox:
                 return
             with self.lock:
                 self.q.append((key, str(sample.key_expr), data))
+            self.arrived.set()
         return cb
 
     def drain(self) -> list[tuple[str, str, bytes]]:

@@ -41,8 +41,8 @@ from sitl_vehicle.mavlink.server import DroneServer
 from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.mavlink.telemetry import DroneTelemetry
 from sitl_vehicle.params import ParamStore
-from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, TICK_NAME, Participants, encode,
-                               publisher, tick_key)
+from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, RESEND_S, SEQ_WAIT_S, TICK_NAME, Participants,
+                               decode_bytes, done_key, encode, publisher, tick_key)
 from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ,
                                       CS_MODE, PP_PLAT_Z, TouchdownEvent)
 from sitl_vehicle.world.rover import EXTERNAL
@@ -68,6 +68,12 @@ class DroneVehicle:
         self.peers: Participants | None = None
         self.bridge_lost = False            # silent past the bound: not waited for
         self.last_pose_seq = -1
+        # the rover's truth each tick steps on (sync.py): its last 'done' (k, the time of
+        # the truth it published then), the time of the last truth drained, whether the
+        # bridge vouched for the tick before (its marker), the waits for the truth
+        self.rover_done, self.rover_truth_us = (-1, -1), -1
+        self.stepped_with_bridge, self.rover_behind = False, False
+        self.rover_truth_waits, self.rover_truth_late = 0, 0
         self.gcs_heard_wall: float | None = None
         self.barrier_wait_s = 0.0
         self.gcs_marker, self.gcs_wait_s = -1, 0.0
@@ -135,6 +141,8 @@ class DroneVehicle:
                                                     self.inbox.callback("rover_truth"))
         if self.lockstep:
             self.pub_tick = publisher(self.zs, tick_key(ns))
+            self.sub_rover_done = self.zs.declare_subscriber(done_key(ns, "rover"),
+                                                             self.inbox.callback("rover_done"))
             self.peers = Participants(self.zs, ns, "drone")
 
     def close(self) -> None:
@@ -265,6 +273,7 @@ class DroneVehicle:
         """Wait until the bridge has relayed this tick's motion capture and run its
         supervisor (its LOCKSTEP marker), handling MAVLink meanwhile; not for a bridge
         that left (its liveliness token went) or stays silent past the bound."""
+        self.stepped_with_bridge = False
         if self.bridge_lost or not self.peers.has("bridge"):
             return
         t_wait = time.monotonic()
@@ -272,6 +281,8 @@ class DroneVehicle:
             self._barrier_wait(k, t_wait + self.lockstep_timeout_s)
         finally:
             self.barrier_wait_s += time.monotonic() - t_wait
+        # the bridge's marker k: the rover (while it takes part) has done tick k too
+        self.stepped_with_bridge = self.marker >= k
 
     def _barrier_wait(self, k: int, t_end: float) -> None:
         resend = time.monotonic() + RESEND_S
@@ -344,7 +355,8 @@ class DroneVehicle:
             print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {self.core.tick} ticks in "
                   f"{wall:.1f} s wall ({self.t / wall:.1f}x real time), lockstep: "
                   f"{self.barrier_wait_s:.1f} s waiting for the bridge, {self.overruns} "
-                  "late ticks", flush=True)
+                  f"late ticks, the rover's truth awaited at {self.rover_truth_waits} ticks "
+                  f"({self.rover_truth_late} past {SEQ_WAIT_S:g} s)", flush=True)
         elif len(self.jitter_us):
             j = self.jitter_us
             print(f"sitl-vehicle stopped at t = {self.t:.2f} s: {len(j)} ticks, "
@@ -406,6 +418,8 @@ class DroneVehicle:
             for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
         self._drain_zenoh()
+        if self.lockstep:
+            self._await_rover_truth()
         core, cmdr = self.core, self.core.commander
         k = core.tick
         if not math.isfinite(self.speed) and self.gcs_heard_wall is not None and \
@@ -497,14 +511,57 @@ class DroneVehicle:
         return res, text
 
     # ------------------------------------------------------------------ world side
+    def _await_rover_truth(self) -> None:
+        """Lockstep: the platform this tick's world steps on is the rover's truth of the
+        tick before, whose 'done' the bridge's marker waited for. That truth comes to us
+        on zenoh straight from the rover, a path of its own: on a loaded machine it came
+        after the marker now and then, and the world then stepped on the truth of two
+        ticks ago (extrapolated one tick further: 0.02 mm off at 0.3 m/s on the figure
+        eight, the seeded missions' touchdown moved by that, CI). So it is waited for
+        (its 'done' names its time), up to SEQ_WAIT_S; a rover that falls behind (paused,
+        declared lost by the bridge) is not waited for again until it has caught up."""
+        k = self.core.tick
+        if not self.stepped_with_bridge or not self.peers.has("rover"):
+            return
+        if self._rover_truth_in(k - 1):
+            self.rover_behind = False
+            return
+        if self.rover_behind:
+            return
+        self.rover_truth_waits += 1
+        t_end = time.monotonic() + SEQ_WAIT_S
+        while not self.stop:
+            self.inbox.arrived.clear()
+            self._drain_zenoh()
+            if self._rover_truth_in(k - 1):
+                return
+            rem = t_end - time.monotonic()
+            if rem <= 0.0:
+                self.rover_behind = True
+                self.rover_truth_late += 1
+                return
+            self.inbox.arrived.wait(min(rem, 0.02))
+
+    def _rover_truth_in(self, k: int) -> bool:
+        """The rover has said it did tick k, and the truth it published then is in."""
+        done_k, truth_us = self.rover_done
+        return done_k >= k and self.rover_truth_us >= truth_us
+
     def _drain_zenoh(self) -> None:
         for key, _, data in self.inbox.drain():
+            if key == "rover_done":
+                d = decode_bytes(data)
+                if d is not None and isinstance(d.get("k"), int) and d["k"] >= self.rover_done[0]:
+                    us = d.get("truth_us", -1)        # (a rover that does not name it: -1)
+                    self.rover_done = (d["k"], us if isinstance(us, int) else -1)
+                continue
             if key == "rover_truth":
                 try:
                     s = decode_truth(data)
                 except DecodeError:
                     self.zenoh_decode_errors += 1
                     continue
+                self.rover_truth_us = s.t_us
                 self.rover_prm[:] = [s.p_ned_m[0], s.p_ned_m[1], s.v_ned_mps[0],
                                      s.v_ned_mps[1], self.t]
                 if self.rover_truth_z != s.p_ned_m[2]:

@@ -42,6 +42,7 @@ class RoverVehicle:
         self.last_tick_wall = -math.inf
         self.wait_until = time.monotonic() + (lockstep_wait_s if lockstep else 0.0)
         self.last_pose_seq = -1
+        self.last_truth_us = -1          # the time of the last truth published (done names it)
         self.peers = None
         self.tick_s, self.ticks_driven = 0.0, 0
         self.last_done = -1
@@ -192,7 +193,7 @@ class RoverVehicle:
             return
         with self.lock:
             if d["k"] <= self.last_done:          # sent again: our answer was lost
-                self.pub_done.put(encode({"k": self.last_done, "seq": self.last_pose_seq}))
+                self.pub_done.put(self._done_payload())
                 return
             self.last_done = d["k"]
             c0 = time.perf_counter()
@@ -201,9 +202,15 @@ class RoverVehicle:
             if self.offset is None:
                 self.offset = (self.t + self.dt if self.k else 0.0) - t_drone
             self.tick(t_drone + self.offset)
-            self.pub_done.put(encode({"k": d.get("k"), "seq": self.last_pose_seq}))
+            self.pub_done.put(self._done_payload())
             self.tick_s += time.perf_counter() - c0
             self.ticks_driven += 1
+
+    def _done_payload(self) -> bytes:
+        """'done' for the last tick: its pose's seq (the bridge relays it first) and its
+        truth's time (the drone's world steps on that truth, sync.py)."""
+        return encode({"k": self.last_done, "seq": self.last_pose_seq,
+                       "truth_us": self.last_truth_us})
 
     def tick(self, t: float) -> None:
         for ln in self.links:
@@ -233,6 +240,7 @@ class RoverVehicle:
                 self.pub_mocap.put(encode_pose(pose))
                 self.last_pose_seq = pose.seq
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
+            self.last_truth_us = t_us
         except Exception:
             pass
         self._telemetry(t)
