@@ -97,6 +97,15 @@ class LockstepFollower:
         return False
 
     def _do(self, d: dict) -> None:
+        with self.bridge.vehicle_lock:
+            # what the vehicle answered before this tick (a DENIED command of the tick
+            # before: it is sent before the tick is) first, so that it is in on this tick
+            # every run, not whenever the main loop reads it; and the vehicle's view from
+            # the tick, with no telemetry the main loop reads late in between
+            self.bridge.read_vehicle()
+            self._do_locked(d)
+
+    def _do_locked(self, d: dict) -> None:
         self.t_s = d["t_us"] / 1e6
         v = self.bridge.vehicle
         v.armed = bool(d.get("armed", 0))

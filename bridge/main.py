@@ -56,6 +56,9 @@ class Bridge:
         self.undecodable_requests = 0
         self.bad_mavlink = 0
         self.follower: LockstepFollower | None = None
+        # the vehicle's link is read by the main loop and, in lockstep, by each tick (a
+        # parser and a socket for one reader at a time)
+        self.vehicle_lock = threading.Lock()
         self._stall: tuple[float, float, int] | None = None   # (wall s, seen at, stale before)
         self.stalls = 0
 
@@ -117,6 +120,11 @@ class Bridge:
 
     # ------------------------------------------------------------------ MAVLink from the vehicle
     def _poll_vehicle(self) -> None:
+        with self.vehicle_lock:
+            self.read_vehicle()
+
+    def read_vehicle(self) -> None:
+        """What the vehicle sent the bridge, read now (the caller holds vehicle_lock)."""
         sock = self.relay.sock
         sock.setblocking(False)
         for _ in range(200):
