@@ -169,12 +169,26 @@ def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
            f"{alone['vehicle_time_s']} s vs {crowd['vehicle_time_s']} s vehicle time",
            alone_ned=alone["touchdown_error_m"], crowd_ned=crowd["touchdown_error_m"])
     assert alone["passed"] and crowd["passed"], (alone, crowd)
-    # identical in every run here but one: in one CI run the two touched down 0.02 mm
-    # apart at the same vehicle time (a residual the README and the note name); the
-    # hole this closes moved the arm by 0.5 s and the touchdown by 0.3 mm
-    assert max(abs(a - b) for a, b in zip(alone["touchdown_error_m"],
-                                          crowd["touchdown_error_m"])) <= 5e-5, (alone, crowd)
-    assert abs(alone["vehicle_time_s"] - crowd["vehicle_time_s"]) <= 0.02, (alone, crowd)
+    # the same to the last digit (the hole this closes moved the arm by 0.5 s and the
+    # touchdown by 0.3 mm; the rover's truth stepped on a tick late, 0.02 mm, CI)
+    assert alone["touchdown_error_m"] == crowd["touchdown_error_m"], (alone, crowd)
+    assert alone["vehicle_time_s"] == crowd["vehicle_time_s"], (alone, crowd)
+    # and the world's truth tick by tick, from the start to the disarm on the rover:
+    # a tick the rover's truth came late to showed there (0.02 mm, on the platform)
+    # more often than at the contact itself
+    a, c = (_truth_to_disarm(tmp_path / name) for name in ("alone", "crowd"))
+    first = next((i for i, (x, y) in enumerate(zip(a, c)) if x != y), None)
+    assert first is None and len(a) == len(c), (first, a[first:first + 2], c[first:first + 2])
+
+
+def _truth_to_disarm(run_dir) -> list[str]:
+    """The drone's truth log (one line a tick) from its start to the disarm after the
+    landing (its last column: armed)."""
+    lines = (run_dir / "drone1_truth.csv").read_text().splitlines()[1:]
+    armed = [ln.rsplit(",", 1)[1] == "1" for ln in lines]
+    first = armed.index(True)
+    last = first + armed[first:].index(False)
+    return lines[:last + 1]
 
 
 def test_the_touchdown_error_printed_is_the_json_s(tmp_path):
