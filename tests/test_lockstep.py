@@ -154,7 +154,12 @@ def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
            touchdown_loaded=math.hypot(*loaded["touchdown_error_m"][0:2]),
            difference=math.hypot(*d[0:2]), idle_ned=idle["touchdown_error_m"],
            loaded_ned=loaded["touchdown_error_m"])
-    assert math.hypot(*d[0:2]) < 0.001, (idle, loaded)
+    # the same to the last digit, and the same truth tick by tick (the rover's truth
+    # came after the bridge's marker at 1052 of the 10326 ticks of one loaded run at
+    # --speed max: stepped on as it came, the platform was off by ~0.02 mm at each,
+    # within the 1 mm this allowed before)
+    assert idle["touchdown_error_m"] == loaded["touchdown_error_m"], (idle, loaded)
+    _same_truth(tmp_path, "idle", "loaded")
 
 
 def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
@@ -176,9 +181,15 @@ def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
     # and the world's truth tick by tick, from the start to the disarm on the rover:
     # a tick the rover's truth came late to showed there (0.02 mm, on the platform)
     # more often than at the contact itself
-    a, c = (_truth_to_disarm(tmp_path / name) for name in ("alone", "crowd"))
-    first = next((i for i, (x, y) in enumerate(zip(a, c)) if x != y), None)
-    assert first is None and len(a) == len(c), (first, a[first:first + 2], c[first:first + 2])
+    _same_truth(tmp_path, "alone", "crowd")
+
+
+def _same_truth(tmp_path, name_a: str, name_b: str) -> None:
+    a, b = (_truth_to_disarm(tmp_path / name) for name in (name_a, name_b))
+    first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    assert first is None and len(a) == len(b), \
+        (first, len(a), len(b), a[first:first + 2] if first is not None else None,
+         b[first:first + 2] if first is not None else None)
 
 
 def _truth_to_disarm(run_dir) -> list[str]:
