@@ -92,7 +92,8 @@ class RoverVehicle:
         from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
         self.pub_mocap = publisher(self.zs, f"{c.namespace}/mocap/{c.body}/pose")
-        self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
+        # the drone's world steps on this truth in lockstep (sync.py): never dropped
+        self.pub_truth = publisher(self.zs, f"{c.namespace}/truth/{c.body}/state")
         self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,mode\n")
         if self.lockstep:
