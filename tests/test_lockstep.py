@@ -216,3 +216,50 @@ def test_the_touchdown_error_printed_is_the_json_s(tmp_path):
     check = next(c for c in res["checks"] if c["name"] == "landed_on_rover_within_m")
     assert check["detail"] == (f"touchdown {math.hypot(*res['touchdown_error_m'][0:2]) * 100:.3f}"
                                " cm from the centre"), (check, res)
+
+
+def test_what_comes_while_vehicle_time_is_held_loses_no_command(tmp_path):
+    """While a seeded session holds vehicle time at 0, what the clients send the rover is
+    read off its socket (and handled at its next tick). Left unread, a backlog filled the
+    socket's buffer and the mission's first command after it was dropped: its retry 0.5 s
+    later moved the arm from 0.02 s to 0.52 s (once in 8 crowd runs of the test above,
+    on a loaded machine). Here 3000 heartbeats of another client reach the rover during
+    the hold; the mission's rover path command must then be sent once and heard once."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+    session, run = tmp_path / "s.json", tmp_path / "run"
+    r = gcs(session, "up", "--speed", "2", "--seed", "1", "--port-offset",
+            str(free_offset()), "--run-dir", str(run))
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        port = json.loads(session.read_text())["ports"]["gcs_clients"]
+        m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254,
+                                       source_component=190, dialect="common")
+        for i in range(3000):
+            m.mav.heartbeat_send(6, 8, 0, 0, 0)
+            if i % 100 == 99:
+                time.sleep(0.02)
+        m.close()
+        time.sleep(1.0)
+        mission = tmp_path / "path.toml"
+        mission.write_text('name = "the rover path"\ntimeout_s = 10\n\n[[step]]\n'
+                           'do = "rover_path"\nname = "figure8"\nspeed_mps = 0.3\n'
+                           'size_m = 1.2\n')
+        r = gcs(session, "mission", "run", str(mission), "--json")
+        assert r.returncode == 0, r.stdout + r.stderr
+    finally:
+        gcs(session, "down")
+
+    def count(tlog, src, pred) -> int:
+        m = mavutil.mavlink_connection(str(tlog), dialect="common")
+        n = 0
+        while (msg := m.recv_match()) is not None:
+            n += (msg.get_srcSystem(), msg.get_srcComponent()) == src and pred(msg)
+        return n
+    path_cmd = lambda msg: msg.get_type() == "COMMAND_LONG" and msg.command == 31010  # noqa: E731
+    # sent once (answered at once: before, it was sent twice, the first one dropped)
+    assert count(run / "gcs.tlog", (255, 190), path_cmd) == 1
+    assert count(run / "rover2.tlog", (255, 190), path_cmd) == 1
+    # and the backlog reached the rover (before, 254 of the 3000: its socket's buffer)
+    heard_hb = count(run / "rover2.tlog", (254, 190), lambda msg: msg.get_type() == "HEARTBEAT")
+    assert heard_hb > 1000, heard_hb

@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from sitl_vehicle.sync import Participants, decode, done_key, encode, publisher,
 from sitl_vehicle.world.rover import make_path
 
 CLOCK_SLACK_S = 0.05       # --realtime: the rover's time this far behind the wall jumps
+MAV_PENDING_MAX = 20000    # MAVLink messages read while vehicle time waits, at most
 MANUAL_TIMEOUT_S = 0.5     # MANUAL: the rover stops this long after the last MANUAL_CONTROL
 
 
@@ -46,6 +48,9 @@ class RoverVehicle:
         self.peers = None
         self.tick_s, self.ticks_driven = 0.0, 0
         self.last_done = -1
+        # lockstep: what came on MAVLink while vehicle time waited, read off the sockets
+        # and handled at the start of the next tick (sockets left unread filled up)
+        self.mav_pending: deque = deque(maxlen=MAV_PENDING_MAX)
         self._beat = 0.0
         self.speed = speed
         self.run_for_s = run_for_s
@@ -141,10 +146,17 @@ class RoverVehicle:
         nxt = time.monotonic()
         while not self.stop:
             if self._driven():
-                # MAVLink is read at the start of each tick (a command then lands on the
-                # same tick every run); here only a heartbeat while vehicle time waits
-                time.sleep(0.005)
+                # MAVLink is handled at the start of each tick (a command then lands on
+                # the same tick every run); here it is only read off the sockets while
+                # vehicle time waits, and a heartbeat sent. Left unread through a seeded
+                # session's hold at 0, the clients' requests filled the socket's buffer
+                # and the mission's first command after them was dropped: its retry
+                # 0.5 s later moved the whole flight by 0.5 s (measured: once in 8 runs
+                # with MAVSDK and a pymavlink client on the link, on a loaded machine)
+                r, _, _ = select.select(self.links, [], [], 0.005)
                 with self.lock:
+                    for ln in r:
+                        self.mav_pending.extend((ln, msg, addr) for msg, addr in ln.recv())
                     nxt = time.monotonic()
                     if nxt - self.last_tick_wall > 1.0 and nxt - self._beat > 1.0:
                         self.send_all(self.server.msg_heartbeat())
@@ -214,6 +226,9 @@ class RoverVehicle:
                        "truth_us": self.last_truth_us})
 
     def tick(self, t: float) -> None:
+        while self.mav_pending:
+            ln, msg, addr = self.mav_pending.popleft()
+            self.server.handle(msg, ln, addr)
         for ln in self.links:
             for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
