@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +29,7 @@ from sitl_vehicle.sync import Participants, decode, done_key, encode, publisher,
 from sitl_vehicle.world.rover import make_path
 
 CLOCK_SLACK_S = 0.05       # --realtime: the rover's time this far behind the wall jumps
+MAV_PENDING_MAX = 20000    # MAVLink messages read while vehicle time waits, at most
 MANUAL_TIMEOUT_S = 0.5     # MANUAL: the rover stops this long after the last MANUAL_CONTROL
 
 
@@ -42,9 +44,13 @@ class RoverVehicle:
         self.last_tick_wall = -math.inf
         self.wait_until = time.monotonic() + (lockstep_wait_s if lockstep else 0.0)
         self.last_pose_seq = -1
+        self.last_truth_us = -1          # the time of the last truth published (done names it)
         self.peers = None
         self.tick_s, self.ticks_driven = 0.0, 0
         self.last_done = -1
+        # lockstep: what came on MAVLink while vehicle time waited, read off the sockets
+        # and handled at the start of the next tick (sockets left unread filled up)
+        self.mav_pending: deque = deque(maxlen=MAV_PENDING_MAX)
         self._beat = 0.0
         self.speed = speed
         self.run_for_s = run_for_s
@@ -91,7 +97,8 @@ class RoverVehicle:
         from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
         self.pub_mocap = publisher(self.zs, f"{c.namespace}/mocap/{c.body}/pose")
-        self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
+        # the drone's world steps on this truth in lockstep (sync.py): never dropped
+        self.pub_truth = publisher(self.zs, f"{c.namespace}/truth/{c.body}/state")
         self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,mode\n")
         if self.lockstep:
@@ -139,10 +146,17 @@ class RoverVehicle:
         nxt = time.monotonic()
         while not self.stop:
             if self._driven():
-                # MAVLink is read at the start of each tick (a command then lands on the
-                # same tick every run); here only a heartbeat while vehicle time waits
-                time.sleep(0.005)
+                # MAVLink is handled at the start of each tick (a command then lands on
+                # the same tick every run); here it is only read off the sockets while
+                # vehicle time waits, and a heartbeat sent. Left unread through a seeded
+                # session's hold at 0, the clients' requests filled the socket's buffer
+                # and the mission's first command after them was dropped: its retry
+                # 0.5 s later moved the whole flight by 0.5 s (measured: once in 8 runs
+                # with MAVSDK and a pymavlink client on the link, on a loaded machine)
+                r, _, _ = select.select(self.links, [], [], 0.005)
                 with self.lock:
+                    for ln in r:
+                        self.mav_pending.extend((ln, msg, addr) for msg, addr in ln.recv())
                     nxt = time.monotonic()
                     if nxt - self.last_tick_wall > 1.0 and nxt - self._beat > 1.0:
                         self.send_all(self.server.msg_heartbeat())
@@ -192,7 +206,7 @@ class RoverVehicle:
             return
         with self.lock:
             if d["k"] <= self.last_done:          # sent again: our answer was lost
-                self.pub_done.put(encode({"k": self.last_done, "seq": self.last_pose_seq}))
+                self.pub_done.put(self._done_payload())
                 return
             self.last_done = d["k"]
             c0 = time.perf_counter()
@@ -201,11 +215,20 @@ class RoverVehicle:
             if self.offset is None:
                 self.offset = (self.t + self.dt if self.k else 0.0) - t_drone
             self.tick(t_drone + self.offset)
-            self.pub_done.put(encode({"k": d.get("k"), "seq": self.last_pose_seq}))
+            self.pub_done.put(self._done_payload())
             self.tick_s += time.perf_counter() - c0
             self.ticks_driven += 1
 
+    def _done_payload(self) -> bytes:
+        """'done' for the last tick: its pose's seq (the bridge relays it first) and its
+        truth's time (the drone's world steps on that truth, sync.py)."""
+        return encode({"k": self.last_done, "seq": self.last_pose_seq,
+                       "truth_us": self.last_truth_us})
+
     def tick(self, t: float) -> None:
+        while self.mav_pending:
+            ln, msg, addr = self.mav_pending.popleft()
+            self.server.handle(msg, ln, addr)
         for ln in self.links:
             for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
@@ -233,6 +256,7 @@ class RoverVehicle:
                 self.pub_mocap.put(encode_pose(pose))
                 self.last_pose_seq = pose.seq
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
+            self.last_truth_us = t_us
         except Exception:
             pass
         self._telemetry(t)

@@ -154,7 +154,12 @@ def test_seeded_mission_lands_the_same_beside_cpu_bound_work(tmp_path):
            touchdown_loaded=math.hypot(*loaded["touchdown_error_m"][0:2]),
            difference=math.hypot(*d[0:2]), idle_ned=idle["touchdown_error_m"],
            loaded_ned=loaded["touchdown_error_m"])
-    assert math.hypot(*d[0:2]) < 0.001, (idle, loaded)
+    # the same to the last digit, and the same truth tick by tick (the rover's truth
+    # came after the bridge's marker at 1052 of the 10326 ticks of one loaded run at
+    # --speed max: stepped on as it came, the platform was off by ~0.02 mm at each,
+    # within the 1 mm this allowed before)
+    assert idle["touchdown_error_m"] == loaded["touchdown_error_m"], (idle, loaded)
+    _same_truth(tmp_path, "idle", "loaded")
 
 
 def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
@@ -169,12 +174,32 @@ def test_seeded_mission_is_the_same_whatever_else_is_on_the_link(tmp_path):
            f"{alone['vehicle_time_s']} s vs {crowd['vehicle_time_s']} s vehicle time",
            alone_ned=alone["touchdown_error_m"], crowd_ned=crowd["touchdown_error_m"])
     assert alone["passed"] and crowd["passed"], (alone, crowd)
-    # identical in every run here but one: in one CI run the two touched down 0.02 mm
-    # apart at the same vehicle time (a residual the README and the note name); the
-    # hole this closes moved the arm by 0.5 s and the touchdown by 0.3 mm
-    assert max(abs(a - b) for a, b in zip(alone["touchdown_error_m"],
-                                          crowd["touchdown_error_m"])) <= 5e-5, (alone, crowd)
-    assert abs(alone["vehicle_time_s"] - crowd["vehicle_time_s"]) <= 0.02, (alone, crowd)
+    # the same to the last digit (the hole this closes moved the arm by 0.5 s and the
+    # touchdown by 0.3 mm; the rover's truth stepped on a tick late, 0.02 mm, CI)
+    assert alone["touchdown_error_m"] == crowd["touchdown_error_m"], (alone, crowd)
+    assert alone["vehicle_time_s"] == crowd["vehicle_time_s"], (alone, crowd)
+    # and the world's truth tick by tick, from the start to the disarm on the rover:
+    # a tick the rover's truth came late to showed there (0.02 mm, on the platform)
+    # more often than at the contact itself
+    _same_truth(tmp_path, "alone", "crowd")
+
+
+def _same_truth(tmp_path, name_a: str, name_b: str) -> None:
+    a, b = (_truth_to_disarm(tmp_path / name) for name in (name_a, name_b))
+    first = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), None)
+    assert first is None and len(a) == len(b), \
+        (first, len(a), len(b), a[first:first + 2] if first is not None else None,
+         b[first:first + 2] if first is not None else None)
+
+
+def _truth_to_disarm(run_dir) -> list[str]:
+    """The drone's truth log (one line a tick) from its start to the disarm after the
+    landing (its last column: armed)."""
+    lines = (run_dir / "drone1_truth.csv").read_text().splitlines()[1:]
+    armed = [ln.rsplit(",", 1)[1] == "1" for ln in lines]
+    first = armed.index(True)
+    last = first + armed[first:].index(False)
+    return lines[:last + 1]
 
 
 def test_the_touchdown_error_printed_is_the_json_s(tmp_path):
@@ -191,3 +216,50 @@ def test_the_touchdown_error_printed_is_the_json_s(tmp_path):
     check = next(c for c in res["checks"] if c["name"] == "landed_on_rover_within_m")
     assert check["detail"] == (f"touchdown {math.hypot(*res['touchdown_error_m'][0:2]) * 100:.3f}"
                                " cm from the centre"), (check, res)
+
+
+def test_what_comes_while_vehicle_time_is_held_loses_no_command(tmp_path):
+    """While a seeded session holds vehicle time at 0, what the clients send the rover is
+    read off its socket (and handled at its next tick). Left unread, a backlog filled the
+    socket's buffer and the mission's first command after it was dropped: its retry 0.5 s
+    later moved the arm from 0.02 s to 0.52 s (once in 8 crowd runs of the test above,
+    on a loaded machine). Here 3000 heartbeats of another client reach the rover during
+    the hold; the mission's rover path command must then be sent once and heard once."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+    session, run = tmp_path / "s.json", tmp_path / "run"
+    r = gcs(session, "up", "--speed", "2", "--seed", "1", "--port-offset",
+            str(free_offset()), "--run-dir", str(run))
+    assert r.returncode == 0, r.stdout + r.stderr
+    try:
+        port = json.loads(session.read_text())["ports"]["gcs_clients"]
+        m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=254,
+                                       source_component=190, dialect="common")
+        for i in range(3000):
+            m.mav.heartbeat_send(6, 8, 0, 0, 0)
+            if i % 100 == 99:
+                time.sleep(0.02)
+        m.close()
+        time.sleep(1.0)
+        mission = tmp_path / "path.toml"
+        mission.write_text('name = "the rover path"\ntimeout_s = 10\n\n[[step]]\n'
+                           'do = "rover_path"\nname = "figure8"\nspeed_mps = 0.3\n'
+                           'size_m = 1.2\n')
+        r = gcs(session, "mission", "run", str(mission), "--json")
+        assert r.returncode == 0, r.stdout + r.stderr
+    finally:
+        gcs(session, "down")
+
+    def count(tlog, src, pred) -> int:
+        m = mavutil.mavlink_connection(str(tlog), dialect="common")
+        n = 0
+        while (msg := m.recv_match()) is not None:
+            n += (msg.get_srcSystem(), msg.get_srcComponent()) == src and pred(msg)
+        return n
+    path_cmd = lambda msg: msg.get_type() == "COMMAND_LONG" and msg.command == 31010  # noqa: E731
+    # sent once (answered at once: before, it was sent twice, the first one dropped)
+    assert count(run / "gcs.tlog", (255, 190), path_cmd) == 1
+    assert count(run / "rover2.tlog", (255, 190), path_cmd) == 1
+    # and the backlog reached the rover (before, 254 of the 3000: its socket's buffer)
+    heard_hb = count(run / "rover2.tlog", (254, 190), lambda msg: msg.get_type() == "HEARTBEAT")
+    assert heard_hb > 1000, heard_hb
