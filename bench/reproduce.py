@@ -33,7 +33,9 @@ from sitl_vehicle.lockstep.sim import run  # noqa: E402
 PAPER = "configs/gains/paper.toml"
 PG = "configs/guidance_paper.toml"
 FOLLOW = "guidance.landing.rule=follow"
-FIXED_EPS = ["gains.observer.eps_schedule=false", "gains.envelope.enabled=false"]  # as before
+# the tuned controller before "Robust by default": eps and gamma as in the file, no envelope
+FIXED_EPS = ["gains.observer.eps_schedule=false", "gains.envelope.enabled=false",
+             "gains.translational.gamma_schedule=false"]
 FIG1_BOUND = 3.0          # SAT_VARSIG of configs/scenarios/fig1_rotational.toml
 NOISE_1MM = ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3",
              "attitude_estimate.noise_std_deg=0.5"]
@@ -105,7 +107,7 @@ ROWS = [
            ["mocap.position_std_m=1e-3", "rover.mocap.position_std_m=1e-3"]),
           ("1 mm / 0.5 deg", NOISE_1MM))
       for how, extra in (("the paper's observer (eps 0.02 fixed, no envelope)", FIXED_EPS),
-                         ("eps scheduled on the measured noise (default)", []))] + [
+                         ("eps and gamma scheduled on the measured noise (default)", []))] + [
     ("f", "position noise 10 um, attitude 0.5 deg", "paper_sec5", None, None,
      ["attitude_estimate.noise_std_deg=0.5"]),
     ("f", "position noise 10 um, attitude 1 deg", "paper_sec5", None, None,

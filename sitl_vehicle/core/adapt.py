@@ -27,7 +27,8 @@ the loop's natural frequency omega (gamma1 = omega^2, gamma2 = 2 zeta omega): th
 position error a lagging estimate leaves is the estimate's error over gamma1, so a
 stiff loop tracks a fast rover closely, but it must stay slower than the observer that
 feeds it (a slow observer, on a noisy motion capture, under a stiff loop diverged). So
-omega follows the scheduled eps_t:
+omega follows the scheduled eps_t (or eps_r / R_RATIO, when a file sets the rotational
+block slower than the schedule would):
 
     omega(eps_t) = clip(OMEGA_REF * (EPS_REF_T / eps_t)^OMEGA_POW, sqrt(gamma1_file),
                         min(OMEGA_MAX, OMEGA_ROTOR / tau_rotor))
@@ -202,8 +203,10 @@ class AdaptiveObserver:
         if g.gamma_schedule:
             tau = g.lag_compensation_tau_s if g.lag_compensation_tau_s > 0.0 else \
                 g.observer_motor_tau_s
-            g = replace(g, gamma=gamma_for_eps(g.eps_translational, g.gamma, tau),
-                        gamma_z=g.gamma)
+            # the slower of the translational and the rotational block sets the pace (the
+            # schedule flies eps_r = R_RATIO eps_t; a file may set them apart)
+            eps = max(g.eps_translational, g.eps_rotational / R_RATIO)
+            g = replace(g, gamma=gamma_for_eps(eps, g.gamma, tau), gamma_z=g.gamma)
         self.gamma_flown = g.gamma
         return make_model(self.vehicle, g)
 
