@@ -5,6 +5,7 @@ LOCKSTEP marker. Runs on zenoh's threads as the pieces arrive (no hop through th
 loop); the main loop only checks the bound on a silent rover."""
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections import deque
@@ -22,6 +23,7 @@ class LockstepFollower:
         self.pending: deque = deque()        # ticks of the drone not yet done
         self.rover_done = -1                 # the rover's last tick done
         self.rover_seq = -1                  # the seq of its last pose published then
+        self.rover_pose_t = math.inf         # and its capture time (us; ROS 2 poses)
         self.rover_timeout_s = rover_timeout_s
         self.rover_lost = False
         self.t_s: float | None = None        # vehicle time: the last tick done
@@ -58,6 +60,9 @@ class LockstepFollower:
         with self.lock:
             self.rover_done = max(self.rover_done, d["k"])
             self.rover_seq = max(self.rover_seq, int(d.get("seq", -1)))
+            if isinstance(d.get("pose_t_us"), int):
+                self.rover_pose_t = d["pose_t_us"] if self.rover_pose_t == math.inf else \
+                    max(self.rover_pose_t, d["pose_t_us"])
             if self.rover_lost:
                 self.rover_lost = False
                 self.bridge.statustext("rover back in the lockstep", "notice")
@@ -80,14 +85,15 @@ class LockstepFollower:
         now = time.monotonic()
         if self.waiting_since is None:
             self.waiting_since = now
-        if relay.processed_seq["drone"] < d.get("seq", -1) and \
+        if not relay.processed("drone", d.get("seq", -1), d.get("pose_t_us", math.inf)) and \
                 now - self.waiting_since < SEQ_WAIT_S:
             return False                     # (a pose lost on the way is given up)
         rover_in = self.peers.has("rover") and not self.rover_lost
         if not rover_in:
             return True
-        if self.rover_done >= d["k"] and (relay.processed_seq["rover"] >= self.rover_seq or
-                                          now - self.waiting_since > SEQ_WAIT_S):
+        if self.rover_done >= d["k"] and (
+                relay.processed("rover", self.rover_seq, self.rover_pose_t) or
+                now - self.waiting_since > SEQ_WAIT_S):
             return True
         if now - self.waiting_since > self.rover_timeout_s:
             self.rover_lost = True

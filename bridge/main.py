@@ -80,7 +80,7 @@ class Bridge:
                                c["zenoh"].config or None)
         self.relay = MocapRelay(self.zs, c["namespace"], c["vehicle_port"], c["system_id"],
                                 c["rover_id"], c["drone_body"], c["rover_body"], c["max_age_s"],
-                                signing_key=c["signing_key"])
+                                signing_key=c["signing_key"], sources=c.get("sources"))
         ns = c["namespace"]
         self.pub_state = self.zs.declare_publisher(f"{ns}/landing/state")
         self.pub_stats = self.zs.declare_publisher(f"{ns}/bridge/stats")
@@ -280,6 +280,8 @@ class Bridge:
                          s.last_rx_mono else None, "forwarded": s.forwarded,
                          "received": s.received, "decode_errors": s.decode_errors,
                          "out_of_order": s.out_of_order, "stale": s.stale,
+                         "wrong_frame": s.wrong_frame, "no_body": s.no_body,
+                         "last_error": s.last_error, "key": self.relay.keys[body],
                          "gap_max_ms": float(gaps.max() * 1e3)}
         return out
 
@@ -288,6 +290,12 @@ class Bridge:
         signal.signal(signal.SIGINT, lambda *a: setattr(self, "stop", True))
         self.open()
         c = self.cfg
+        for body, src in (c.get("sources") or {}).items():
+            if src.format == "ros2":
+                arr = "" if src.msg_type.endswith("PoseStamped") else f", name {src.name!r}"
+                print(f"bridge: {body} motion capture: ROS 2 {src.msg_type} ({src.layout}, "
+                      f"frame {src.frame}{arr}) on zenoh key {self.relay.keys[body]}",
+                      flush=True)
         print(f"READY sitl-bridge namespace={c['namespace']} vehicle=udp:127.0.0.1:"
               f"{c['vehicle_port']} local=udp:127.0.0.1:{self.relay.sock.getsockname()[1]} "
               f"zenoh listen={','.join(c['zenoh'].listen) or '-'} "
@@ -298,6 +306,8 @@ class Bridge:
             while not self.stop:
                 time.sleep(0.01)
                 self._check_stall()
+                while self.relay.notices:       # refused motion capture: say why
+                    self.statustext(self.relay.notices.pop(0), "warning")
                 self._poll_vehicle()
                 if self.follower is not None and self.follower.active:
                     self.follower.advance()      # the supervisor runs on the ticks

@@ -14,6 +14,7 @@ learned anew once its samples have kept the new offset for RELEARN_S.
 """
 from __future__ import annotations
 
+import math
 import socket
 import threading
 import time
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as M
 
+from sitl_vehicle import ros2
 from sitl_vehicle.codecs import DecodeError, MocapPose, decode_pose
 from sitl_vehicle.mavlink.links import signing_now
 
@@ -30,6 +32,15 @@ RELEARN_S, STEADY_S = 0.5, 0.05  # as the vehicle's tracks (core/tracks.py)
 # time) is out of order; further behind, the last one was from a sender that jumped
 # ahead (or this sender restarted), and the pose is judged on its own.
 SEQ_WINDOW, T_WINDOW_US = 1000, 1_000_000
+NOTICE_S = 5.0                  # a kind of refusal is said again at most this often
+
+
+def source_key(src, namespace: str, body_name: str) -> str:
+    """The zenoh key a body's poses come on: the own payload's <ns>/mocap/<body>/pose,
+    or a ROS 2 source's (sitl_vehicle/ros2.py: its layout, topic, type)."""
+    if src is None or src.format == "own":
+        return f"{namespace}/mocap/{body_name}/pose"
+    return ros2.zenoh_key(src)
 
 
 @dataclass
@@ -39,6 +50,9 @@ class BodyStats:
     decode_errors: int = 0
     out_of_order: int = 0
     stale: int = 0
+    wrong_frame: int = 0          # ROS 2 poses in another header.frame_id (refused)
+    no_body: int = 0              # ROS 2 arrays without this body's name
+    last_error: str = ""          # why the last pose was refused, as said on the console
     last_seq: int = -1
     last_t_us: int = -1
     last_rx_mono: float = 0.0
@@ -60,7 +74,8 @@ def out_of_order(st: BodyStats, seq: int, t_us: int) -> bool:
 class MocapRelay:
     def __init__(self, session, namespace: str, vehicle_port: int, system_id: int = 1,
                  rover_id: int = 2, drone_body: str = "drone", rover_body: str = "rover",
-                 max_age_s: float = 0.15, host: str = "127.0.0.1", signing_key: bytes | None = None):
+                 max_age_s: float = 0.15, host: str = "127.0.0.1", signing_key: bytes | None = None,
+                 sources: dict | None = None):
         self.addr = (host, vehicle_port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((host, 0))
@@ -77,31 +92,70 @@ class MocapRelay:
         self._old: dict[str, tuple[float, float]] = {}   # a run of stale samples
         # every pose decoded, forwarded or dropped (the lockstep waits on these)
         self.processed_seq = {"drone": -1, "rover": -1}
+        self.processed_t_us = {"drone": -1, "rover": -1}     # (ROS 2 poses have no seq)
+        self.notices: list[str] = []       # refusals to say (bridge/main.py), rate-limited
+        self._said: dict[tuple[str, str], float] = {}
+        self.sources = sources or {}
+        self._ros2_seq = {"drone": 0, "rover": 0}
         self.clock = time.monotonic        # vehicle time in lockstep (bridge/follower.py)
         self.on_processed = None           # called after each pose (the lockstep's advance)
         # last: a sample may arrive on zenoh's thread as soon as a subscriber is declared,
         # and everything _on uses must be there by then
-        self.subs = [
-            session.declare_subscriber(f"{namespace}/mocap/{drone_body}/pose",
-                                       lambda s: self._on("drone", s)),
-            session.declare_subscriber(f"{namespace}/mocap/{rover_body}/pose",
-                                       lambda s: self._on("rover", s)),
-        ]
+        self.keys = {b: source_key(self.sources.get(b), namespace, name)
+                     for b, name in (("drone", drone_body), ("rover", rover_body))}
+        self.subs = [session.declare_subscriber(self.keys[b], lambda s, b=b: self._on(b, s))
+                     for b in ("drone", "rover")]
 
     def _on(self, body: str, sample) -> None:
         st = self.stats[body]
         st.received += 1
+        src = self.sources.get(body)
+        ros = src is not None and src.format == "ros2"
         try:
-            pose = decode_pose(bytes(sample.payload.to_bytes()))
-        except (DecodeError, Exception):
+            data = bytes(sample.payload.to_bytes())
+            if ros:
+                pose = ros2.decode(data, src, self._ros2_seq[body] + 1)
+                self._ros2_seq[body] += 1
+            else:
+                pose = decode_pose(data)
+        except ros2.Ros2Error as e:
+            if e.kind == "wrong_frame":
+                st.wrong_frame += 1
+            elif e.kind == "no_body":
+                st.no_body += 1
+            else:
+                st.decode_errors += 1
+            self._refused(body, st, e.kind, str(e))
+            return
+        except (DecodeError, Exception) as e:
             st.decode_errors += 1
+            self._refused(body, st, "malformed", str(e))
             return
         try:
             self._relay(body, st, pose)
         finally:
-            self.processed_seq[body] = max(self.processed_seq[body], pose.seq)
+            if not ros:             # a ROS 2 pose's seq is ours: the lockstep waits on t
+                self.processed_seq[body] = max(self.processed_seq[body], pose.seq)
+            self.processed_t_us[body] = max(self.processed_t_us[body], pose.t_us)
             if self.on_processed is not None:
                 self.on_processed()
+
+    def _refused(self, body: str, st: BodyStats, kind: str, why: str) -> None:
+        """A refused pose: counted (above), and said on the console and to the ground
+        station, the first of a kind at once and then at most every NOTICE_S."""
+        st.last_error = why
+        now = time.monotonic()
+        if now - self._said.get((body, kind), -math.inf) >= NOTICE_S:
+            self._said[(body, kind)] = now
+            if len(self.notices) < 20:
+                self.notices.append(f"{body} motion capture refused ({kind}, "
+                                    f"{getattr(st, 'decode_errors' if kind == 'malformed' else kind)}"
+                                    f" so far) on {self.keys[body]}: {why}")
+
+    def processed(self, body: str, seq: int, t_us: float) -> bool:
+        """Has the pose of this sequence number (own payload) or capture time (ROS 2)
+        been relayed, or one after it?"""
+        return self.processed_seq[body] >= seq or self.processed_t_us[body] >= t_us
 
     def _relay(self, body: str, st: BodyStats, pose: MocapPose) -> None:
         if out_of_order(st, pose.seq, pose.t_us):

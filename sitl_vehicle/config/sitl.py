@@ -8,6 +8,7 @@ from pathlib import Path
 
 from sitl_vehicle.config.model import (GainParams, GuidanceParams, VehicleParams, _guidance,
                                        _load_refs)
+from sitl_vehicle.config.ros2 import POSE_STAMPED, MocapSource, mocap_source
 from sitl_vehicle.config.tables import ConfigError, _Table, _apply_overrides, read_toml
 from sitl_vehicle.config.world import (AttitudeEstimate, DisturbanceParams, MocapFaults,
                                        RoverParams, _attitude_estimate, _disturbance, _mocap,
@@ -101,6 +102,7 @@ class DroneSitlConfig:
     signing_key: bytes | None = None
     tlog_max_mb: float = 0.0      # [log] tlog_max_mb: rotate a tlog at this size (0: never)
     tlog_keep: int = 3            # [log] tlog_keep: rotated parts kept (NAME.tlog.1 ..)
+    mocap_out: MocapSource = MocapSource()   # [mocap_out]: own payload or ROS 2 (config/ros2.py)
 
 
 def _log(top: _Table) -> dict:
@@ -223,7 +225,9 @@ def load_drone_sitl(path: str | Path, overrides: list[str] | None = None) -> Dro
                                             "api_local_port", "bridge_port")),
         rates=_rates(top.table("rates"), RATE_KEYS),
         settings=_settings(top.table("failsafe"), top.table("flight")),
-        zenoh=_zenoh(top.table("zenoh")), signing_key=_signing_key(top), **_log(top))
+        zenoh=_zenoh(top.table("zenoh")), signing_key=_signing_key(top),
+        mocap_out=mocap_source(top.optional_table("mocap_out"), ns, "drone",
+                               (POSE_STAMPED,)), **_log(top))
     ident.done(), world.done()
     top.seen.add("log")
     top.done()
@@ -260,6 +264,7 @@ class RoverSitlConfig:
     signing_key: bytes | None = None
     tlog_max_mb: float = 0.0
     tlog_keep: int = 3
+    mocap_out: MocapSource = MocapSource()
 
 
 ROVER_MODES = ("MANUAL", "AUTO", "HOLD")
@@ -290,7 +295,10 @@ def load_rover_sitl(path: str | Path, overrides: list[str] | None = None) -> Rov
                                             "api_local_port")),
         rates=_rates(top.table("rates"), ("heartbeat", "local_position_ned",
                                           "global_position_int")),
-        zenoh=_zenoh(top.table("zenoh")), signing_key=_signing_key(top), **_log(top))
+        zenoh=_zenoh(top.table("zenoh")), signing_key=_signing_key(top),
+        mocap_out=mocap_source(top.optional_table("mocap_out"), ident.data.get("namespace", ""),
+                               str(ident.data.get("body", "rover")), (POSE_STAMPED,)),
+        **_log(top))
     ident.done(), rv.done()
     top.seen.add("log")
     top.done()
@@ -334,5 +342,11 @@ def load_bridge_sitl(path: str | Path, overrides: list[str] | None = None) -> di
     zt.seen.update({"listen", "connect", "config"})
     for t in (ident, link, sup, zt):
         t.done()
+    srcs = top.optional_table("source")          # [source.drone], [source.rover]
+    cfg["sources"] = {b: mocap_source(None if srcs is None else srcs.optional_table(b),
+                                      cfg["namespace"], cfg[f"{b}_body"])
+                      for b in ("drone", "rover")}
+    if srcs is not None:
+        srcs.done()
     top.done()
     return cfg

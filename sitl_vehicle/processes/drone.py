@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from sitl_vehicle.codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
+from sitl_vehicle.codecs import DecodeError, TruthState, decode_truth, encode_truth
 from sitl_vehicle.config import DroneSitlConfig
 from sitl_vehicle.core.autopilot import Autopilot
 from sitl_vehicle.core.flight_core import FlightCore
@@ -68,6 +68,7 @@ class DroneVehicle:
         self.peers: Participants | None = None
         self.bridge_lost = False            # silent past the bound: not waited for
         self.last_pose_seq = -1
+        self.last_pose_t_us = -1            # its capture time (a ROS 2 pose has no seq)
         self.gcs_heard_wall: float | None = None
         self.barrier_wait_s = 0.0
         self.gcs_marker, self.gcs_wait_s = -1, 0.0
@@ -127,7 +128,9 @@ class DroneVehicle:
         from sitl_vehicle.zenoh_io import Inbox, open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
         ns = c.namespace
-        self.pub_mocap = publisher(self.zs, f"{ns}/mocap/drone/pose")
+        from sitl_vehicle.ros2 import pose_out
+        key, self.encode_mocap = pose_out(c.mocap_out, ns, "drone")   # own payload or ROS 2
+        self.pub_mocap = publisher(self.zs, key)
         self.pub_truth = self.zs.declare_publisher(f"{ns}/truth/drone/state")
         self.pub_touchdown = publisher(self.zs, f"{ns}/truth/drone/touchdown")
         self.inbox = Inbox()
@@ -257,7 +260,8 @@ class DroneVehicle:
         c = self.core.commander
         main, sub = c.mode.value
         self.tick_payload = encode({"k": k, "t_us": int(round(t * 1e6)),
-                                    "seq": self.last_pose_seq, "armed": int(c.armed),
+                                    "seq": self.last_pose_seq,
+                                    "pose_t_us": self.last_pose_t_us, "armed": int(c.armed),
                                     "main": main, "sub": sub, "landed": int(c.landed)})
         self.pub_tick.put(self.tick_payload)
 
@@ -516,8 +520,8 @@ class DroneVehicle:
         w.capture(k, t)
         try:
             for pose in w.emulator.due(t):
-                self.pub_mocap.put(encode_pose(pose))
-                self.last_pose_seq = pose.seq
+                self.pub_mocap.put(self.encode_mocap(pose))
+                self.last_pose_seq, self.last_pose_t_us = pose.seq, pose.t_us
             s = w.state
             self.pub_truth.put(encode_truth(TruthState(int(t * 1e6), tuple(s.position),
                                                        tuple(s.velocity))))

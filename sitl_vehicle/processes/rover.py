@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
+from sitl_vehicle.codecs import TruthState, encode_truth
 from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.rover_server import RoverServer
@@ -42,6 +42,7 @@ class RoverVehicle:
         self.last_tick_wall = -math.inf
         self.wait_until = time.monotonic() + (lockstep_wait_s if lockstep else 0.0)
         self.last_pose_seq = -1
+        self.last_pose_t_us = -1
         self.peers = None
         self.tick_s, self.ticks_driven = 0.0, 0
         self.last_done = -1
@@ -90,7 +91,9 @@ class RoverVehicle:
         sign_links(self.links, c.signing_key)
         from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
-        self.pub_mocap = publisher(self.zs, f"{c.namespace}/mocap/{c.body}/pose")
+        from sitl_vehicle.ros2 import pose_out
+        key, self.encode_mocap = pose_out(c.mocap_out, c.namespace, c.body)  # own or ROS 2
+        self.pub_mocap = publisher(self.zs, key)
         self.pub_truth = self.zs.declare_publisher(f"{c.namespace}/truth/{c.body}/state")
         self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,mode\n")
@@ -192,7 +195,8 @@ class RoverVehicle:
             return
         with self.lock:
             if d["k"] <= self.last_done:          # sent again: our answer was lost
-                self.pub_done.put(encode({"k": self.last_done, "seq": self.last_pose_seq}))
+                self.pub_done.put(encode({"k": self.last_done, "seq": self.last_pose_seq,
+                                             "pose_t_us": self.last_pose_t_us}))
                 return
             self.last_done = d["k"]
             c0 = time.perf_counter()
@@ -201,7 +205,8 @@ class RoverVehicle:
             if self.offset is None:
                 self.offset = (self.t + self.dt if self.k else 0.0) - t_drone
             self.tick(t_drone + self.offset)
-            self.pub_done.put(encode({"k": d.get("k"), "seq": self.last_pose_seq}))
+            self.pub_done.put(encode({"k": d.get("k"), "seq": self.last_pose_seq,
+                                         "pose_t_us": self.last_pose_t_us}))
             self.tick_s += time.perf_counter() - c0
             self.ticks_driven += 1
 
@@ -230,8 +235,8 @@ class RoverVehicle:
             self.emulator.capture(t, self.p, np.array([0.0, 0.0, self.yaw]))
         try:
             for pose in self.emulator.due(t):
-                self.pub_mocap.put(encode_pose(pose))
-                self.last_pose_seq = pose.seq
+                self.pub_mocap.put(self.encode_mocap(pose))
+                self.last_pose_seq, self.last_pose_t_us = pose.seq, pose.t_us
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
         except Exception:
             pass
