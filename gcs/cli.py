@@ -45,6 +45,7 @@ from gcs.commands.mission import cmd_mission
 from gcs.commands.mode_rate import cmd_mode, cmd_rate
 from gcs.commands.params import cmd_param
 from gcs.commands.rover import PATHS, ROVER_MODES, cmd_rover
+from gcs.stack.robotics import add_up_args
 from gcs.stack.session import cmd_down, cmd_link, cmd_up
 from gcs.commands.status import cmd_status
 from gcs.stack.supervisor import close_zenoh
@@ -206,6 +207,7 @@ def _add_session(sub) -> None:
     up.add_argument("--scenario", metavar="FILE",
                     help="scenario TOML (e.g. configs/scenarios/experiment_like.toml), passed "
                          "as an absolute path to the vehicle and the rover")
+    add_up_args(up)                 # --mocap-format, --foxglove (gcs/stack/robotics.py)
     up.set_defaults(func=cmd_up)
     command(sub, "down", "stop what 'gcs up' started (SIGTERM, SIGKILL after 10 s)",
             "gcs down").set_defaults(func=cmd_down)
@@ -490,6 +492,7 @@ def _add_demo(sub) -> None:
     p.add_argument("--alt", type=POSITIVE, default=1.5, metavar="M",
                    help="hover height in m (default 1.5)")
     _secure_flag(p)
+    add_up_args(p)
     p.set_defaults(func=cmd_demo)
 
 

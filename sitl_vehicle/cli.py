@@ -46,6 +46,8 @@ def _write_run(res, out: Path, plots: bool) -> None:
     np.savez_compressed(out / "series.npz", series=res.series.astype(np.float32),
                         columns=np.array(COLUMNS))
     (out / "events.txt").write_text("".join(f"{t:8.3f} s  {m}\n" for t, m in res.events))
+    from sitl_vehicle.flightlog.lockstep_mcap import write as write_mcap
+    write_mcap(res.series, res.metrics, out / "flight.mcap")     # Foxglove, PlotJuggler
     if plots:
         plot_run(res.series, res.metrics, res.estimation_errors, out)
 
@@ -146,6 +148,13 @@ def _process_args(p: argparse.ArgumentParser, default_config: str) -> None:
                    help="override a config key, e.g. identity.system_id=3")
     p.add_argument("--seed", type=int, default=0, help="noise seed")
     p.add_argument("--duration", type=float, help="stop after this much vehicle time (s)")
+    p.add_argument("--mocap-format", choices=("own", "ros2"),
+                   help="publish the motion capture as the project's payload (own) or as a "
+                        "ROS 2 PoseStamped in CDR (ros2), as a real system through zenoh "
+                        "(the config's [mocap_out])")
+    p.add_argument("--mocap-layout", choices=("ros2dds", "rmw_zenoh"),
+                   help="with --mocap-format ros2: the zenoh key as zenoh-bridge-ros2dds or "
+                        "rmw_zenoh make it")
     p.add_argument("--scenario", help="fly in a scenario's world (configs/scenarios/*.toml): "
                                       "its vehicle, gains, initial state, disturbances, rover "
                                       "path and motion capture")
@@ -161,6 +170,9 @@ def parse_speed_arg(text: str) -> float:
 
 
 def _check_clock(args) -> str | None:
+    for key in ("format", "layout"):            # --mocap-format / --mocap-layout
+        if getattr(args, f"mocap_{key}", None):
+            args.set = [*args.set, f"mocap_out.{key}={getattr(args, f'mocap_{key}')}"]
     if args.realtime and not math.isfinite(args.speed):
         return "error: --speed max needs the lockstep (drop --realtime)"
     if not 0.1 <= args.lockstep_timeout <= 3600:

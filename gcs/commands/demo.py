@@ -16,6 +16,8 @@ from gcs.stack.session import (cmd_down, held, link_for, save_session, session_p
                       start_system)
 from gcs.stack.supervisor import close_zenoh
 
+ROBOTICS_KEYS = ("mocap_format", "mocap_layout", "foxglove", "no_mcap")   # robotics.py
+
 
 def cmd_demo(args) -> int:
     sess_path = session_path(args)
@@ -25,7 +27,8 @@ def cmd_demo(args) -> int:
                             set_drone=None, set_rover=None, set_bridge=None, signing_key=None,
                             secure=args.secure,
                             scenario=None, realtime=args.realtime, seed=args.seed,
-                            lockstep_timeout=args.lockstep_timeout)
+                            lockstep_timeout=args.lockstep_timeout,
+                            **{k: getattr(args, k, None) for k in ROBOTICS_KEYS})
     t0 = time.monotonic()
     say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at "
         f"{speed_text(args.speed)} ({'wall clock' if args.realtime else 'lockstep'}) ...")

@@ -19,6 +19,7 @@ from sitl_vehicle.mavlink.links import setup_signing
 from gcs.common import EXIT_BAD_INPUT, EXIT_OK, BadInput, CliError, Progress, say
 from gcs.protocol.link import GcsLink, M, link_id_for_client
 from gcs.protocol.ports import check_free, parse_hostport, port_plan
+from gcs.stack import robotics
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_SESSION = Path("runs") / ".gcs" / "session.json"
@@ -277,12 +278,14 @@ def process_argvs(args, ports: dict, run_dir: Path, outs=(), sec=None) -> dict[s
     mb = getattr(args, "tlog_max_mb", None) or 0.0
     for argv in (drone, rover) if mb else ():      # before --set-*: those win
         argv += ["--set", f"log.tlog_max_mb={mb:g}"]
+    robotics.apply(args, drone, rover, bridge)     # --mocap-format (gcs/stack/robotics.py)
     for extra, argv in ((args.set_drone, drone), (args.set_rover, rover),
                         (args.set_bridge, bridge)):
         for kv in extra or []:
             argv += ["--set", kv]
+    rec = robotics.recorder_argv(args, ports, run_dir, z, sec and sec["configs"].get("gcs"))
     return {"link": link_argv(ports, run_dir, outs, args.signing_key, mb), "vehicle": drone,
-            "rover": rover, "bridge": bridge}
+            "rover": rover, "bridge": bridge, **({"flightlog": rec} if rec else {})}
 
 
 def _stop_started(procs: list[dict]) -> None:

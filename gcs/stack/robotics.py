@@ -1,0 +1,69 @@
+"""The robotics-tools side of ``gcs up`` and ``gcs demo``: ROS 2 motion capture
+(``--mocap-format ros2``: the vehicles' emulators publish ROS 2 PoseStamped in CDR, the
+bridge reads them, the path a real ROS 2 motion-capture system takes through
+zenoh-bridge-ros2dds or rmw_zenoh) and the flight log (``flight.mcap`` in the run
+folder) with its live Foxglove server (``--foxglove [PORT]``). Hooks for
+gcs/cli.py and gcs/stack/session.py."""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+FOXGLOVE_PORT = 8765
+
+
+def add_up_args(p) -> None:
+    """The options of ``gcs up`` (and ``gcs demo``) this module serves."""
+    p.add_argument("--mocap-format", choices=("own", "ros2"), default=None,
+                   help="the motion capture on zenoh: the project's payload (own, the "
+                        "default) or ROS 2 geometry_msgs/msg/PoseStamped in CDR (ros2), "
+                        "published by the vehicles and read by the bridge")
+    p.add_argument("--mocap-layout", choices=("ros2dds", "rmw_zenoh"), default=None,
+                   help="with --mocap-format ros2: zenoh keys as zenoh-bridge-ros2dds "
+                        "(the topic) or rmw_zenoh (domain/topic/type/hash) make them")
+    p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, default=None,
+                   metavar="PORT", help="serve the flight live to Foxglove on "
+                   f"ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}); layout: "
+                   "configs/foxglove/layout.json")
+    p.add_argument("--no-mcap", action="store_true",
+                   help="no flight.mcap (and no flight-log process) in the run folder")
+
+
+def mocap_sets(args) -> tuple[list[str], list[str]]:
+    """(--set for each vehicle, --set for the bridge) of --mocap-format / --mocap-layout."""
+    veh, br = [], []
+    for key in ("format", "layout"):
+        v = getattr(args, f"mocap_{key}", None)
+        if v:
+            veh.append(f"mocap_out.{key}={v}")
+            br += [f"source.drone.{key}={v}", f"source.rover.{key}={v}"]
+    return veh, br
+
+
+def apply(args, drone: list[str], rover: list[str], bridge: list[str]) -> None:
+    """Add this module's --set options to the processes' command lines (in place)."""
+    veh, br = mocap_sets(args)
+    for kv in veh:
+        drone += ["--set", kv]
+        rover += ["--set", kv]
+    for kv in br:
+        bridge += ["--set", kv]
+
+
+def recorder_argv(args, ports: dict, run_dir: Path, zenoh_proto: str = "tcp",
+                  zenoh_config: str | None = None) -> list[str] | None:
+    """The flight-log process (sitl_vehicle/flightlog/live.py): flight.mcap in the run
+    folder and, with --foxglove, the live server; None with --no-mcap and no server."""
+    port = getattr(args, "foxglove", None)
+    if getattr(args, "no_mcap", False) and port is None:
+        return None
+    argv = [sys.executable, "-m", "sitl_vehicle.flightlog.live", "--namespace", "sitl",
+            "--connect", f"{zenoh_proto}/127.0.0.1:{ports['z_bridge']}",
+            "--mavlink", f"127.0.0.1:{ports['gcs_clients']}"]
+    if not getattr(args, "no_mcap", False):
+        argv += ["--mcap", str(run_dir / "flight.mcap")]
+    if port is not None:
+        argv += ["--foxglove", str(port)]
+    if zenoh_config:
+        argv += ["--zenoh-config", zenoh_config]
+    return argv
