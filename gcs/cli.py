@@ -477,7 +477,9 @@ def _add_log(sub) -> None:
     le = command(ls, "export", "write one CSV per message type from the run's tlogs",
                  "gcs log export --csv")
     le.add_argument("run", nargs="?", help="run folder (default: the newest)")
-    le.add_argument("--csv", action="store_true", required=True, help="as CSV (required)")
+    le.add_argument("--csv", action="store_true", help="one CSV per message type")
+    le.add_argument("--mcap", action="store_true", help="RUN/flight.mcap from the tlogs and "
+                    "truth logs, for Foxglove and PlotJuggler")
     p.set_defaults(func=cmd_log)
 
 

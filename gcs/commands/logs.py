@@ -63,6 +63,13 @@ def cmd_log(args) -> int:
         return EXIT_OK
     run = _pick(args.run)
     if args.action == "export":
+        from gcs.commands.log_mcap import check_export, export_mcap   # --mcap: flight.mcap
+        check_export(args)
+        if args.mcap:
+            export_mcap(run)
+        if not args.csv:
+            return EXIT_OK
+    if args.action == "export":
         for tl in sorted(run.glob("*.tlog")):
             n = 0
             out_dir = run / f"{tl.stem}_csv"
