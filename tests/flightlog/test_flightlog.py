@@ -1,0 +1,146 @@
+"""The flight log (sitl_vehicle/flightlog/): flight.mcap written from a lockstep run's
+series and from a run folder's truth logs and tlog, read back with the mcap library's
+reader: every channel, its schema, the expected message counts and values."""
+import json
+import math
+import os
+import struct
+
+import numpy as np
+
+os.environ.setdefault("MAVLINK20", "1")
+from mcap.reader import make_reader  # noqa: E402
+from pymavlink.dialects.v20 import common as MAV  # noqa: E402
+
+from sitl_vehicle.flightlog.export import export_run  # noqa: E402
+from sitl_vehicle.flightlog.lockstep_mcap import write  # noqa: E402
+from sitl_vehicle.lockstep.record import COL, COLUMNS, cols  # noqa: E402
+
+
+def _read(path):
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        s = r.get_summary()
+        counts = {c.topic: s.statistics.channel_message_counts.get(i, 0)
+                  for i, c in s.channels.items()}
+        schemas = {c.topic: s.schemas[c.schema_id].name for c in s.channels.values()}
+        msgs = {}
+        for _, ch, m in r.iter_messages():
+            msgs.setdefault(ch.topic, []).append(m)
+    return counts, schemas, msgs
+
+
+def test_lockstep_series_to_mcap(tmp_path):
+    n = 250                                  # 2.5 s at 100 Hz
+    s = np.zeros((n, len(COLUMNS)))
+    t = np.arange(n) / 100.0
+    s[:, COL["t"]] = t
+    s[:, COL["x0"]] = np.sin(t)              # the plant's position (x0..x2)
+    s[:, cols("rover", 3)] = [2.0, 0.0, -0.3]
+    s[:, cols("pm", 3)] = s[:, cols("x", 3)]
+    s[::2, cols("pm", 3)] = np.nan           # the motion capture at 50 Hz
+    s[:, cols("rm", 3)] = [2.0, 0.0, -0.3]
+    s[:, cols("off", 3)] = [0.0, 0.0, -1.0]
+    s[:, COL["phase"]] = 0
+    s[150:, COL["phase"]] = 1
+    counts = write(s, {"t_request_s": 1.5}, tmp_path / "flight.mcap")
+    got, schemas, msgs = _read(tmp_path / "flight.mcap")
+    assert got == counts
+    assert got["/drone/truth"] == got["/rover/truth"] == got["/rover/mocap"] == n
+    assert got["/drone/mocap"] == n // 2
+    assert got["/scene"] == 25 and got["/drone/ehgo"] == got["/drone/estimate"] == 25
+    assert got["/supervisor/state"] == 4             # every 1 s and at the phase change
+    assert got["/tf"] == 2 * n + 25              # each body each tick, world->ned each scene
+    assert schemas["/drone/truth"] == "foxglove.PoseInFrame"
+    assert schemas["/scene"] == "foxglove.SceneUpdate"
+    assert schemas["/tf"] == "foxglove.FrameTransforms"
+    assert schemas["/drone/ehgo"] == "ehgo_sitl.drone.ehgo"
+    times = [m.log_time for m in msgs["/drone/truth"]]
+    assert times == [round(x * 1e9) for x in t]      # vehicle time, ns
+    ehgo = json.loads(msgs["/drone/ehgo"][3].data)
+    assert ehgo["t_s"] == 0.3 and len(ehgo["sigma_rho_hat"]) == 3
+    phases = [json.loads(m.data)["phase"] for m in msgs["/supervisor/state"]]
+    assert phases[0] != phases[-1]
+
+
+def _tlog(path, msgs):
+    """A tlog as the vehicle writes one: each frame after its 8-byte wall time (us)."""
+    mav = {}
+    with open(path, "wb") as f:
+        for i, (src, comp, m) in enumerate(msgs):
+            link = mav.setdefault((src, comp), MAV.MAVLink(None, srcSystem=src,
+                                                           srcComponent=comp))
+            f.write(struct.pack(">Q", 1_700_000_000_000_000 + i * 1000) + m.pack(link))
+            link.seq = (link.seq + 1) % 256
+
+
+def test_run_folder_to_mcap(tmp_path):
+    nan = math.nan
+    n = 100
+    with open(tmp_path / "drone1_truth.csv", "w") as f:
+        f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,contact,mode,armed\n")
+        for k in range(n):
+            f.write(f"{k / 100:.3f},{k * 0.01},0,-1,1,0,0,0,0,0.5,0,0,0,0,AUTO.LOITER,1\n")
+        f.write("1.000,0.5,0")                     # a torn last line (killed process)
+    with open(tmp_path / "rover2_truth.csv", "w") as f:
+        f.write("t_s,x,y,z,vx,vy,vz,mode\n")
+        for k in range(n):
+            f.write(f"{k / 100:.3f},2,0,-0.3,0.3,0,0,AUTO\n")
+    msgs = []
+    for k in range(n):
+        msgs.append((1, 191, MAV.MAVLink_odometry_message(
+            k * 10_000, 1, 12, k * 0.01, 0, -1, [1, 0, 0, 0], nan, nan, nan, nan, nan, nan,
+            [nan] * 21, [nan] * 21, 0, 6, 100)))
+        msgs.append((1, 191, MAV.MAVLink_landing_target_message(
+            k * 10_000, 2, 1, 0, 0, 0, 0.6, 0.6, 2, 0, -0.3, [1, 0, 0, 0], 3, 1)))
+        if k % 10 == 0:
+            msgs.append((1, 1, MAV.MAVLink_local_position_ned_message(
+                k * 10, k * 0.01, 0, -1, 1, 0, 0)))
+            for name in (b"SIG_RHO", b"VSIG_XI", b"ROV_VEL", b"ROV_ACC", b"ROV_JERK"):
+                msgs.append((1, 1, MAV.MAVLink_debug_vect_message(name, k * 10_000, 0.1, 0.2,
+                                                                  0.3)))
+        if k % 50 == 0:
+            msgs.append((1, 1, MAV.MAVLink_heartbeat_message(2, 12, 129, 4 << 16 | 3 << 24,
+                                                             4, 3)))
+            msgs.append((2, 1, MAV.MAVLink_heartbeat_message(10, 12, 129, 0, 4, 3)))
+    _tlog(tmp_path / "drone1.tlog", msgs)
+    out, counts = export_run(tmp_path)
+    assert out == tmp_path / "flight.mcap"
+    got, schemas, m = _read(out)
+    assert got == counts
+    for t in ("/drone/truth", "/rover/truth", "/drone/mocap", "/rover/mocap"):
+        assert got[t] == n, (t, got)
+    assert got["/drone/ehgo"] == got["/drone/estimate"] == 10
+    assert got["/vehicle/mode"] == 2                 # the drone's only, not the rover's
+    mode = json.loads(m["/vehicle/mode"][0].data)
+    assert mode["mode"] == "AUTO.LOITER" and mode["armed"] is True
+    est = json.loads(m["/drone/estimate"][5].data)
+    assert est["t_s"] == 0.5 and abs(est["p_err_m"]) < 1e-9
+    assert [x.log_time for x in m["/drone/mocap"]] == [k * 10_000_000 for k in range(n)]
+    # a second export beside a flight.mcap (the live one of gcs up) leaves it alone
+    out2, _ = export_run(tmp_path)
+    assert out2 == tmp_path / "flight_from_logs.mcap"
+
+
+def test_foxglove_layout_opens_every_channel():
+    """configs/foxglove/layout.json: each panel reads a channel the flight log has, and
+    between them they show every channel but the transforms."""
+    from conftest import ROOT
+    from sitl_vehicle.flightlog.channels import JSON_TOPICS, POSE_TOPICS
+    layout = json.loads((ROOT / "configs" / "foxglove" / "layout.json").read_text())
+    panels = layout["configById"]
+    used = set()
+    for pid, cfg in panels.items():
+        if pid.startswith("3D!"):
+            used |= set(cfg["topics"])
+        elif pid.startswith("Plot!"):
+            used |= {p["value"].split(".", 1)[0] for p in cfg["paths"]}
+        elif pid.startswith("RawMessages!"):
+            used.add(cfg["topicPath"])
+    known = set(JSON_TOPICS) | set(POSE_TOPICS) | {"/scene", "/tf"}
+    assert used <= known, used - known
+    assert set(JSON_TOPICS) | {"/scene", "/drone/truth", "/drone/mocap"} <= used
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
