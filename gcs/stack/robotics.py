@@ -32,12 +32,24 @@ def add_up_args(p) -> None:
 def mocap_sets(args) -> tuple[list[str], list[str]]:
     """(--set for each vehicle, --set for the bridge) of --mocap-format / --mocap-layout."""
     veh, br = [], []
-    for key in ("format", "layout"):
-        v = getattr(args, f"mocap_{key}", None)
+    fmt = scenario_format(args)
+    for i, key in enumerate(("format", "layout")):
+        v = getattr(args, f"mocap_{key}", None) or (fmt[i] if fmt else None)
         if v:
             veh.append(f"mocap_out.{key}={v}")
             br += [f"source.drone.{key}={v}", f"source.rover.{key}={v}"]
     return veh, br
+
+
+def scenario_format(args) -> tuple[str, str] | None:
+    """The [mocap_out] of the scenario of ``gcs up --scenario`` (the bridge follows it)."""
+    if not getattr(args, "scenario", None):
+        return None
+    from sitl_vehicle.config import ConfigError, load_scenario
+    try:
+        return load_scenario(args.scenario).mocap_format
+    except (ConfigError, OSError):
+        return None               # (the vehicle says why, with the file and the key)
 
 
 def apply(args, drone: list[str], rover: list[str], bridge: list[str]) -> None:

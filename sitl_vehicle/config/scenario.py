@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from sitl_vehicle.config.model import GainParams, GuidanceParams, VehicleParams, _load_refs
+from sitl_vehicle.config.ros2 import FORMATS, LAYOUTS
 from sitl_vehicle.config.tables import ConfigError, read_toml, _Table
 from sitl_vehicle.config.world import (DEFAULT_ATTITUDE_ESTIMATE, DEFAULT_MOCAP,
                                        DEFAULT_MOCAP_RATE_HZ, AttitudeEstimate,
@@ -49,6 +50,10 @@ class Scenario:
     # [params]: vehicle parameters by their MAVLink names (EHGO_EV_DELAY = 50.0), as a
     # ground station would set them; checked against the parameter list when flown
     params: tuple[tuple[str, float], ...] = ()
+    # [mocap_out]: how the processes' emulators publish it on zenoh and the bridge reads
+    # it (format "own" | "ros2", layout "ros2dds" | "rmw_zenoh"; config/ros2.py); the
+    # lockstep runner has no zenoh and flies the same either way. None: the configs'.
+    mocap_format: tuple[str, str] | None = None
 
     @property
     def ticks_per_control(self) -> int:
@@ -164,11 +169,21 @@ def load_scenario(path: str | Path, overrides: list[str] | None = None,
         attitude_estimate=(DEFAULT_ATTITUDE_ESTIMATE if att is None
                            else _attitude_estimate(att)),
         params=_params(top.optional_table("params")),
+        mocap_format=_mocap_format(top.optional_table("mocap_out")),
     )
     sim.done(), ini.done(), mis.done()
     top.done()
     _check(sc, refs["gains"])
     return sc
+
+
+def _mocap_format(t: _Table | None) -> tuple[str, str] | None:
+    if t is None:
+        return None
+    out = (t.string("format", FORMATS),
+           t.string("layout", LAYOUTS) if "layout" in t.data else "ros2dds")
+    t.done()
+    return out
 
 
 def _params(t: _Table | None) -> tuple[tuple[str, float], ...]:

@@ -281,11 +281,14 @@ def rover_with_scenario(cfg: RoverSitlConfig, sc) -> RoverSitlConfig:
     """The rover in a scenario's world: its path (driven from the start, from where the
     path begins), platform and motion capture."""
     import dataclasses
+
+    from sitl_vehicle.world.setup import with_mocap_format
     start = make_path(sc.rover, np.random.default_rng(0)).pva(0.0)[0:2]
     return dataclasses.replace(cfg, path=sc.rover, platform_z_m=sc.rover.platform_z_m,
                                initial_position_ned_m=tuple(map(float, start)),
                                start_mode="AUTO", mocap=sc.rover_mocap,
-                               mocap_rate_hz=sc.rover_mocap_rate_hz)
+                               mocap_rate_hz=sc.rover_mocap_rate_hz,
+                               mocap_out=with_mocap_format(cfg.mocap_out, sc))
 
 
 def main_rover(args) -> int:

@@ -48,7 +48,15 @@ def sitl_with_scenario(cfg, sc: Scenario):
         disturbance=sc.disturbance, initial_position_ned_m=tuple(sc.initial_position_ned_m),
         platform_half_size_m=sc.rover.platform_half_size_m, mocap=sc.mocap,
         mocap_rate_hz=sc.mocap_rate_hz, attitude_estimate=sc.attitude_estimate,
-        control_hz=sc.control_hz, physics_hz=sc.physics_hz)
+        control_hz=sc.control_hz, physics_hz=sc.physics_hz,
+        mocap_out=with_mocap_format(cfg.mocap_out, sc))
+
+
+def with_mocap_format(src, sc: Scenario):
+    """A process's [mocap_out] with the scenario's [mocap_out] format and layout."""
+    if sc.mocap_format is None:
+        return src
+    return dataclasses.replace(src, format=sc.mocap_format[0], layout=sc.mocap_format[1])
 
 
 def core_setup(vehicle, params: ParamStore, control_hz: int, world: WorldSetup) -> CoreSetup:

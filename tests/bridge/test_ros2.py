@@ -242,3 +242,30 @@ def test_relay_forwards_ros2_poses_and_refuses_bad_ones_over_zenoh():
         zs_m.close()
         zs_b.close()
         vehicle.close()
+
+
+def test_scenario_mocap_out_sets_the_vehicles_and_the_bridge():
+    """A scenario's [mocap_out] (configs/scenarios/ros2_mocap.toml): the drone's and the
+    rover's emulators publish ROS 2 and gcs up sets the bridge to read it; a bad format
+    names the key and the allowed values."""
+    import argparse
+
+    from gcs.stack.robotics import mocap_sets
+    from sitl_vehicle.config import load_drone_sitl, load_rover_sitl, load_scenario
+    from sitl_vehicle.processes.rover import rover_with_scenario
+    from sitl_vehicle.world.setup import sitl_with_scenario
+    f = ROOT / "configs" / "scenarios" / "ros2_mocap.toml"
+    sc = load_scenario(f)
+    assert sc.mocap_format == ("ros2", "ros2dds")
+    assert load_scenario(ROOT / "configs" / "scenarios" / "experiment_like.toml").mocap_format \
+        is None
+    sitl = ROOT / "configs" / "sitl"
+    assert sitl_with_scenario(load_drone_sitl(sitl / "drone.toml"), sc).mocap_out.format == "ros2"
+    assert rover_with_scenario(load_rover_sitl(sitl / "rover.toml"), sc).mocap_out.format == "ros2"
+    veh, br = mocap_sets(argparse.Namespace(scenario=str(f), mocap_format=None,
+                                            mocap_layout=None))
+    assert "source.drone.format=ros2" in br and "source.rover.format=ros2" in br
+    assert mocap_sets(argparse.Namespace(scenario=None, mocap_format=None,
+                                         mocap_layout=None)) == ([], [])
+    with pytest.raises(ConfigError, match="'mocap_out.format' = 'ros3' is not one of own, ros2"):
+        load_scenario(f, ["mocap_out.format=ros3"])
