@@ -91,6 +91,12 @@ def _rule(rid: str, kinds, flow: str, keys) -> dict:
             "key_exprs": list(keys)}
 
 
+def ros2_keys(ns: str) -> list[str]:
+    """The keys of the session's ROS 2 motion capture (gcs up --mocap-format ros2):
+    zenoh-bridge-ros2dds's (inside the namespace) and rmw_zenoh's (behind a domain id)."""
+    return [f"{ns}/vrpn_mocap/**", f"*/{ns}/vrpn_mocap/**"]
+
+
 def acl(ns: str, members=ROLES) -> dict:
     """zenoh's access control for namespace ``ns``: nothing is allowed but what a role
     needs. What comes in is judged by the sender's role (the common name of its
@@ -98,7 +104,7 @@ def acl(ns: str, members=ROLES) -> dict:
     so a wrong role can listen but never publish into another role's keys."""
     n = ns
     grants = [  # (rule, messages, keys, roles that may send them)
-        ("mocap", ["put"], [f"{n}/mocap/**"], ["drone", "rover", "mocap"]),
+        ("mocap", ["put"], [f"{n}/mocap/**", *ros2_keys(n)], ["drone", "rover", "mocap"]),
         ("vehicle state", ["put"], [f"{n}/truth/**", f"{n}/lockstep/tick",
                                     f"{n}/lockstep/done/**"], ["drone", "rover"]),
         ("bridge state", ["put"], [f"{n}/landing/state", f"{n}/bridge/stats"], ["bridge"]),
@@ -106,11 +112,11 @@ def acl(ns: str, members=ROLES) -> dict:
         ("supervisor serve", ["declare_queryable", "reply"], [f"{n}/landing/request"],
          ["bridge"]),
         ("subscribe", ["declare_subscriber", "declare_liveliness_subscriber",
-                       "liveliness_query"], [f"{n}/**"], list(members)),
+                       "liveliness_query"], [f"{n}/**", *ros2_keys(n)[1:]], list(members)),
     ] + [(f"alive {r}", ["liveliness_token", "reply"], [f"{n}/lockstep/alive/{r}"], [r])
          for r in ("drone", "rover", "bridge", "gcs")]
     rules = [_rule(rid, kinds, "ingress", keys) for rid, kinds, keys, _ in grants]
-    rules.append(_rule("deliver", ALL_KINDS, "egress", [f"{n}/**"]))
+    rules.append(_rule("deliver", ALL_KINDS, "egress", [f"{n}/**", *ros2_keys(n)[1:]]))
     policies = [{"id": rid, "rules": [rid], "subjects": [r for r in who if r in members]}
                 for rid, _, _, who in grants]
     policies.append({"id": "deliver", "rules": ["deliver"], "subjects": list(members)})

@@ -144,3 +144,41 @@ def test_foxglove_layout_opens_every_channel():
     def leaves(node):
         return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
     assert sorted(leaves(layout["layout"])) == sorted(panels)
+
+
+def test_live_server_delivers_the_pose_channels_at_their_rate():
+    """The Foxglove WebSocket server of a FlightLog (loopback, an ephemeral port) and a
+    client speaking Foxglove's protocol (tests/foxglove_ws.py): the four pose channels,
+    logged at 100 Hz, arrive at 90 % of that or more, and nothing else is sent."""
+    import threading
+    import time
+
+    from foxglove_ws import collect
+    from sitl_vehicle.flightlog.channels import FlightLog, POSE_TOPICS
+    log = FlightLog(None, port=0)
+    stop = threading.Event()
+
+    def publish():
+        k, t0 = 0, time.monotonic()
+        while not stop.is_set():
+            t_ns = k * 10_000_000
+            for body in ("drone", "rover"):
+                log.pose(body, "truth", t_ns, (0.01 * k, 0.0, -1.0))
+                log.pose(body, "mocap", t_ns, (0.01 * k, 0.0, -1.0))
+            k += 1
+            time.sleep(max(0.0, t0 + k * 0.01 - time.monotonic()))
+
+    th = threading.Thread(target=publish, daemon=True)
+    th.start()
+    try:
+        got, schemas = collect(f"ws://127.0.0.1:{log.port}", POSE_TOPICS, 2.0)
+    finally:
+        stop.set()
+        th.join(5)
+        log.close()
+    for t in POSE_TOPICS:
+        ts = got[t]
+        assert schemas[t] == "foxglove.PoseInFrame"
+        assert len(ts) >= 0.9 * 100 * 1.5, (t, len(ts))        # 2 s of wall at 100 Hz
+        steps = np.diff(ts)
+        assert (steps == 10_000_000).mean() >= 0.9, f"{t}: gaps {sorted(set(steps))[:5]}"
