@@ -147,10 +147,10 @@ class MocapRelay:
         now = time.monotonic()
         if now - self._said.get((body, kind), -math.inf) >= NOTICE_S:
             self._said[(body, kind)] = now
+            n = getattr(st, "decode_errors" if kind == "malformed" else kind)
             if len(self.notices) < 20:
-                self.notices.append(f"{body} motion capture refused ({kind}, "
-                                    f"{getattr(st, 'decode_errors' if kind == 'malformed' else kind)}"
-                                    f" so far) on {self.keys[body]}: {why}")
+                self.notices.append(f"{body} motion capture refused ({kind}, {n} so far) "
+                                    f"on {self.keys[body]}: {why}")
 
     def processed(self, body: str, seq: int, t_us: float) -> bool:
         """Has the pose of this sequence number (own payload) or capture time (ROS 2)

@@ -14,6 +14,7 @@ from gcs.commands.logs import plot_run
 from gcs.commands.mission import in_lockstep
 from gcs.stack.session import (cmd_down, held, link_for, save_session, session_path, speed_text,
                       start_system)
+from gcs.stack.robotics import announce
 from gcs.stack.supervisor import close_zenoh
 
 ROBOTICS_KEYS = ("mocap_format", "mocap_layout", "foxglove", "no_mcap")   # robotics.py
@@ -38,6 +39,7 @@ def cmd_demo(args) -> int:
     rc = EXIT_FAILED
     try:
         say(f"demo: up in {time.monotonic() - t0:.1f} s; logs in {session['run_dir']}")
+        announce(session)                       # --foxglove: where to connect
 
         def fly():
             do_takeoff(session, g, session["drone_id"], args.alt)

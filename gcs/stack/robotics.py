@@ -79,3 +79,21 @@ def recorder_argv(args, ports: dict, run_dir: Path, zenoh_proto: str = "tcp",
     if zenoh_config:
         argv += ["--zenoh-config", zenoh_config]
     return argv
+
+
+def announce(session: dict) -> str | None:
+    """Where the live Foxglove view is (the flight-log process's READY line), said."""
+    from gcs.common import say
+    p = next((p for p in session.get("procs", []) if p["name"] == "flightlog"), None)
+    if p is None:
+        return None
+    try:
+        text = Path(p["log"]).read_text(errors="replace")
+    except OSError:
+        return None
+    url = next((w.split("=", 1)[1] for line in text.splitlines() if line.startswith("READY")
+                for w in line.split() if w.startswith("foxglove=")), None)
+    if url:
+        say(f"  foxglove: open a Foxglove WebSocket connection to {url}, layout "
+            "configs/foxglove/layout.json")
+    return url

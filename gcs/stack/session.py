@@ -113,6 +113,7 @@ def cmd_up(args) -> int:
             "'gcs mission run' starts it, so the same seed and mission fly the same")
     for p in session["procs"]:
         say(f"  {p['name']:7s} pid {p['pid']:7d}  log {p['log']}")
+    robotics.announce(session)                  # --foxglove: where to connect
     return EXIT_OK
 
 
