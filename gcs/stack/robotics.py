@@ -21,10 +21,10 @@ def add_up_args(p) -> None:
     p.add_argument("--mocap-layout", choices=("ros2dds", "rmw_zenoh"), default=None,
                    help="with --mocap-format ros2: zenoh keys as zenoh-bridge-ros2dds "
                         "(the topic) or rmw_zenoh (domain/topic/type/hash) make them")
-    p.add_argument("--foxglove", nargs="?", type=int, const=FOXGLOVE_PORT, default=None,
+    p.add_argument("--foxglove", nargs="?", type=int, const=-1, default=None,
                    metavar="PORT", help="serve the flight live to Foxglove on "
-                   f"ws://127.0.0.1:PORT (default {FOXGLOVE_PORT}); layout: "
-                   "configs/foxglove/layout.json")
+                   f"ws://127.0.0.1:PORT (default {FOXGLOVE_PORT} + the --instance); "
+                   "layout: configs/foxglove/layout.json")
     p.add_argument("--no-mcap", action="store_true",
                    help="no flight.mcap (and no flight-log process) in the run folder")
 
@@ -67,6 +67,8 @@ def recorder_argv(args, ports: dict, run_dir: Path, zenoh_proto: str = "tcp",
     """The flight-log process (sitl_vehicle/flightlog/live.py): flight.mcap in the run
     folder and, with --foxglove, the live server; None with --no-mcap and no server."""
     port = getattr(args, "foxglove", None)
+    if port == -1:                  # --foxglove without a port
+        port = FOXGLOVE_PORT + (getattr(args, "instance", 0) or 0)
     if getattr(args, "no_mcap", False) and port is None:
         return None
     argv = [sys.executable, "-m", "sitl_vehicle.flightlog.live", "--namespace", "sitl",

@@ -7,7 +7,7 @@ shows up as up and the plots read the vehicle's own numbers.
 | topic | schema | rate | what |
 |---|---|---|---|
 | /tf | foxglove.FrameTransforms | with each pose | world -> ned, ned -> drone, ned -> rover (truth) |
-| /drone/truth, /rover/truth | foxglove.PoseInFrame | 100 Hz | the world's truth |
+| /drone/truth, /rover/truth | foxglove.PoseInFrame | 100 Hz | the world's truth (live: the truth payload has no attitude, the motion capture's is shown) |
 | /drone/mocap, /rover/mocap | foxglove.PoseInFrame | 100 Hz | the motion capture (as relayed) |
 | /scene | foxglove.SceneUpdate | 10 Hz | drone, rover and platform, reference, z-offset target, trails |
 | /drone/estimate | JSON | telemetry | the vehicle's position and velocity estimate beside the truth |
