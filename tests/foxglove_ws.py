@@ -10,9 +10,11 @@ import time
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 
-def collect(url: str, topics: list[str], seconds: float, connect_timeout: float = 10.0):
+def collect(url: str, topics: list[str], seconds: float, connect_timeout: float = 10.0,
+            min_count: int = 0, max_seconds: float | None = None):
     """({topic: [log time ns, ...]}, {topic: schemaName}) received for ``seconds`` (wall)
-    after subscribing to ``topics``."""
+    after subscribing to ``topics``, and on (up to ``max_seconds``) until every topic
+    has ``min_count`` messages (a loaded machine's slower vehicle clock)."""
     from websockets.sync.client import connect
     got: dict[str, list[int]] = {t: [] for t in topics}
     schemas: dict[str, str] = {}
@@ -39,8 +41,10 @@ def collect(url: str, topics: list[str], seconds: float, connect_timeout: float 
             schemas[t] = channels[t].get("schemaName", "")
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [
             {"id": i, "channelId": channels[t]["id"]} for i, t in subs.items()]}))
-        t_end = time.monotonic() + seconds
-        while time.monotonic() < t_end:
+        t0 = time.monotonic()
+        t_end, t_max = t0 + seconds, t0 + max(seconds, max_seconds or seconds)
+        while time.monotonic() < t_end or (
+                time.monotonic() < t_max and min(map(len, got.values())) < min_count):
             try:
                 msg = ws.recv(timeout=0.2)
             except TimeoutError:

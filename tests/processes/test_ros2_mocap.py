@@ -53,16 +53,19 @@ def test_ros2_mocap_lands_on_the_rover_refuses_bad_poses_and_logs_mcap(tmp_path)
         # live: a Foxglove client gets every pose channel at >= 90 % of its 100 Hz (in
         # vehicle time, the messages' log times: the machine's load slows the clock, not
         # the share delivered)
-        got, schemas = collect(f"ws://127.0.0.1:{port}", POSE_TOPICS + ["/scene"], 4.0,
-                               connect_timeout=30.0)
+        got, schemas = collect(f"ws://127.0.0.1:{port}", POSE_TOPICS, 3.0,
+                               connect_timeout=30.0, min_count=300, max_seconds=60.0)
+        scene, scene_schema = collect(f"ws://127.0.0.1:{port}", ["/scene"], 1.0,
+                                      min_count=10, max_seconds=60.0)
         for t in POSE_TOPICS:
             ts = got[t]
             assert schemas[t] == "foxglove.PoseInFrame"
-            assert len(ts) > 50, (t, len(ts))
+            assert len(ts) >= 300, (t, len(ts))
             span = (ts[-1] - ts[0]) / 1e9
             rate = (len(ts) - 1) / span
             assert rate >= 0.9 * 100.0, f"{t}: {rate:.1f} Hz over {span:.2f} s"
-        assert schemas["/scene"] == "foxglove.SceneUpdate" and len(got["/scene"]) > 5
+        assert scene_schema["/scene"] == "foxglove.SceneUpdate"
+        assert len(scene["/scene"]) >= 10
 
         r = gcs(session, "takeoff", "--alt", "1.5")
         assert r.returncode == 0, r.stdout + r.stderr
