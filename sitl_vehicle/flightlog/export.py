@@ -2,8 +2,9 @@
 logs (``drone<N>_truth.csv``, ``rover<M>_truth.csv``, 100 Hz) and the drone's tlog
 (the motion capture it received from the bridge as ODOMETRY and LANDING_TARGET, its
 mode, estimates and EHGO stream), merged in vehicle time into the channels of
-channels.py. Not in the logs, so not in the file: the bridge's statistics and the
-supervisor's state (on zenoh only; ``gcs up`` records them live)."""
+channels.py; ``/mocap/stats`` (rate and age per body, each second) is computed from the
+motion capture received. Not in the logs, so not in the file: the supervisor's state
+(on zenoh only; ``gcs up`` records it live)."""
 from __future__ import annotations
 
 import csv
@@ -89,8 +90,18 @@ def export_run(run: Path, out: Path | None = None) -> tuple[Path, dict]:
     events.sort(key=lambda e: (e[0], e[1]))
     log = FlightLog(out)
     feed = Feed(log, drone_id=sysid)
+    rx: dict[str, list[int]] = {"drone": [], "rover": []}   # motion capture as it arrived
+    next_stats = 1_000_000_000
     try:
         for t_ns, _, kind, x in events:
+            if t_ns >= next_stats:         # the bridge's statistics, as they would have read
+                next_stats += 1_000_000_000 * max(1, (t_ns - next_stats) // 1_000_000_000)
+                st = {"t_s": t_ns / 1e9}
+                for body, ts in rx.items():
+                    rx[body] = [t for t in ts if t_ns - t <= 1_000_000_000]
+                    st[body] = {"rate_hz": len(rx[body]),
+                                "age_s": (t_ns - ts[-1]) / 1e9 if ts else None}
+                log.record("/mocap/stats", t_ns, st)
             if kind == "truth":
                 body, p, v, q = x
                 if q is not None and body == "drone":
@@ -101,9 +112,11 @@ def export_run(run: Path, out: Path | None = None) -> tuple[Path, dict]:
             if typ == "ODOMETRY" and x.get_srcComponent() != 1:         # from the bridge
                 feed.on_mocap("drone", MocapPose(int(x.time_usec), 0, (x.x, x.y, x.z),
                                                  tuple(x.q)))
+                rx["drone"].append(t_ns)
             elif typ == "LANDING_TARGET" and x.get_srcComponent() != 1:
                 feed.on_mocap("rover", MocapPose(int(x.time_usec), 0, (x.x, x.y, x.z),
                                                  tuple(x.q)))
+                rx["rover"].append(t_ns)
             else:
                 feed.on_mavlink(x)
         return out, dict(log.counts)

@@ -117,6 +117,21 @@ def test_run_folder_to_mcap(tmp_path):
     est = json.loads(m["/drone/estimate"][5].data)
     assert est["t_s"] == 0.5 and abs(est["p_err_m"]) < 1e-9
     assert [x.log_time for x in m["/drone/mocap"]] == [k * 10_000_000 for k in range(n)]
+    n_mocap = sum(1 for m_ in msgs if m_[2].get_type() == "ODOMETRY")
+    assert n_mocap == n
+    # one more second of motion capture, then the statistics of each second: 100 Hz
+    with open(tmp_path / "drone1_truth.csv", "a") as f:
+        f.write("\n" + "".join(f"{k / 100:.3f},0,0,-1,0,0,0,0,0,0,0,0,0,0,AUTO.LOITER,1\n"
+                                for k in range(n, 2 * n + 1)))
+    msgs += [(1, 191, MAV.MAVLink_odometry_message(
+        k * 10_000, 1, 12, 0, 0, -1, [1, 0, 0, 0], nan, nan, nan, nan, nan, nan,
+        [nan] * 21, [nan] * 21, 0, 6, 100)) for k in range(n, 2 * n)]
+    _tlog(tmp_path / "drone1.tlog", msgs)
+    out3, _ = export_run(tmp_path, tmp_path / "again.mcap")
+    stats = [json.loads(x.data) for x in _read(out3)[2]["/mocap/stats"]]
+    assert [s["t_s"] for s in stats] == [1.0, 2.0]
+    assert [s["drone"]["rate_hz"] for s in stats] == [100, 100]
+    assert stats[1]["drone"]["age_s"] == 0.01 and stats[1]["rover"]["rate_hz"] == 0
     # a second export beside a flight.mcap (the live one of gcs up) leaves it alone
     out2, _ = export_run(tmp_path)
     assert out2 == tmp_path / "flight_from_logs.mcap"
