@@ -336,7 +336,9 @@ class Bridge:
 def replay(args) -> int:
     """Publish a recorded motion-capture CSV (t_s, body, x, y, z, qw, qx, qy, qz) onto
     the same keys, at its recorded pace times ``--speed``."""
-    from sitl_vehicle.codecs import MocapPose, encode_pose
+    from sitl_vehicle.codecs import MocapPose
+    from sitl_vehicle.config.ros2 import MocapSource, default_topic
+    from sitl_vehicle.ros2 import pose_out
     rows = []
     try:
         with open(args.file) as f:
@@ -374,12 +376,15 @@ def replay(args) -> int:
                 delay = (t - t_rec0) / args.speed - (time.monotonic() - t_wall0)
                 if delay > 0:
                     time.sleep(delay)
-                key = f"{args.namespace}/mocap/{body}/pose"
-                if key not in pubs:
-                    pubs[key] = zs.declare_publisher(key)
+                if body not in pubs:            # own payload or ROS 2 (--mocap-format)
+                    key, enc = pose_out(MocapSource(format=args.mocap_format,
+                                                    layout=args.mocap_layout,
+                                                    topic=default_topic(args.namespace, body),
+                                                    name=body), args.namespace, body)
+                    pubs[body] = (zs.declare_publisher(key), enc)
                 seq[body] = seq.get(body, 0) + 1
-                pubs[key].put(encode_pose(MocapPose(int(t * 1e6), seq[body], (x, y, z),
-                                                    (qw, qx, qy, qz))))
+                pub, enc = pubs[body]
+                pub.put(enc(MocapPose(int(t * 1e6), seq[body], (x, y, z), (qw, qx, qy, qz))))
             if not args.loop:
                 return 0
     finally:
@@ -398,6 +403,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.add_argument("--connect", action="append", default=[])
         ap.add_argument("--zenoh-config", help="a zenoh config file: in a secured session "
                         "the motion-capture source's, RUN/secure/zenoh-mocap.json5")
+        ap.add_argument("--mocap-format", choices=("own", "ros2"), default="own",
+                        help="publish the project's payload (own) or ROS 2 PoseStamped in "
+                             "CDR, ENU, on /<namespace>/vrpn_mocap/<body>/pose (ros2)")
+        ap.add_argument("--mocap-layout", choices=("ros2dds", "rmw_zenoh"), default="ros2dds",
+                        help="with --mocap-format ros2: the zenoh key as "
+                             "zenoh-bridge-ros2dds or rmw_zenoh make it")
         return replay(ap.parse_args(argv[1:]))
     ap = argparse.ArgumentParser(prog="sitl-bridge", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -269,3 +269,43 @@ def test_scenario_mocap_out_sets_the_vehicles_and_the_bridge():
                                          mocap_layout=None)) == ([], [])
     with pytest.raises(ConfigError, match="'mocap_out.format' = 'ros3' is not one of own, ros2"):
         load_scenario(f, ["mocap_out.format=ros3"])
+
+
+@pytest.mark.processes
+def test_replay_publishes_a_recording_as_ros2(tmp_path):
+    """sitl-bridge replay --mocap-format ros2 --mocap-layout rmw_zenoh: a recorded CSV
+    (NED) comes out as PoseStamped in CDR on rmw_zenoh's keys, ENU, and reads back."""
+    import subprocess
+    import sys
+
+    from harness import wait_for
+    csv = tmp_path / "rec.csv"
+    rows = [(0.01 * k, "drone" if k % 2 else "rover", 0.1 * k, -0.2 * k, -1.0)
+            for k in range(20)]
+    csv.write_text("t_s,body,x,y,z,qw,qx,qy,qz\n" + "".join(
+        f"{t},{b},{x},{y},{z},1,0,0,0\n" for t, b, x, y, z in rows))
+    port = _free_port()
+    got = []
+    p = subprocess.Popen([sys.executable, "-m", "bridge.main", "replay", str(csv), "--loop",
+                          "--mocap-format", "ros2", "--mocap-layout", "rmw_zenoh",
+                          "--listen", f"tcp/127.0.0.1:{port}"], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert "READY" in p.stdout.readline()
+        zs = open_session(connect=[f"tcp/127.0.0.1:{port}"])
+        sub = zs.declare_subscriber("0/sitl/vrpn_mocap/*/pose/**", lambda s: got.append(
+            (str(s.key_expr), bytes(s.payload.to_bytes()))))
+        wait_for(lambda: len(got) >= 60, 30, "60 replayed ROS 2 poses")
+        sub.undeclare()
+        zs.close()
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+    want = {(round(t * 1e6), b): (x, y, z) for t, b, x, y, z in rows}
+    for key, data in got:
+        body = key.split("/")[3]
+        assert key.startswith(f"0/sitl/vrpn_mocap/{body}/pose/geometry_msgs::msg::dds_::"
+                              "PoseStamped_/RIHS01_")
+        d = ros2.decode(data, MocapSource(format="ros2", topic="/x", name=body,
+                                          frame_id="world"))
+        assert np.allclose(d.p_ned_m, want[(d.t_us, body)], atol=1e-12)
