@@ -151,7 +151,12 @@ def main(argv=None) -> int:
     if not args.mcap and args.foxglove is None:
         print("error: nothing to do: give --mcap FILE and/or --foxglove PORT", file=sys.stderr)
         return 2
-    return Recorder(args).run()
+    try:
+        rec = Recorder(args)
+    except Exception as e:          # the port taken, the file not writable, ...
+        print(f"error: flight log: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    return rec.run()
 
 
 if __name__ == "__main__":
