@@ -197,3 +197,27 @@ def test_live_server_delivers_the_pose_channels_at_their_rate():
         assert len(ts) >= 0.9 * 100 * 1.5, (t, len(ts))        # 2 s of wall at 100 Hz
         steps = np.diff(ts)
         assert (steps == 10_000_000).mean() >= 0.9, f"{t}: gaps {sorted(set(steps))[:5]}"
+
+
+def test_gcs_log_export_mcap(tmp_path, capsys):
+    """`gcs log export RUN --mcap` (exit 0, what it wrote), `--csv --mcap` both, and
+    neither: bad input, exit 2, saying what to give; a run without logs: exit 1."""
+    from gcs import cli
+    with open(tmp_path / "drone1_truth.csv", "w") as f:
+        f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw\n" + "".join(
+            f"{k / 100:.2f},0,0,-1,0,0,0,0,0,0\n" for k in range(50)))
+    _tlog(tmp_path / "drone1.tlog", [(1, 1, MAV.MAVLink_heartbeat_message(
+        2, 12, 129, 4 << 16 | 3 << 24, 4, 3))])
+    assert cli.main(["log", "export", str(tmp_path), "--mcap"]) == 0
+    out = capsys.readouterr().out
+    assert f"-> {tmp_path / 'flight.mcap'}" in out and "/drone/truth 50" in out
+    assert _read(tmp_path / "flight.mcap")[0]["/drone/truth"] == 50
+    assert cli.main(["log", "export", str(tmp_path), "--csv", "--mcap"]) == 0
+    out = capsys.readouterr().out
+    assert "flight_from_logs.mcap" in out and (tmp_path / "drone1_csv" / "HEARTBEAT.csv").exists()
+    assert cli.main(["log", "export", str(tmp_path)]) == 2
+    assert "--csv and/or --mcap" in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli.main(["log", "export", str(empty), "--mcap"]) == 1
+    assert "no drone*_truth.csv nor drone*.tlog" in capsys.readouterr().err
