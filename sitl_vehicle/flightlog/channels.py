@@ -6,7 +6,7 @@ shows up as up and the plots read the vehicle's own numbers.
 
 | topic | schema | rate | what |
 |---|---|---|---|
-| /tf | foxglove.FrameTransforms | with each pose | world -> ned, ned -> drone, ned -> rover (truth) |
+| /tf | foxglove.FrameTransforms | 10 Hz | world -> ned, ned -> drone, ned -> rover (truth) |
 | /drone/truth, /rover/truth | foxglove.PoseInFrame | 100 Hz | the world's truth (live: the truth payload has no attitude, the motion capture's is shown) |
 | /drone/mocap, /rover/mocap | foxglove.PoseInFrame | 100 Hz | the motion capture (as relayed) |
 | /scene | foxglove.SceneUpdate | 10 Hz | drone, rover and platform, reference, z-offset target, trails |
@@ -24,7 +24,7 @@ from collections import deque
 
 S = math.sqrt(0.5)
 Q_ENU_NED = (0.0, S, S, 0.0)          # w, x, y, z: NED vectors into ENU (pi about (1, 1, 0))
-TRAIL_N = 300                          # points of each trail (30 s at the scene's 10 Hz)
+TRAIL_N, TRAIL_EVERY = 120, 3          # points of each trail: 36 s, a point every 0.3 s
 SCENE_PERIOD_NS = 100_000_000
 PLATFORM_M = (0.6, 0.6, 0.05)
 JSON_TOPICS = ("/drone/estimate", "/drone/ehgo", "/vehicle/mode", "/supervisor/state",
@@ -72,6 +72,7 @@ class FlightLog:
         self.trails = {"drone": deque(maxlen=TRAIL_N), "rover": deque(maxlen=TRAIL_N)}
         self.last = {}                        # body -> (p, q) of its latest truth
         self.next_scene = -1
+        self.n_scenes = 0
         self.reference = None                 # NED, when known
         self.target = None
 
@@ -104,13 +105,6 @@ class FlightLog:
                                                  pose=self._pose(p_ned, q_wxyz)), log_time=int(t_ns))
         self._count(topic)
         if kind == "truth":
-            m = self.m
-            self.tf.log(m.FrameTransforms(transforms=[
-                m.FrameTransform(timestamp=ts, parent_frame_id="ned", child_frame_id=body,
-                                 translation=m.Vector3(x=p_ned[0], y=p_ned[1], z=p_ned[2]),
-                                 rotation=m.Quaternion(w=q_wxyz[0], x=q_wxyz[1], y=q_wxyz[2],
-                                                       z=q_wxyz[3]))]), log_time=int(t_ns))
-            self._count("/tf")
             self.last[body] = (tuple(p_ned), tuple(q_wxyz))
             if t_ns >= self.next_scene:
                 self.scene(t_ns)
@@ -136,14 +130,19 @@ class FlightLog:
         self.tf.log(m.FrameTransforms(transforms=[m.FrameTransform(
             timestamp=ts, parent_frame_id="world", child_frame_id="ned",
             translation=m.Vector3(), rotation=m.Quaternion(w=Q_ENU_NED[0], x=Q_ENU_NED[1],
-                                                           y=Q_ENU_NED[2], z=Q_ENU_NED[3]))]),
-            log_time=int(t_ns))
+                                                           y=Q_ENU_NED[2], z=Q_ENU_NED[3]))] + [
+            m.FrameTransform(timestamp=ts, parent_frame_id="ned", child_frame_id=body,
+                             translation=m.Vector3(x=p[0], y=p[1], z=p[2]),
+                             rotation=m.Quaternion(w=q[0], x=q[1], y=q[2], z=q[3]))
+            for body, (p, q) in self.last.items()]), log_time=int(t_ns))
         self._count("/tf")
         ents = []
         colors = {"drone": m.Color(r=0.1, g=0.4, b=1.0, a=1.0),
                   "rover": m.Color(r=0.2, g=0.2, b=0.2, a=1.0)}
+        self.n_scenes += 1
         for body, (p, q) in self.last.items():
-            self.trails[body].append(p)
+            if self.n_scenes % TRAIL_EVERY == 1 or TRAIL_EVERY == 1:
+                self.trails[body].append(p)
             size = m.Vector3(x=0.35, y=0.35, z=0.08) if body == "drone" else \
                 m.Vector3(x=PLATFORM_M[0], y=PLATFORM_M[1], z=PLATFORM_M[2])
             ents.append(m.SceneEntity(

@@ -21,6 +21,7 @@ import sys
 import time
 
 os.environ.setdefault("MAVLINK20", "1")
+NICE = 5          # (its zenoh callbacks only queue, so a publisher never waits on it)
 
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
@@ -28,6 +29,25 @@ from sitl_vehicle.codecs import DecodeError, decode_pose, decode_truth  # noqa: 
 from sitl_vehicle.config.ros2 import MocapSource  # noqa: E402
 from sitl_vehicle.flightlog.channels import FlightLog  # noqa: E402
 from sitl_vehicle.flightlog.feed import Feed  # noqa: E402
+
+
+WANTED = {M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+          M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_DEBUG_VECT,
+          M.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT}
+
+
+def wanted_frames(data: bytes, sysid: int = 1) -> bytes:
+    """The MAVLink 2 frames of a datagram that the feed reads (the drone's messages of
+    WANTED), the rest dropped unparsed: the link forwards everything, and decoding it
+    all was most of this process's work."""
+    out, i, n = [], 0, len(data)
+    while i + 12 <= n and data[i] == 0xFD:
+        size = 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
+        msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+        if data[i + 5] == sysid and msgid in WANTED:
+            out.append(data[i:i + size])
+        i += size
+    return b"".join(out)
 
 
 def _body(key: str, after: str) -> str:
@@ -101,8 +121,8 @@ class Recorder:
                     except OSError:
                         pass
                 try:
-                    data = self.sock.recv(65535)
-                    for m in self.mav.parse_buffer(data) or []:
+                    data = wanted_frames(self.sock.recv(65535))
+                    for m in (self.mav.parse_buffer(data) or []) if data else ():
                         self.feed.on_mavlink(m)
                 except (socket.timeout, BlockingIOError):
                     pass
@@ -151,6 +171,10 @@ def main(argv=None) -> int:
     if not args.mcap and args.foxglove is None:
         print("error: nothing to do: give --mcap FILE and/or --foxglove PORT", file=sys.stderr)
         return 2
+    try:
+        os.nice(NICE)               # a logger: the vehicles and the ground station first
+    except OSError:
+        pass
     try:
         rec = Recorder(args)
     except Exception as e:          # the port taken, the file not writable, ...

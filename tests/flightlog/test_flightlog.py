@@ -50,7 +50,7 @@ def test_lockstep_series_to_mcap(tmp_path):
     assert got["/drone/mocap"] == n // 2
     assert got["/scene"] == 25 and got["/drone/ehgo"] == got["/drone/estimate"] == 25
     assert got["/supervisor/state"] == 4             # every 1 s and at the phase change
-    assert got["/tf"] == 2 * n + 25              # each body each tick, world->ned each scene
+    assert got["/tf"] == 25                      # world -> ned, ned -> bodies, with the scene
     assert schemas["/drone/truth"] == "foxglove.PoseInFrame"
     assert schemas["/scene"] == "foxglove.SceneUpdate"
     assert schemas["/tf"] == "foxglove.FrameTransforms"
@@ -221,3 +221,22 @@ def test_gcs_log_export_mcap(tmp_path, capsys):
     empty.mkdir()
     assert cli.main(["log", "export", str(empty), "--mcap"]) == 1
     assert "no drone*_truth.csv nor drone*.tlog" in capsys.readouterr().err
+
+
+def test_only_the_frames_the_feed_reads_are_parsed():
+    """The flight-log process drops the link's other messages unparsed (by msgid and
+    system id, signed frames stepped over whole)."""
+    from sitl_vehicle.flightlog.live import wanted_frames
+    from sitl_vehicle.mavlink.links import setup_signing
+    d, r = MAV.MAVLink(None, srcSystem=1, srcComponent=1), MAV.MAVLink(None, srcSystem=2,
+                                                                        srcComponent=1)
+    hb = MAV.MAVLink_heartbeat_message(2, 12, 129, 0, 4, 3)
+    att = MAV.MAVLink_attitude_message(1, 0, 0, 0, 0, 0, 0)
+    lp = MAV.MAVLink_local_position_ned_message(5, 1, 2, 3, 0, 0, 0)
+    s = MAV.MAVLink(None, srcSystem=1, srcComponent=1)
+    setup_signing(s, bytes(32), link_id=1, sign_outgoing=True)
+    data = att.pack(d) + hb.pack(r) + lp.pack(s) + hb.pack(d)
+    got = MAV.MAVLink(None).parse_buffer(wanted_frames(data)) or []
+    assert [(m.get_type(), m.get_srcSystem()) for m in got] == [
+        ("LOCAL_POSITION_NED", 1), ("HEARTBEAT", 1)]
+    assert wanted_frames(b"\xfe\x09junk") == b""
