@@ -22,6 +22,7 @@ import time
 
 os.environ.setdefault("MAVLINK20", "1")
 NICE = 5          # (its zenoh callbacks only queue, so a publisher never waits on it)
+MAX_QUEUE = 200_000   # zenoh samples waiting (about 4 min of a --speed 2 flight)
 
 from pymavlink.dialects.v20 import common as M  # noqa: E402
 
@@ -65,7 +66,13 @@ class Recorder:
         self.bad = 0
         ns = args.namespace
         self.zs = open_session([], args.connect, config=args.zenoh_config)
-        put = self.q.put
+        q, self.dropped = self.q, 0
+
+        def put(item):              # bounded: a starved logger drops, never grows for good
+            if q.qsize() < MAX_QUEUE:
+                q.put(item)
+            else:
+                self.dropped += 1
         keys = {f"{ns}/truth/*/state": "truth", f"{ns}/mocap/*/pose": "mocap",
                 f"{ns}/vrpn_mocap/*/pose": "ros2",              # zenoh-bridge-ros2dds
                 f"*/{ns}/vrpn_mocap/*/pose/**": "ros2",         # rmw_zenoh
@@ -151,7 +158,8 @@ class Recorder:
             except Exception:
                 pass
             print("flightlog stopped: " + json.dumps({"messages": self.log.counts,
-                                                      "undecodable": self.bad}), flush=True)
+                                                      "undecodable": self.bad,
+                                                      "dropped": self.dropped}), flush=True)
         return 0
 
 
