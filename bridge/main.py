@@ -83,7 +83,7 @@ class Bridge:
                                c["zenoh"].config or None)
         self.relay = MocapRelay(self.zs, c["namespace"], c["vehicle_port"], c["system_id"],
                                 c["rover_id"], c["drone_body"], c["rover_body"], c["max_age_s"],
-                                signing_key=c["signing_key"])
+                                signing_key=c["signing_key"], sources=c.get("sources"))
         ns = c["namespace"]
         self.pub_state = self.zs.declare_publisher(f"{ns}/landing/state")
         self.pub_stats = self.zs.declare_publisher(f"{ns}/bridge/stats")
@@ -288,6 +288,8 @@ class Bridge:
                          s.last_rx_mono else None, "forwarded": s.forwarded,
                          "received": s.received, "decode_errors": s.decode_errors,
                          "out_of_order": s.out_of_order, "stale": s.stale,
+                         "wrong_frame": s.wrong_frame, "no_body": s.no_body,
+                         "last_error": s.last_error, "key": self.relay.keys[body],
                          "gap_max_ms": float(gaps.max() * 1e3)}
         return out
 
@@ -296,6 +298,12 @@ class Bridge:
         signal.signal(signal.SIGINT, lambda *a: setattr(self, "stop", True))
         self.open()
         c = self.cfg
+        for body, src in (c.get("sources") or {}).items():
+            if src.format == "ros2":
+                arr = "" if src.msg_type.endswith("PoseStamped") else f", name {src.name!r}"
+                print(f"bridge: {body} motion capture: ROS 2 {src.msg_type} ({src.layout}, "
+                      f"frame {src.frame}{arr}) on zenoh key {self.relay.keys[body]}",
+                      flush=True)
         print(f"READY sitl-bridge namespace={c['namespace']} vehicle=udp:127.0.0.1:"
               f"{c['vehicle_port']} local=udp:127.0.0.1:{self.relay.sock.getsockname()[1]} "
               f"zenoh listen={','.join(c['zenoh'].listen) or '-'} "
@@ -306,6 +314,8 @@ class Bridge:
             while not self.stop:
                 time.sleep(0.01)
                 self._check_stall()
+                while self.relay.notices:       # refused motion capture: say why
+                    self.statustext(self.relay.notices.pop(0), "warning")
                 self._poll_vehicle()
                 if self.follower is not None and self.follower.active:
                     self.follower.advance()      # the supervisor runs on the ticks
@@ -334,7 +344,9 @@ class Bridge:
 def replay(args) -> int:
     """Publish a recorded motion-capture CSV (t_s, body, x, y, z, qw, qx, qy, qz) onto
     the same keys, at its recorded pace times ``--speed``."""
-    from sitl_vehicle.codecs import MocapPose, encode_pose
+    from sitl_vehicle.codecs import MocapPose
+    from sitl_vehicle.config.ros2 import MocapSource, default_topic
+    from sitl_vehicle.ros2 import pose_out
     rows = []
     try:
         with open(args.file) as f:
@@ -372,12 +384,15 @@ def replay(args) -> int:
                 delay = (t - t_rec0) / args.speed - (time.monotonic() - t_wall0)
                 if delay > 0:
                     time.sleep(delay)
-                key = f"{args.namespace}/mocap/{body}/pose"
-                if key not in pubs:
-                    pubs[key] = zs.declare_publisher(key)
+                if body not in pubs:            # own payload or ROS 2 (--mocap-format)
+                    key, enc = pose_out(MocapSource(format=args.mocap_format,
+                                                    layout=args.mocap_layout,
+                                                    topic=default_topic(args.namespace, body),
+                                                    name=body), args.namespace, body)
+                    pubs[body] = (zs.declare_publisher(key), enc)
                 seq[body] = seq.get(body, 0) + 1
-                pubs[key].put(encode_pose(MocapPose(int(t * 1e6), seq[body], (x, y, z),
-                                                    (qw, qx, qy, qz))))
+                pub, enc = pubs[body]
+                pub.put(enc(MocapPose(int(t * 1e6), seq[body], (x, y, z), (qw, qx, qy, qz))))
             if not args.loop:
                 return 0
     finally:
@@ -396,6 +411,12 @@ def main(argv: list[str] | None = None) -> int:
         ap.add_argument("--connect", action="append", default=[])
         ap.add_argument("--zenoh-config", help="a zenoh config file: in a secured session "
                         "the motion-capture source's, RUN/secure/zenoh-mocap.json5")
+        ap.add_argument("--mocap-format", choices=("own", "ros2"), default="own",
+                        help="publish the project's payload (own) or ROS 2 PoseStamped in "
+                             "CDR, ENU, on /<namespace>/vrpn_mocap/<body>/pose (ros2)")
+        ap.add_argument("--mocap-layout", choices=("ros2dds", "rmw_zenoh"), default="ros2dds",
+                        help="with --mocap-format ros2: the zenoh key as "
+                             "zenoh-bridge-ros2dds or rmw_zenoh make it")
         return replay(ap.parse_args(argv[1:]))
     ap = argparse.ArgumentParser(prog="sitl-bridge", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -14,7 +14,10 @@ from gcs.commands.logs import plot_run
 from gcs.commands.mission import in_lockstep
 from gcs.stack.session import (cmd_down, held, link_for, save_session, session_path, speed_text,
                       start_system)
+from gcs.stack.robotics import announce
 from gcs.stack.supervisor import close_zenoh
+
+ROBOTICS_KEYS = ("mocap_format", "mocap_layout", "foxglove", "no_mcap")   # robotics.py
 
 
 def cmd_demo(args) -> int:
@@ -25,7 +28,8 @@ def cmd_demo(args) -> int:
                             set_drone=None, set_rover=None, set_bridge=None, signing_key=None,
                             secure=args.secure,
                             scenario=None, realtime=args.realtime, seed=args.seed,
-                            lockstep_timeout=args.lockstep_timeout)
+                            lockstep_timeout=args.lockstep_timeout,
+                            **{k: getattr(args, k, None) for k in ROBOTICS_KEYS})
     t0 = time.monotonic()
     say(f"demo: starting vehicle, rover (figure eight, ~0.3 m/s) and bridge at "
         f"{speed_text(args.speed)} ({'wall clock' if args.realtime else 'lockstep'}) ...")
@@ -35,6 +39,7 @@ def cmd_demo(args) -> int:
     rc = EXIT_FAILED
     try:
         say(f"demo: up in {time.monotonic() - t0:.1f} s; logs in {session['run_dir']}")
+        announce(session)                       # --foxglove: where to connect
 
         def fly():
             do_takeoff(session, g, session["drone_id"], args.alt)

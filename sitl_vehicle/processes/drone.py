@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 from pymavlink.dialects.v20 import common as M
 
-from sitl_vehicle.codecs import DecodeError, TruthState, decode_truth, encode_pose, encode_truth
+from sitl_vehicle.codecs import DecodeError, TruthState, decode_truth, encode_truth
 from sitl_vehicle.config import DroneSitlConfig
 from sitl_vehicle.core.autopilot import Autopilot
 from sitl_vehicle.core.flight_core import FlightCore
@@ -75,6 +75,7 @@ class DroneVehicle(LockstepSide):
         self.rover_done, self.rover_truth_us = (-1, -1), -1
         self.stepped_with_bridge, self.rover_behind = False, False
         self.rover_truth_waits, self.rover_truth_late = 0, 0
+        self.last_pose_t_us = -1            # its capture time (a ROS 2 pose has no seq)
         self.gcs_heard_wall: float | None = None
         self.barrier_wait_s = 0.0
         self.gcs_marker, self.gcs_wait_s = -1, 0.0
@@ -134,7 +135,9 @@ class DroneVehicle(LockstepSide):
         from sitl_vehicle.zenoh_io import Inbox, open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
         ns = c.namespace
-        self.pub_mocap = publisher(self.zs, f"{ns}/mocap/drone/pose")
+        from sitl_vehicle.ros2 import pose_out
+        key, self.encode_mocap = pose_out(c.mocap_out, ns, "drone")   # own payload or ROS 2
+        self.pub_mocap = publisher(self.zs, key)
         self.pub_truth = self.zs.declare_publisher(f"{ns}/truth/drone/state")
         self.pub_touchdown = publisher(self.zs, f"{ns}/truth/drone/touchdown")
         self.inbox = Inbox()
@@ -425,8 +428,8 @@ class DroneVehicle(LockstepSide):
         w.capture(k, t)
         try:
             for pose in w.emulator.due(t):
-                self.pub_mocap.put(encode_pose(pose))
-                self.last_pose_seq = pose.seq
+                self.pub_mocap.put(self.encode_mocap(pose))
+                self.last_pose_seq, self.last_pose_t_us = pose.seq, pose.t_us
             s = w.state
             self.pub_truth.put(encode_truth(TruthState(int(t * 1e6), tuple(s.position),
                                                        tuple(s.velocity))))

@@ -63,7 +63,8 @@ class LockstepSide:
         c = self.core.commander
         main, sub = c.mode.value
         self.tick_payload = encode({"k": k, "t_us": int(round(t * 1e6)),
-                                    "seq": self.last_pose_seq, "armed": int(c.armed),
+                                    "seq": self.last_pose_seq,
+                                    "pose_t_us": self.last_pose_t_us, "armed": int(c.armed),
                                     "main": main, "sub": sub, "landed": int(c.landed)})
         self.pub_tick.put(self.tick_payload)
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl_vehicle.codecs import TruthState, encode_pose, encode_truth
+from sitl_vehicle.codecs import TruthState, encode_truth
 from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.rover_server import RoverServer
@@ -45,6 +45,7 @@ class RoverVehicle:
         self.wait_until = time.monotonic() + (lockstep_wait_s if lockstep else 0.0)
         self.last_pose_seq = -1
         self.last_truth_us = -1          # the time of the last truth published (done names it)
+        self.last_pose_t_us = -1
         self.peers = None
         self.tick_s, self.ticks_driven = 0.0, 0
         self.last_done = -1
@@ -96,7 +97,9 @@ class RoverVehicle:
         sign_links(self.links, c.signing_key)
         from sitl_vehicle.zenoh_io import open_session
         self.zs = open_session(c.zenoh.listen, c.zenoh.connect, config=c.zenoh.config or None)
-        self.pub_mocap = publisher(self.zs, f"{c.namespace}/mocap/{c.body}/pose")
+        from sitl_vehicle.ros2 import pose_out
+        key, self.encode_mocap = pose_out(c.mocap_out, c.namespace, c.body)  # own or ROS 2
+        self.pub_mocap = publisher(self.zs, key)
         # the drone's world steps on this truth in lockstep (sync.py): never dropped
         self.pub_truth = publisher(self.zs, f"{c.namespace}/truth/{c.body}/state")
         self.truth_f = open(self.log_dir / f"rover{c.system_id}_truth.csv", "w")
@@ -223,7 +226,7 @@ class RoverVehicle:
         """'done' for the last tick: its pose's seq (the bridge relays it first) and its
         truth's time (the drone's world steps on that truth, sync.py)."""
         return encode({"k": self.last_done, "seq": self.last_pose_seq,
-                       "truth_us": self.last_truth_us})
+                       "pose_t_us": self.last_pose_t_us, "truth_us": self.last_truth_us})
 
     def tick(self, t: float) -> None:
         while self.mav_pending:
@@ -253,8 +256,8 @@ class RoverVehicle:
             self.emulator.capture(t, self.p, np.array([0.0, 0.0, self.yaw]))
         try:
             for pose in self.emulator.due(t):
-                self.pub_mocap.put(encode_pose(pose))
-                self.last_pose_seq = pose.seq
+                self.pub_mocap.put(self.encode_mocap(pose))
+                self.last_pose_seq, self.last_pose_t_us = pose.seq, pose.t_us
             self.pub_truth.put(encode_truth(TruthState(t_us, tuple(self.p), tuple(self.v))))
             self.last_truth_us = t_us
         except Exception:
@@ -300,11 +303,14 @@ def rover_with_scenario(cfg: RoverSitlConfig, sc) -> RoverSitlConfig:
     """The rover in a scenario's world: its path (driven from the start, from where the
     path begins), platform and motion capture."""
     import dataclasses
+
+    from sitl_vehicle.world.setup import with_mocap_format
     start = make_path(sc.rover, np.random.default_rng(0)).pva(0.0)[0:2]
     return dataclasses.replace(cfg, path=sc.rover, platform_z_m=sc.rover.platform_z_m,
                                initial_position_ned_m=tuple(map(float, start)),
                                start_mode="AUTO", mocap=sc.rover_mocap,
-                               mocap_rate_hz=sc.rover_mocap_rate_hz)
+                               mocap_rate_hz=sc.rover_mocap_rate_hz,
+                               mocap_out=with_mocap_format(cfg.mocap_out, sc))
 
 
 def main_rover(args) -> int:
