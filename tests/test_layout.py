@@ -173,6 +173,7 @@ def test_gcs_layers_import_only_downwards():
 TEST_DIRS = {"core": "sitl_vehicle/core", "world": "sitl_vehicle/world",
              "mavlink": "sitl_vehicle/mavlink", "lockstep": "sitl_vehicle/lockstep",
              "sweep": "sitl_vehicle/sweep", "config": "sitl_vehicle/config",
+             "flightlog": "sitl_vehicle/flightlog",
              "gcs": "gcs", "bridge": "bridge", "processes": None}
 GROUPS = {
     "processes/test_api.py": "gcs.api on the real stack, through the sitl fixture",
@@ -201,6 +202,7 @@ GROUPS = {
     "processes/test_vehicle_mavlink.py": "the real-time vehicle over pymavlink",
     "processes/test_vehicle_mavsdk.py": "the vehicle flown by MAVSDK",
     "processes/test_vehicle_more.py": "the rover's modes, other motion-capture messages",
+    "processes/test_ros2_mocap.py": "the whole system on ROS 2 poses, Foxglove live, MCAP",
 }
 
 
