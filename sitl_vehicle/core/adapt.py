@@ -66,6 +66,8 @@ from sitl_vehicle.core.autopilot import make_model
 
 SIGMA_REF_M, EPS_REF_T, R_RATIO, EPS_MAX = 1e-3, 0.07, 0.6, 0.1
 OMEGA_REF, OMEGA_POW, OMEGA_MAX, ZETA, OMEGA_ROTOR = 3.16, 0.8, 4.0, 0.72, 0.37
+SOFT_S = 10.0             # motors at a limit SOFT_MOTOR_FRAC: the file's gamma this long
+SOFT_MOTOR_FRAC = 0.3
 SLOW_FACTOR = 1.4         # the loop monitor's slow-down (AdaptiveObserver._slow_observer)
 # the noise assumed before it is measured: a lab's worst (a fast observer on a noisy
 # motion capture diverges within a second; a slow one on a clean one only lags)
@@ -200,6 +202,8 @@ class AdaptiveObserver:
                                                             self.noise["rover"].sigma_m))
             e = self.eps_sched.current
             g = replace(g, eps_translational=e[0], eps_rotational=e[1], eps_rover=e[2])
+        if g.gamma_schedule and self.gamma_soft_until >= 0.0:
+            g = replace(g, gamma_schedule=False)     # the loop monitor tripped: the file's
         if g.gamma_schedule:
             tau = g.lag_compensation_tau_s if g.lag_compensation_tau_s > 0.0 else \
                 g.observer_motor_tau_s
@@ -234,6 +238,27 @@ class AdaptiveObserver:
         self.eps_sched.current = tuple(min(EPS_MAX, e * SLOW_FACTOR)
                                        for e in self.eps_sched.current)
         self.eps_sched._lower = -10 * self.eps_sched.settle     # stays up ~10 settles
+        self.model = self._make_model()
+        self.autopilot.set_model(self.model)
+        self.rover_est.mats = self.model.mats
+
+    def _soften_gamma(self, motor_frac: float) -> None:
+        """The motors sit at a limit SOFT_MOTOR_FRAC of the loop monitor's window: the
+        gains file's gamma for SOFT_S, before the loop leaves its envelope. With the
+        observer's tau_m twice the rotors' (bench/reproduce.py d) the stiff loop
+        saturated the motors 84 % of the time on the approach and one seed in five
+        diverged; softened only once the monitor tripped (at 80 %), two did."""
+        self.gamma_soft_until = self.t + SOFT_S
+        self.model = self._make_model()
+        self.autopilot.set_model(self.model)
+        self.rover_est.mats = self.model.mats
+        gm = self.gamma_flown
+        self._event("notice", f"motors at a limit {100 * motor_frac:.0f} % of the last "
+                    f"0.5 s: gamma {gm[0]:.1f} / {gm[1]:.1f} for {SOFT_S:g} s")
+
+    def _unsoften_gamma(self) -> None:
+        """SOFT_S after the loop monitor tripped: gamma's schedule again."""
+        self.gamma_soft_until = -1.0
         self.model = self._make_model()
         self.autopilot.set_model(self.model)
         self.rover_est.mats = self.model.mats

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from sitl_vehicle.core.adapt import SOFT_MOTOR_FRAC
 from sitl_vehicle.core.autopilot import D_NSAT
 from sitl_vehicle.core.controller import SC_TILT
 from sitl_vehicle.core.modes import FlightMode
@@ -158,6 +159,9 @@ class EnvelopeWatch:
                         np.any(w_des <= v.motor_speed_min_radps + 1e-6))
         why = self.monitor.update(self.eul_meas, self.autopilot.model.sc[SC_TILT], at_limit,
                                   int(self.autopilot.diag[D_NSAT]))
+        if self.monitor.motor_avg > SOFT_MOTOR_FRAC and self.gamma_soft_until < 0.0 and \
+                self.params.values["CTL_GAMMA_AUTO"]:
+            self._soften_gamma(self.monitor.motor_avg)
         if why is None:
             return
         self._slow_observer()

@@ -74,6 +74,7 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         self.monitor, self.rover_motion = LoopMonitor(self.dt), RoverMotion(self.dt)
         self._restarts_seen = 0
         self.eps_sched: EpsSchedule | None = None
+        self.gamma_soft_until = -1.0      # the loop monitor's softened gamma (adapt.py)
         self.model = self._make_model()
         self.autopilot = Autopilot(self.model)
         self.rover = RoverTrack(self.model.mats, self.dt)
@@ -274,6 +275,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
             self._start_airborne()
         if self.eps_sched is not None:
             self._schedule_eps()
+        if self.gamma_soft_until >= 0.0 and t >= self.gamma_soft_until:
+            self._unsoften_gamma()
         if self.rover_meas.delay_s != self.mocap.latency_s:
             self._set_delay()
         # nothing in a tick adds to the tracks: their ages are taken once
