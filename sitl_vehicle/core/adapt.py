@@ -66,7 +66,7 @@ from sitl_vehicle.core.autopilot import make_model
 
 SIGMA_REF_M, EPS_REF_T, R_RATIO, EPS_MAX = 1e-3, 0.07, 0.6, 0.1
 OMEGA_REF, OMEGA_POW, OMEGA_MAX, ZETA, OMEGA_ROTOR = 3.16, 0.8, 4.0, 0.72, 0.37
-SOFT_S = 10.0             # motors at a limit SOFT_MOTOR_FRAC: the file's gamma this long
+SOFT_S = 3.0              # motors at a limit SOFT_MOTOR_FRAC: the file's gamma this long
 SOFT_MOTOR_FRAC = 0.3
 SLOW_FACTOR = 1.4         # the loop monitor's slow-down (AdaptiveObserver._slow_observer)
 # the noise assumed before it is measured: a lab's worst (a fast observer on a noisy
