@@ -140,3 +140,14 @@ def test_blind_landing_cuts_the_motors_at_the_impact():
         assert t_landed - t_touch <= 0.02, r.events
         xy = r.series[:, 1:3]                               # x0, x1: the truth's north, east
         assert np.nanmax(np.abs(xy)) < 0.1, "drifted while blind"
+
+
+def test_a_mismatched_rotor_model_softens_gamma_and_lands():
+    """The observer's tau_m twice the rotors' (reproduction claim d): the scheduled stiff
+    loop saturated the motors on paper_sec5's approach and seed 1 diverged; with the
+    motors at a limit 30 % of 0.5 s the file's gamma is flown for 3 s, and it lands."""
+    r = run(load_scenario(SCENARIOS / "paper_sec5.toml", ["gains.observer.motor_tau_s=0.118"]), 1)
+    m = r.metrics
+    assert m["exit_reason"] == "landed_on_rover", m["exit_reason"]
+    assert m["touchdown_horizontal_error_m"] < 0.05 and m["max_tilt_deg"] < 45.0
+    assert any("gamma 3.0 / 1.8 for 3 s" in text for _, text in r.events), r.events[:10]
