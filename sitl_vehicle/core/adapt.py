@@ -68,6 +68,10 @@ SIGMA_REF_M, EPS_REF_T, R_RATIO, EPS_MAX = 1e-3, 0.07, 0.6, 0.1
 OMEGA_REF, OMEGA_POW, OMEGA_MAX, ZETA, OMEGA_ROTOR = 3.16, 0.8, 4.0, 0.72, 0.37
 SOFT_S = 3.0              # motors at a limit SOFT_MOTOR_FRAC: the file's gamma this long
 SOFT_MOTOR_FRAC = 0.3
+# ... with the tilt past this share of CTL_TILT_MAX: a manoeuvre at the motors' limits,
+# not the rotor noise of a noisy attitude estimate (1 deg: motors at a limit 84 % of the
+# ticks in a level flight, which softened gamma for good and timed out 5 of 5 landings)
+SOFT_TILT_SHARE = 0.5
 SLOW_FACTOR = 1.4         # the loop monitor's slow-down (AdaptiveObserver._slow_observer)
 # the noise assumed before it is measured: a lab's worst (a fast observer on a noisy
 # motion capture diverges within a second; a slow one on a clean one only lags)

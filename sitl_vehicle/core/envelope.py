@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from sitl_vehicle.core.adapt import SOFT_MOTOR_FRAC
+from sitl_vehicle.core.adapt import SOFT_MOTOR_FRAC, SOFT_TILT_SHARE
 from sitl_vehicle.core.autopilot import D_NSAT
 from sitl_vehicle.core.controller import SC_TILT
 from sitl_vehicle.core.modes import FlightMode
@@ -55,6 +55,7 @@ class LoopMonitor:
         self.t_tilt = 0.0
         self.t_sat = 0.0
         self.quiet_s = 0.0
+        self.tilt = 0.0                # the tilt of the last update (rad)
 
     def reset(self) -> None:
         self.motor_avg = self.t_tilt = self.t_sat = 0.0
@@ -69,7 +70,7 @@ class LoopMonitor:
                n_saturated: int) -> str | None:
         dt = self.dt
         self.motor_avg += dt / WINDOW_S * (float(motors_at_limit) - self.motor_avg)
-        tilt = math.acos(max(-1.0, min(1.0, math.cos(eul[0]) * math.cos(eul[1]))))
+        self.tilt = tilt = math.acos(max(-1.0, min(1.0, math.cos(eul[0]) * math.cos(eul[1]))))
         over = tilt > tilt_max_rad + math.radians(TILT_MARGIN_DEG)
         self.t_tilt = self.t_tilt + dt if over else 0.0
         self.t_sat = self.t_sat + dt if n_saturated > 0 else 0.0
@@ -160,6 +161,7 @@ class EnvelopeWatch:
         why = self.monitor.update(self.eul_meas, self.autopilot.model.sc[SC_TILT], at_limit,
                                   int(self.autopilot.diag[D_NSAT]))
         if self.monitor.motor_avg > SOFT_MOTOR_FRAC and self.gamma_soft_until < 0.0 and \
+                self.monitor.tilt > SOFT_TILT_SHARE * self.autopilot.model.sc[SC_TILT] and \
                 self.params.values["CTL_GAMMA_AUTO"]:
             self._soften_gamma(self.monitor.motor_avg)
         if why is None:

@@ -59,9 +59,11 @@ def test_hover_holds_at_a_lab_motion_captures_noise_by_default(noise_m):
 
 
 def test_a_hover_that_leaves_its_hold_point_has_failed():
-    # the paper's fixed epsilon at 1 mm: a flyaway, reported as such, never 'completed'
+    # the paper's fixed epsilon (and gamma) at 1 mm: a flyaway, reported as such, never
+    # 'completed'
     sc = load_scenario(SCENARIOS / "hover.toml", ["mocap.position_std_m=1e-3",
-                                                   "gains.observer.eps_schedule=false"])
+                                                   "gains.observer.eps_schedule=false",
+                                                   "gains.translational.gamma_schedule=false"])
     m = run(sc, 1).metrics
     assert m["hover_max_error_m"] > 0.5
     assert m["exit_reason"] == "left_hold" and not m["success"]
