@@ -19,6 +19,7 @@ port already taken is refused before anything starts, with the instance it belon
 """
 from __future__ import annotations
 
+import os
 import random
 import socket
 
@@ -95,11 +96,28 @@ def check_free(ports: dict[str, int], instance: int) -> None:
                            "holds it")
 
 
+# free_offset's shifts: above every unshifted plan (18599 - 5760 < 13000, so no instance
+# 0-9 of a user's system overlaps) and below the kernel's ephemeral ports (32768 on Linux,
+# where bind(port 0) draws from: 18590 + 14170 < 32768)
+OFFSETS = range(13000, 14170)
+
+
+def _worker_residue() -> int | None:
+    """Under pytest-xdist (PYTEST_XDIST_WORKER=gwN): N mod 10, else None. The bases are
+    all multiples of 10, so two plans whose shifts differ mod 10 share no port: each
+    worker takes its own residue, and workers' systems never collide, even between one's
+    check and its bind."""
+    w = os.environ.get("PYTEST_XDIST_WORKER", "")
+    return int(w[2:]) % 10 if w.startswith("gw") and w[2:].isdigit() else None
+
+
 def free_offset(tries: int = 200) -> int:
     """A shift of the whole plan under which every port is free (for test harnesses
     and benchmarks that run systems beside a user's: ``gcs up --port-offset N``)."""
+    res = _worker_residue()
+    choices = [o for o in OFFSETS if res is None or o % 10 == res]
     for _ in range(tries):
-        off = random.randrange(1000, 30000)
+        off = random.choice(choices)
         if all(_free(p + off, kind) for p in BASE_PORTS.values()
                for kind in (socket.SOCK_DGRAM, socket.SOCK_STREAM)):
             return off
