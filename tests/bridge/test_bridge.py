@@ -125,7 +125,10 @@ def test_a_landing_the_vehicle_refuses_ends_with_its_reason_and_no_command_after
 def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
     """Ten seconds of the vehicles' motion capture through the bridge into a UDP
     socket standing in for the vehicle's bridge port: on the wall clock (--realtime),
-    since the vehicle that would close the lockstep is not listening."""
+    since the vehicle that would close the lockstep is not listening. Counted by the
+    samples' own stamps (time_usec, vehicle time): on a loaded machine vehicle time
+    runs slow (sync.Pacer), and what is asked of the bridge is every sample of the
+    100 Hz streams, once."""
     st = Stack(tmp_path, realtime=True)
     fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake.bind(("127.0.0.1", 0))
@@ -139,23 +142,26 @@ def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
         import sys
         st.start("bridge", [sys.executable, "-m", "bridge.main", *argv])
         parser = MAV.MAVLink(None)
-        counts = {"ODOMETRY": 0, "LANDING_TARGET": 0}
-        t_end = None
-        while True:
+        stamps: dict[str, list[int]] = {"ODOMETRY": [], "LANDING_TARGET": []}
+
+        def spans_10_s() -> bool:
+            return all(len(v) > 1 and v[-1] - v[0] >= 10_000_000 for v in stamps.values())
+
+        t_end = time.monotonic() + 120.0
+        while not spans_10_s():
+            assert time.monotonic() < t_end, {k: len(v) for k, v in stamps.items()}
             try:
                 data, _ = fake.recvfrom(65535)
             except socket.timeout:
                 continue
             for m in parser.parse_buffer(data) or []:
-                if m.get_type() in counts:
-                    if t_end is None:
-                        t_end = time.monotonic() + 10.0
-                    if time.monotonic() < t_end:
-                        counts[m.get_type()] += 1
-            if t_end is not None and time.monotonic() >= t_end:
-                break
+                if m.get_type() in stamps:
+                    stamps[m.get_type()].append(m.time_usec)
+        counts = {k: sum(1 for t in v if t < v[0] + 10_000_000) for k, v in stamps.items()}
+        dups = {k: len(v) - len(set(v)) for k, v in stamps.items()}
         assert abs(counts["ODOMETRY"] - 1000) <= 10, counts
         assert abs(counts["LANDING_TARGET"] - 1000) <= 10, counts
+        assert dups == {"ODOMETRY": 0, "LANDING_TARGET": 0}, dups
     finally:
         st.stop()
         fake.close()

@@ -99,7 +99,10 @@ def test_fuzzed_mavlink_and_zenoh_while_hovering(make_stack):
     bad_pub = zs.declare_publisher("sitl/mocap/drone/pose")
     sent = valid = 0
     max_dev = 0.0
-    last_hb = time.monotonic()
+    # the heartbeat's gaps in vehicle time (the time_boot_ms of the telemetry heard
+    # beside it): on a loaded machine vehicle time itself runs slow (sync.Pacer), which
+    # the rate of vehicle time over wall time below bounds
+    tb = tb_hb = tb0 = None
     max_gap = 0.0
     acks = 0
     t0 = time.monotonic()
@@ -121,11 +124,13 @@ def test_fuzzed_mavlink_and_zenoh_while_hovering(make_stack):
             if m.get_srcSystem() != 1:
                 continue
             if m.get_type() == "HEARTBEAT":
-                now = time.monotonic()
-                max_gap = max(max_gap, now - last_hb)
-                last_hb = now
+                if tb is not None:
+                    max_gap = max(max_gap, (tb - tb_hb) / 1000.0) if tb_hb is not None else 0.0
+                    tb_hb = tb
                 assert m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
             elif m.get_type() == "LOCAL_POSITION_NED":
+                tb = m.time_boot_ms
+                tb0 = tb if tb0 is None else tb0
                 max_dev = max(max_dev, math.dist((m.x, m.y, m.z), (p0.x, p0.y, p0.z)))
             elif m.get_type() == "COMMAND_ACK":
                 acks += 1
@@ -134,12 +139,16 @@ def test_fuzzed_mavlink_and_zenoh_while_hovering(make_stack):
     duration = time.monotonic() - t0
     for p in st.procs:
         assert p.popen.poll() is None, p.text()[-3000:]
-    max_gap = max(max_gap, time.monotonic() - last_hb)
+    assert tb_hb is not None, "no heartbeat with telemetry beside it"
+    max_gap = max(max_gap, (tb - tb_hb) / 1000.0)
+    rate = (tb - tb0) / 1000.0 / duration         # vehicle time over wall time (speed 1)
     lp = g.local_position()
     print(f"fuzz: {sent} frames ({valid} well-formed) to {len(targets)} ports in {duration:.1f} s; "
-          f"hover deviation max {max_dev * 100:.1f} cm; longest heartbeat gap {max_gap:.2f} s; "
+          f"hover deviation max {max_dev * 100:.1f} cm; longest heartbeat gap {max_gap:.2f} s "
+          f"of vehicle time, which ran at {rate:.2f}x the wall clock; "
           f"{acks} COMMAND_ACKs to the fuzzer's commands seen by the GCS")
-    assert max_gap < 2.0
+    assert max_gap < 2.0          # the heartbeat is 1 Hz: none missed
+    assert rate > 0.25            # and the fuzz did not choke the vehicle's loop
     assert max_dev < 0.05
     assert math.dist((lp.x, lp.y, lp.z), (p0.x, p0.y, p0.z)) < 0.05
     # bad payloads were counted, by the bridge (zenoh) and the vehicle (MAVLink)
