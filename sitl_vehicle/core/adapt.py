@@ -86,34 +86,41 @@ class NoiseMeter:
 
     def __init__(self, window: int = 200, min_n: int = 20, every: int = 10):
         self.window, self.min_n, self.every = window, min_n, every
-        self._t: list[float] = []
-        self._p: list[np.ndarray] = []
-        self._d = np.zeros((window, 3))
+        # the last four samples as plain floats (time, x, y, z), newest last, and the
+        # third differences as a flat ring of 3 * window floats: a sample costs a few
+        # float operations, no numpy call (the same sums, term by term, as the arrays'
+        # p3 - 3 p2 + 3 p1 - p0, so the same bits)
+        self._s: list[tuple[float, float, float, float]] = []
+        self._d: list[float] = [0.0] * (3 * window)
         self.n = 0                     # third differences taken
         self.sigma_m: float | None = None
 
-    def add(self, t_s: float, p: np.ndarray) -> None:
-        self._t.append(t_s)
-        self._p.append(np.asarray(p, float))
-        if len(self._t) > 4:
-            del self._t[0], self._p[0]
-        if len(self._t) < 4:
+    def add(self, t_s: float, p) -> None:
+        x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
+        s = self._s
+        s.append((t_s, x, y, z))
+        if len(s) > 4:
+            del s[0]
+        if len(s) < 4:
             return
-        t = self._t
-        h = (t[3] - t[0]) / 3.0
-        if h <= 0.0 or max(abs(t[1] - t[0] - h), abs(t[2] - t[1] - h),
-                           abs(t[3] - t[2] - h)) > 0.2 * h:
+        s0, s1, s2, s3 = s
+        h = (s3[0] - s0[0]) / 3.0
+        if h <= 0.0 or max(abs(s1[0] - s0[0] - h), abs(s2[0] - s1[0] - h),
+                           abs(s3[0] - s2[0] - h)) > 0.2 * h:
             return                     # not steady (a lost sample): no difference
-        p = self._p
-        self._d[self.n % self.window] = p[3] - 3.0 * p[2] + 3.0 * p[1] - p[0]
+        j = 3 * (self.n % self.window)
+        d = self._d
+        d[j] = s3[1] - 3.0 * s2[1] + 3.0 * s1[1] - s0[1]
+        d[j + 1] = s3[2] - 3.0 * s2[2] + 3.0 * s1[2] - s0[2]
+        d[j + 2] = s3[3] - 3.0 * s2[3] + 3.0 * s1[3] - s0[3]
         self.n += 1
         if self.n >= self.min_n and self.n % self.every == 0:
-            d = self._d[:min(self.n, self.window)]
-            self.sigma_m = float(np.median(np.abs(d))) * MAD_TO_SIGMA
+            m = 3 * min(self.n, self.window)
+            self.sigma_m = float(np.median(np.abs(np.array(d[:m])))) * MAD_TO_SIGMA
 
     def reset(self) -> None:
         """A gap or a new time base: the next differences start afresh (kept sigma)."""
-        self._t, self._p = [], []
+        self._s = []
 
 
 def eps_for_noise(sigma_m: float, floor: float, ratio: float = 1.0) -> float:
