@@ -19,6 +19,8 @@ from sitl_vehicle.codecs import MocapPose
 from sitl_vehicle.config import MocapFaults
 from sitl_vehicle.core.geometry import euler_to_quaternion_tuple
 
+Z_BATCH = 3000            # standard normals drawn at once (500 captures)
+
 
 @dataclass
 class MocapEmulator:
@@ -32,6 +34,37 @@ class MocapEmulator:
     done_glitches: set = field(default_factory=set)
     published: int = 0
     dropped: int = 0
+    # Normals drawn ahead (see _normals6), while the faults make no other draws
+    _mode_faults: MocapFaults | None = None      # the faults _z was decided for
+    _z: list | None = None                       # standard normals drawn ahead, or None
+    _zi: int = 0                                 # the next one of them
+    _z_state: dict | None = None                 # the generator's state before them
+
+    def _set_mode(self, f: MocapFaults) -> None:
+        """New faults (the first capture, or an injection): normals are drawn ahead
+        only while they are the generator's only draws (no loss, no jitter). Those drawn
+        ahead and not used are given back first: the state before them restored and the
+        used ones drawn again, so the generator stands where one draw at a time leaves
+        it (and the next faults draw what they would have)."""
+        if self._z is not None:
+            self.rng.bit_generator.state = self._z_state
+            self.rng.standard_normal(self._zi)
+        self._z, self._zi, self._z_state = None, 0, None
+        self._mode_faults = f
+        if not f.loss_fraction > 0 and not f.jitter_s > 0:
+            self._z = []
+
+    def _normals6(self) -> list:
+        """The next six standard normals of the generator, drawn Z_BATCH at a time:
+        ``rng.normal(0, s, 3)`` is ``0 + s * z`` of the generator's next standard
+        normals (numpy's random_normal), so position and attitude noise are those sums
+        of these, to the bit, at a fraction of two calls' cost per capture."""
+        if self._zi + 6 > len(self._z):
+            self._z_state = self.rng.bit_generator.state
+            self._z, self._zi = self.rng.standard_normal(Z_BATCH).tolist(), 0
+        i = self._zi
+        self._zi = i + 6
+        return self._z[i:i + 6]
 
     @staticmethod
     def _inside(t: float, windows) -> bool:
@@ -41,6 +74,8 @@ class MocapEmulator:
         """A capture of the body at t_s; it is released after the latency. (The
         random draws, their order and number, are what a seed's results are made of.)"""
         f = self.faults
+        if f is not self._mode_faults:
+            self._set_mode(f)
         self.seq += 1
         if (f.dropouts and self._inside(t_s, f.dropouts)) or \
                 (f.loss_fraction > 0 and self.rng.random() < f.loss_fraction):
@@ -50,6 +85,16 @@ class MocapEmulator:
             if self.frozen is None:
                 self.frozen = (tuple(map(float, p_ned)), tuple(map(float, eul)))
             p, e = self.frozen
+        elif self._z is not None:        # only normals drawn: from those drawn ahead
+            self.frozen = None
+            z = self._normals6()
+            ps, es = f.position_std_m, math.radians(f.attitude_std_deg)
+            x, y, zz = np.asarray(p_ned, float).tolist()
+            p = (x + (0.0 + ps * z[0]), y + (0.0 + ps * z[1]), zz + (0.0 + ps * z[2]))
+            if f.glitches:
+                p = tuple(self._glitch(t_s, np.array(p)).tolist())
+            a, b, c = np.asarray(eul, float).tolist()
+            e = (a + (0.0 + es * z[3]), b + (0.0 + es * z[4]), c + (0.0 + es * z[5]))
         else:
             self.frozen = None
             p = np.asarray(p_ned, float) + self.rng.normal(0.0, f.position_std_m, 3)

@@ -46,14 +46,19 @@ class WorldSetup:
     physics_hz: int
 
 
+Z_BATCH = 6 * 500          # the sensors' standard normals drawn at once (500 ticks)
+
+
 @njit(cache=True)
-def _sensed(x, att_bias, att_noise, v_prev, dt, acc_bias, acc_noise, eul, acc) -> None:
+def _sensed(x, att_bias, att_std, v_prev, dt, acc_bias, acc_std, z, j, eul, acc) -> None:
     """DroneWorld.sense's arithmetic into eul and acc: the attitude (x's Euler angles
     + bias + noise) and the acceleration ((v - v_prev) / dt + bias + noise); v_prev
-    moves on to v. (Arrays made here would cost more to hand back than the sums.)"""
+    moves on to v. The noise is numpy's rng.normal(0, std, 3), 0 + std * z, of the
+    standard normals z[j:j + 3] (attitude) and z[j + 3:j + 6] (acceleration). (Arrays
+    made here would cost more to hand back than the sums.)"""
     for i in range(3):
-        eul[i] = x[6 + i] + att_bias[i] + att_noise[i]
-        acc[i] = (x[3 + i] - v_prev[i]) / dt + acc_bias[i] + acc_noise[i]
+        eul[i] = x[6 + i] + att_bias[i] + (0.0 + att_std * z[j + i])
+        acc[i] = (x[3 + i] - v_prev[i]) / dt + acc_bias[i] + (0.0 + acc_std * z[j + 3 + i])
         v_prev[i] = x[3 + i]
 
 
@@ -94,15 +99,21 @@ class DroneWorld:
         self._att_bias = np.radians(s.attitude_bias_deg)
         self._att_std = math.radians(s.attitude_std_deg)
         self._acc_bias = np.asarray(s.accel_bias_mps2, float)
+        self._acc_std = float(s.accel_std_mps2)
+        self._z, self._zi = np.empty(Z_BATCH), Z_BATCH     # sense's normals, drawn ahead
         self.battery_j = 0.0
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """The attitude estimate now and the IMU's acceleration over the last period."""
-        att_noise = self.rng.normal(0.0, self._att_std, 3)
-        acc_noise = self.rng.normal(0.0, self.setup.sensors.accel_std_mps2, 3)
+        # the generator's only draws are these, six standard normals a tick, so they
+        # are drawn Z_BATCH at a time: the same numbers, in the same order
+        j = self._zi
+        if j + 6 > Z_BATCH:
+            self._z, j = self.rng.standard_normal(Z_BATCH), 0
+        self._zi = j + 6
         eul, acc = np.empty(3), np.empty(3)
-        _sensed(self.x, self._att_bias, att_noise, self._v_prev, self.dt, self._acc_bias,
-                acc_noise, eul, acc)
+        _sensed(self.x, self._att_bias, self._att_std, self._v_prev, self.dt, self._acc_bias,
+                self._acc_std, self._z, j, eul, acc)
         return eul, acc
 
     def capture(self, k: int, t: float) -> None:
