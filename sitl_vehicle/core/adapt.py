@@ -61,6 +61,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+from numba import njit
 
 from sitl_vehicle.core.autopilot import make_model
 
@@ -87,11 +88,11 @@ class NoiseMeter:
     def __init__(self, window: int = 200, min_n: int = 20, every: int = 10):
         self.window, self.min_n, self.every = window, min_n, every
         # the last four samples as plain floats (time, x, y, z), newest last, and the
-        # third differences as a flat ring of 3 * window floats: a sample costs a few
-        # float operations, no numpy call (the same sums, term by term, as the arrays'
-        # p3 - 3 p2 + 3 p1 - p0, so the same bits)
+        # third differences as a flat ring of 3 * window: a sample costs a few float
+        # operations (the same sums, term by term, as the arrays' p3 - 3 p2 + 3 p1 - p0,
+        # so the same bits), the median one compiled call (_median_abs)
         self._s: list[tuple[float, float, float, float]] = []
-        self._d: list[float] = [0.0] * (3 * window)
+        self._d = np.zeros(3 * window)
         self.n = 0                     # third differences taken
         self.sigma_m: float | None = None
 
@@ -116,11 +117,22 @@ class NoiseMeter:
         self.n += 1
         if self.n >= self.min_n and self.n % self.every == 0:
             m = 3 * min(self.n, self.window)
-            self.sigma_m = float(np.median(np.abs(np.array(d[:m])))) * MAD_TO_SIGMA
+            self.sigma_m = _median_abs(d, m) * MAD_TO_SIGMA
 
     def reset(self) -> None:
         """A gap or a new time base: the next differences start afresh (kept sigma)."""
         self._s = []
+
+
+@njit(cache=True)
+def _median_abs(d: np.ndarray, m: int) -> float:
+    """float(np.median(np.abs(d[:m]))), to the bit: the same middle order statistic (or
+    the two middle ones' (a + b) / 2), NaN if any is NaN."""
+    a = np.sort(np.abs(d[:m]))
+    if m == 0 or np.isnan(a[m - 1]):
+        return np.nan
+    h = m // 2
+    return a[h] if m % 2 else (a[h - 1] + a[h]) / 2.0
 
 
 def eps_for_noise(sigma_m: float, floor: float, ratio: float = 1.0) -> float:
