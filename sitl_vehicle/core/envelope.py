@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from sitl_vehicle.core.adapt import SOFT_MOTOR_FRAC, SOFT_TILT_SHARE
 from sitl_vehicle.core.autopilot import D_NSAT
@@ -131,6 +132,16 @@ class RoverMotion:
         return None
 
 
+@njit(cache=True)
+def _at_limit(w: np.ndarray, lo: float, hi: float) -> bool:
+    """Any rotor command at or past a limit: np.any(w >= hi) or np.any(w <= lo), in one
+    compiled pass instead of four numpy calls a tick."""
+    for x in w:
+        if x >= hi or x <= lo:
+            return True
+    return False
+
+
 class EnvelopeWatch:
     """The flight core's part (a mixin of flight_core.FlightCore): the rover's motion
     against the envelope for the Commander's checks, and the loop monitor's action."""
@@ -156,8 +167,8 @@ class EnvelopeWatch:
             self._restarts_seen = restarts
             self.monitor.grace(GRACE_S)
         v = self.vehicle
-        at_limit = bool(np.any(w_des >= v.motor_speed_max_radps - 1e-6) or
-                        np.any(w_des <= v.motor_speed_min_radps + 1e-6))
+        at_limit = _at_limit(w_des, v.motor_speed_min_radps + 1e-6,
+                             v.motor_speed_max_radps - 1e-6)
         why = self.monitor.update(self.eul_meas, self.autopilot.model.sc[SC_TILT], at_limit,
                                   int(self.autopilot.diag[D_NSAT]))
         if self.monitor.motor_avg > SOFT_MOTOR_FRAC and self.gamma_soft_until < 0.0 and \
