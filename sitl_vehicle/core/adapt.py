@@ -174,6 +174,8 @@ class EpsSchedule:
         self.settle = settle
         self.current = self.target(*sigma)
         self._lower = 0
+        self._key: tuple | None = None       # (sigmas, current, floors) of the last verdict
+        self._verdict: tuple = ()            # (want, up, down) for _key
 
     def target(self, sigma_drone: float | None, sigma_rover: float | None
                ) -> tuple[float, float, float]:
@@ -185,11 +187,17 @@ class EpsSchedule:
 
     def update(self, sigma_drone: float | None, sigma_rover: float | None
                ) -> tuple[float, float, float] | None:
-        want = self.target(sigma_drone, sigma_rover)
         cur = self.current
-        up = any(w > c * 1.05 for w, c in zip(want, cur))
-        down = all(w <= c for w, c in zip(want, cur)) and \
-            any(w < c / 1.2 for w, c in zip(want, cur))
+        key = (sigma_drone, sigma_rover, cur, self.floors)
+        if key != self._key:
+            # the noise changes every few samples, the epsilons rarely: the verdicts
+            # are those of the last call until one of them does
+            want = self.target(sigma_drone, sigma_rover)
+            up = any(w > c * 1.05 for w, c in zip(want, cur))
+            down = all(w <= c for w, c in zip(want, cur)) and \
+                any(w < c / 1.2 for w, c in zip(want, cur))
+            self._key, self._verdict = key, (want, up, down)
+        want, up, down = self._verdict
         if up:
             # never lower one block while raising another within the same step
             self.current = tuple(max(w, c) if w < c else w for w, c in zip(want, cur))
