@@ -52,6 +52,7 @@ class Lockstep:
         self.world = DroneWorld(ws, np.random.default_rng([seed, 1]),
                                 np.random.default_rng([seed, 2]), self.path.code,
                                 self.path.params)
+        self.world.battery_on = False      # no telemetry here
         self.rover_mocap = MocapEmulator(sc.rover_mocap, np.random.default_rng([seed, 3]))
         self.rover_every = max(1, int(round(sc.control_hz / sc.rover_mocap_rate_hz)))
         params = make_params(sc)

@@ -102,6 +102,10 @@ class DroneWorld:
         self._acc_std = float(s.accel_std_mps2)
         self._z, self._zi = np.empty(Z_BATCH), Z_BATCH     # sense's normals, drawn ahead
         self.battery_j = 0.0
+        # the battery drained (battery_j) as the plant advances: for the telemetry of the
+        # processes; the lockstep runner reads no battery and turns it off (two numpy
+        # calls a tick)
+        self.battery_on = True
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """The attitude estimate now and the IMU's acceleration over the last period."""
@@ -127,8 +131,10 @@ class DroneWorld:
         plant_advance(self.x, self.cs, w_des, t, self.tpc, self.h, self.plant.pp,
                       self.plant.alloc, self.plant.dist, self.plant.gusts, self.rover_code,
                       self.rover_params)
-        # (x ** 3).sum(), as the ufuncs themselves: the same reduction, no Python wrapper
-        self.battery_j += float(np.add.reduce(np.power(self.x[12:18], 3))) * 1.2e-7 * self.dt
+        if self.battery_on:
+            # (x ** 3).sum(), as the ufuncs themselves: the same reduction, no wrapper
+            self.battery_j += \
+                float(np.add.reduce(np.power(self.x[12:18], 3))) * 1.2e-7 * self.dt
         if _all_finite(self.x):
             return True
         self.x[:] = 0.0
