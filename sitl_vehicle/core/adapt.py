@@ -87,52 +87,70 @@ class NoiseMeter:
 
     def __init__(self, window: int = 200, min_n: int = 20, every: int = 10):
         self.window, self.min_n, self.every = window, min_n, every
-        # the last four samples as plain floats (time, x, y, z), newest last, and the
-        # third differences as a flat ring of 3 * window: a sample costs a few float
-        # operations (the same sums, term by term, as the arrays' p3 - 3 p2 + 3 p1 - p0,
-        # so the same bits), the median one compiled call (_median_abs)
-        self._s: list[tuple[float, float, float, float]] = []
+        # the last four samples (time, x, y, z), newest last, the third differences as
+        # a flat ring of 3 * window, and the counts [samples held, differences taken]:
+        # a sample is one compiled call (_noise_add)
+        self._s = np.zeros((4, 4))
         self._d = np.zeros(3 * window)
-        self.n = 0                     # third differences taken
+        self._k = np.zeros(2, np.int64)
         self.sigma_m: float | None = None
 
+    @property
+    def n(self) -> int:
+        """The third differences taken."""
+        return int(self._k[1])
+
     def add(self, t_s: float, p) -> None:
-        x, y, z = p.tolist() if isinstance(p, np.ndarray) else map(float, p)
-        s = self._s
-        s.append((t_s, x, y, z))
-        if len(s) > 4:
-            del s[0]
-        if len(s) < 4:
-            return
-        s0, s1, s2, s3 = s
-        h = (s3[0] - s0[0]) / 3.0
-        if h <= 0.0 or max(abs(s1[0] - s0[0] - h), abs(s2[0] - s1[0] - h),
-                           abs(s3[0] - s2[0] - h)) > 0.2 * h:
-            return                     # not steady (a lost sample): no difference
-        j = 3 * (self.n % self.window)
-        d = self._d
-        d[j] = s3[1] - 3.0 * s2[1] + 3.0 * s1[1] - s0[1]
-        d[j + 1] = s3[2] - 3.0 * s2[2] + 3.0 * s1[2] - s0[2]
-        d[j + 2] = s3[3] - 3.0 * s2[3] + 3.0 * s1[3] - s0[3]
-        self.n += 1
-        if self.n >= self.min_n and self.n % self.every == 0:
-            m = 3 * min(self.n, self.window)
-            self.sigma_m = _median_abs(d, m) * MAD_TO_SIGMA
+        sigma = _noise_add(self._s, self._d, self._k, t_s, np.asarray(p, float), self.window,
+                           self.min_n, self.every)
+        if sigma >= 0.0 or sigma != sigma:           # a new median (NaN too)
+            self.sigma_m = sigma * MAD_TO_SIGMA
 
     def reset(self) -> None:
         """A gap or a new time base: the next differences start afresh (kept sigma)."""
-        self._s = []
+        self._k[0] = 0
+
+
+@njit(cache=True)
+def _noise_add(s, d, k, t_s, p, window, min_n, every) -> float:
+    """NoiseMeter.add: the sample into the last four ``s`` (k[0] held), its third
+    difference p3 - 3 p2 + 3 p1 - p0 into the ring ``d`` when the four are steady (k[1]
+    taken), and the median of the ring's absolute values when one is due (else -1)."""
+    if k[0] == 4:
+        for i in range(3):
+            s[i, :] = s[i + 1, :]
+    else:
+        k[0] += 1
+    r = k[0] - 1
+    s[r, 0] = t_s
+    for i in range(3):
+        s[r, 1 + i] = p[i]
+    if k[0] < 4:
+        return -1.0
+    h = (s[3, 0] - s[0, 0]) / 3.0
+    if h <= 0.0 or max(abs(s[1, 0] - s[0, 0] - h), abs(s[2, 0] - s[1, 0] - h),
+                       abs(s[3, 0] - s[2, 0] - h)) > 0.2 * h:
+        return -1.0                    # not steady (a lost sample): no difference
+    j = 3 * (k[1] % window)
+    for i in range(3):
+        d[j + i] = s[3, 1 + i] - 3.0 * s[2, 1 + i] + 3.0 * s[1, 1 + i] - s[0, 1 + i]
+    k[1] += 1
+    n = k[1]
+    if n >= min_n and n % every == 0:
+        return _median_abs(d, 3 * min(n, window))
+    return -1.0
 
 
 @njit(cache=True)
 def _median_abs(d: np.ndarray, m: int) -> float:
-    """float(np.median(np.abs(d[:m]))), to the bit: the same middle order statistic (or
-    the two middle ones' (a + b) / 2), NaN if any is NaN."""
-    a = np.sort(np.abs(d[:m]))
-    if m == 0 or np.isnan(a[m - 1]):
-        return np.nan
-    h = m // 2
-    return a[h] if m % 2 else (a[h - 1] + a[h]) / 2.0
+    """float(np.median(np.abs(d[:m]))), to the bit (numba's median selects the same
+    middle order statistics, and halves the sum of two as numpy's does), NaN if any
+    is NaN."""
+    a = np.abs(d[:m])
+    for v in a:
+        if np.isnan(v):
+            return np.nan
+    return np.median(a)
 
 
 def eps_for_noise(sigma_m: float, floor: float, ratio: float = 1.0) -> float:

@@ -100,3 +100,53 @@ def test_the_translational_gains_follow_the_observer():
     assert gamma_for_eps(1.0, floor, 0.02) == floor              # the file's is the floor
     slow_esc = gamma_for_eps(0.02, floor, 0.15)                  # 0.37 / 0.15 s = 2.47 rad/s
     assert slow_esc[0] == pytest.approx(2.467 ** 2, rel=0.01)
+
+
+class _PlainNoiseMeter:
+    """NoiseMeter as it was in numpy, the reference of the compiled one."""
+
+    def __init__(self, window=200, min_n=20, every=10):
+        self.window, self.min_n, self.every = window, min_n, every
+        self._t, self._p, self._d = [], [], np.zeros((window, 3))
+        self.n, self.sigma_m = 0, None
+
+    def add(self, t_s, p):
+        self._t.append(t_s)
+        self._p.append(np.asarray(p, float))
+        if len(self._t) > 4:
+            del self._t[0], self._p[0]
+        if len(self._t) < 4:
+            return
+        t = self._t
+        h = (t[3] - t[0]) / 3.0
+        if h <= 0.0 or max(abs(t[1] - t[0] - h), abs(t[2] - t[1] - h),
+                           abs(t[3] - t[2] - h)) > 0.2 * h:
+            return
+        p = self._p
+        self._d[self.n % self.window] = p[3] - 3.0 * p[2] + 3.0 * p[1] - p[0]
+        self.n += 1
+        if self.n >= self.min_n and self.n % self.every == 0:
+            d = self._d[:min(self.n, self.window)]
+            self.sigma_m = float(np.median(np.abs(d))) * (1.0 / (0.6745 * np.sqrt(20.0)))
+
+    def reset(self):
+        self._t, self._p = [], []
+
+
+def test_the_compiled_noise_meter_is_the_plain_one_to_the_bit():
+    rng = np.random.default_rng(3)
+    nm, ref = NoiseMeter(), _PlainNoiseMeter()
+    t = 0.0
+    for k in range(1500):
+        t += 0.01 if k % 23 else 0.02                 # a lost sample now and then
+        p = _moving(t) + rng.normal(0.0, 10.0 ** rng.uniform(-5, -2), 3)
+        if k == 1400:
+            p[1] = np.nan
+        if k % 300 == 299:
+            nm.reset()
+            ref.reset()
+        nm.add(t, p)
+        ref.add(t, p)
+        assert nm.n == ref.n
+        assert nm.sigma_m == ref.sigma_m or (np.isnan(nm.sigma_m) and np.isnan(ref.sigma_m))
+    assert np.isnan(nm.sigma_m)
