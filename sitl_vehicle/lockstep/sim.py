@@ -118,39 +118,42 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     exit_reason = ExitReason.COMPLETED if not landing_wanted else ExitReason.TIMEOUT
     last_progress, k_end = -1, n_ticks
     refusal, t_retry = "", 0.0
+    # the time of the next landing request: hover_s, then RETRY_S after each one
+    t_ask = max(sc.hover_s - 1e-9, t_retry)
+    cmdr, x, cs, plant = core.commander, world.x, world.cs, world.plant
     for k in range(n_ticks):
         t = k * dt
-        if landing_wanted and t >= max(sc.hover_s - 1e-9, t_retry) and event_tick is None \
-                and core.inputs is not None and core.commander.mode is not FlightMode.AUTO_PRECLAND:
+        if landing_wanted and t >= t_ask and event_tick is None \
+                and core.inputs is not None and cmdr.mode is not FlightMode.AUTO_PRECLAND:
             # asked at hover_s, and again each RETRY_S while refused or aborted (as a
             # ground station would: the vehicle says when it cannot, and holds)
             res, text = core.command("land", True)
             t_retry = t + RETRY_S
+            t_ask = max(sc.hover_s - 1e-9, t_retry)
             if res is MavResult.ACCEPTED:
                 t_request = t if t_request is None else t_request
             elif text != refusal:
                 refusal = text
                 events.append((t, f"landing refused: {text}"))
         w_des = ls.step(k, t)
-        for _, text in core.take_events():
-            events.append((t, text))
-        if core.commander.land.phase is not LandingPhase.IDLE:
-            land = core.commander.land                # kept past the disarm that resets it
-        disturbance_eval(world.plant.dist, world.plant.gusts, t, dist)
+        if core.events or cmdr.events:
+            for _, text in core.take_events():
+                events.append((t, text))
+        if cmdr.land.phase is not LandingPhase.IDLE:
+            land = cmdr.land                # kept past the disarm that resets it
+        disturbance_eval(plant.dist, plant.gusts, t, dist)
         gd = core.guidance
-        _log_row(series[k], t, world.x, ls.rv, core.p_meas, core.r_meas, core.eul_meas,
-                 core.autopilot.chi, core.autopilot.diag, core.offset, dist, w_des, PHASE_CODE[land.phase],
+        ap = core.autopilot
+        _log_row(series[k], t, x, ls.rv, core.p_meas, core.r_meas, core.eul_meas,
+                 ap.chi, ap.diag, core.offset, dist, w_des, PHASE_CODE[land.phase],
                  gd.target[2] if gd is not None else math.nan,
-                 1.0 if core.commander.armed else 0.0)
+                 1.0 if cmdr.armed else 0.0)
         world.advance(w_des, t)
-        cs = world.cs
         if event_tick is None and cs[CS_EVENT] != 0:
             event_tick = k
             exit_reason = EVENT_EXIT[TouchdownEvent(int(cs[CS_EVENT]))]
             events.append((float(cs[CS_EVENT_T]), f"touchdown: {exit_reason.value}"))
-        s, p = world.state, world.state.position
-        if not math.isfinite(s.x.sum()) or abs(s.roll) > 1.4 or abs(s.pitch) > 1.4 or \
-                abs(p[0]) + abs(p[1]) + abs(p[2]) > 1e4:
+        if not math.isfinite(x.sum()) or _out_of_bounds(x):
             exit_reason = ExitReason.DIVERGED
             events.append((t, "diverged: attitude or position out of bounds"))
             k_end = k + 1
@@ -175,6 +178,13 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
     metrics["wall_time_s"] = time.perf_counter() - wall0
     metrics["realtime_factor"] = metrics["sim_time_s"] / max(metrics["wall_time_s"], 1e-9)
     return SimResult(metrics, series, events, est_err)
+
+
+@njit(cache=True)
+def _out_of_bounds(x) -> bool:
+    """Roll or pitch past 1.4 rad, or the position's 1-norm past 10 km (the plant's
+    state x, world/state.py)."""
+    return abs(x[6]) > 1.4 or abs(x[7]) > 1.4 or abs(x[0]) + abs(x[1]) + abs(x[2]) > 1e4
 
 
 @njit(cache=True)
