@@ -107,8 +107,9 @@ class RoverMotion:
         if c is None:
             return
         k = self.dt / ROVER_TAU_S
-        v2 = float(c[1, 0] ** 2 + c[1, 1] ** 2)
-        a2 = float(c[2, 0] ** 2 + c[2, 1] ** 2)
+        (vx, vy, _), (ax, ay, _) = c[1:3].tolist()   # floats: ** is libm's pow either way
+        v2 = vx ** 2 + vy ** 2
+        a2 = ax ** 2 + ay ** 2
         self.vel2 += k * (min(v2, 1e4) - self.vel2)
         self.acc2 += k * (min(a2, 1e4) - self.acc2)
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -97,9 +98,9 @@ class LandingState:
     abort_reason: str = ""
 
 
-@dataclass(frozen=True)
-class LandingCommand:
-    """What the landing logic asks of the reference this tick."""
+class LandingCommand(NamedTuple):
+    """What the landing logic asks of the reference this tick. (A named tuple: made
+    once or twice a tick, where a frozen dataclass's __init__ costs a microsecond.)"""
     target_z_offset_m: float      # offset of the reference below (+) / above (-) the platform
     z_speed_mps: float            # speed limit of the offset filter along z
     snap_z: bool = False          # paper_step: set the z offset at once (a step)
