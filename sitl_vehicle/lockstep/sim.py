@@ -153,7 +153,8 @@ def _run(sc: Scenario, seed: int, progress, record: str | None) -> SimResult:
             event_tick = k
             exit_reason = EVENT_EXIT[TouchdownEvent(int(cs[CS_EVENT]))]
             events.append((float(cs[CS_EVENT_T]), f"touchdown: {exit_reason.value}"))
-        if not math.isfinite(x.sum()) or _out_of_bounds(x):
+        # np.add.reduce: x.sum() without its Python wrapper (the same reduction)
+        if not math.isfinite(np.add.reduce(x)) or _out_of_bounds(x):
             exit_reason = ExitReason.DIVERGED
             events.append((t, "diverged: attitude or position out of bounds"))
             k_end = k + 1
