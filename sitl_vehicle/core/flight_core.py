@@ -546,6 +546,8 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         gap, and the jump gate, without recent samples, measures against the estimate.
         Returns True to drop."""
         run, ok = self.stale_runs[what], track.admit(t_capture_s, t_rx_s)
+        if ok and not run.n:
+            return False                 # current, and no run of stale ones to end
         text = run.end() if ok else run.drop(track.arrival_age_s)
         if text:
             self._event("notice" if ok else "warning", text)
