@@ -61,6 +61,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+from numba import njit
 
 from sitl_vehicle.core.autopilot import make_model
 
@@ -86,34 +87,70 @@ class NoiseMeter:
 
     def __init__(self, window: int = 200, min_n: int = 20, every: int = 10):
         self.window, self.min_n, self.every = window, min_n, every
-        self._t: list[float] = []
-        self._p: list[np.ndarray] = []
-        self._d = np.zeros((window, 3))
-        self.n = 0                     # third differences taken
+        # the last four samples (time, x, y, z), newest last, the third differences as
+        # a flat ring of 3 * window, and the counts [samples held, differences taken]:
+        # a sample is one compiled call (_noise_add)
+        self._s = np.zeros((4, 4))
+        self._d = np.zeros(3 * window)
+        self._k = np.zeros(2, np.int64)
         self.sigma_m: float | None = None
 
-    def add(self, t_s: float, p: np.ndarray) -> None:
-        self._t.append(t_s)
-        self._p.append(np.asarray(p, float))
-        if len(self._t) > 4:
-            del self._t[0], self._p[0]
-        if len(self._t) < 4:
-            return
-        t = self._t
-        h = (t[3] - t[0]) / 3.0
-        if h <= 0.0 or max(abs(t[1] - t[0] - h), abs(t[2] - t[1] - h),
-                           abs(t[3] - t[2] - h)) > 0.2 * h:
-            return                     # not steady (a lost sample): no difference
-        p = self._p
-        self._d[self.n % self.window] = p[3] - 3.0 * p[2] + 3.0 * p[1] - p[0]
-        self.n += 1
-        if self.n >= self.min_n and self.n % self.every == 0:
-            d = self._d[:min(self.n, self.window)]
-            self.sigma_m = float(np.median(np.abs(d))) * MAD_TO_SIGMA
+    @property
+    def n(self) -> int:
+        """The third differences taken."""
+        return int(self._k[1])
+
+    def add(self, t_s: float, p) -> None:
+        sigma = _noise_add(self._s, self._d, self._k, t_s, np.asarray(p, float), self.window,
+                           self.min_n, self.every)
+        if sigma >= 0.0 or sigma != sigma:           # a new median (NaN too)
+            self.sigma_m = sigma * MAD_TO_SIGMA
 
     def reset(self) -> None:
         """A gap or a new time base: the next differences start afresh (kept sigma)."""
-        self._t, self._p = [], []
+        self._k[0] = 0
+
+
+@njit(cache=True)
+def _noise_add(s, d, k, t_s, p, window, min_n, every) -> float:
+    """NoiseMeter.add: the sample into the last four ``s`` (k[0] held), its third
+    difference p3 - 3 p2 + 3 p1 - p0 into the ring ``d`` when the four are steady (k[1]
+    taken), and the median of the ring's absolute values when one is due (else -1)."""
+    if k[0] == 4:
+        for i in range(3):
+            s[i, :] = s[i + 1, :]
+    else:
+        k[0] += 1
+    r = k[0] - 1
+    s[r, 0] = t_s
+    for i in range(3):
+        s[r, 1 + i] = p[i]
+    if k[0] < 4:
+        return -1.0
+    h = (s[3, 0] - s[0, 0]) / 3.0
+    if h <= 0.0 or max(abs(s[1, 0] - s[0, 0] - h), abs(s[2, 0] - s[1, 0] - h),
+                       abs(s[3, 0] - s[2, 0] - h)) > 0.2 * h:
+        return -1.0                    # not steady (a lost sample): no difference
+    j = 3 * (k[1] % window)
+    for i in range(3):
+        d[j + i] = s[3, 1 + i] - 3.0 * s[2, 1 + i] + 3.0 * s[1, 1 + i] - s[0, 1 + i]
+    k[1] += 1
+    n = k[1]
+    if n >= min_n and n % every == 0:
+        return _median_abs(d, 3 * min(n, window))
+    return -1.0
+
+
+@njit(cache=True)
+def _median_abs(d: np.ndarray, m: int) -> float:
+    """float(np.median(np.abs(d[:m]))), to the bit (numba's median selects the same
+    middle order statistics, and halves the sum of two as numpy's does), NaN if any
+    is NaN."""
+    a = np.abs(d[:m])
+    for v in a:
+        if np.isnan(v):
+            return np.nan
+    return np.median(a)
 
 
 def eps_for_noise(sigma_m: float, floor: float, ratio: float = 1.0) -> float:
@@ -155,6 +192,8 @@ class EpsSchedule:
         self.settle = settle
         self.current = self.target(*sigma)
         self._lower = 0
+        self._key: tuple | None = None       # (sigmas, current, floors) of the last verdict
+        self._verdict: tuple = ()            # (want, up, down) for _key
 
     def target(self, sigma_drone: float | None, sigma_rover: float | None
                ) -> tuple[float, float, float]:
@@ -166,11 +205,17 @@ class EpsSchedule:
 
     def update(self, sigma_drone: float | None, sigma_rover: float | None
                ) -> tuple[float, float, float] | None:
-        want = self.target(sigma_drone, sigma_rover)
         cur = self.current
-        up = any(w > c * 1.05 for w, c in zip(want, cur))
-        down = all(w <= c for w, c in zip(want, cur)) and \
-            any(w < c / 1.2 for w, c in zip(want, cur))
+        key = (sigma_drone, sigma_rover, cur, self.floors)
+        if key != self._key:
+            # the noise changes every few samples, the epsilons rarely: the verdicts
+            # are those of the last call until one of them does
+            want = self.target(sigma_drone, sigma_rover)
+            up = any(w > c * 1.05 for w, c in zip(want, cur))
+            down = all(w <= c for w, c in zip(want, cur)) and \
+                any(w < c / 1.2 for w, c in zip(want, cur))
+            self._key, self._verdict = key, (want, up, down)
+        want, up, down = self._verdict
         if up:
             # never lower one block while raising another within the same step
             self.current = tuple(max(w, c) if w < c else w for w, c in zip(want, cur))

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from sitl_vehicle.core.adapt import SOFT_MOTOR_FRAC, SOFT_TILT_SHARE
 from sitl_vehicle.core.autopilot import D_NSAT
@@ -106,8 +107,9 @@ class RoverMotion:
         if c is None:
             return
         k = self.dt / ROVER_TAU_S
-        v2 = float(c[1, 0] ** 2 + c[1, 1] ** 2)
-        a2 = float(c[2, 0] ** 2 + c[2, 1] ** 2)
+        (vx, vy, _), (ax, ay, _) = c[1:3].tolist()   # floats: ** is libm's pow either way
+        v2 = vx ** 2 + vy ** 2
+        a2 = ax ** 2 + ay ** 2
         self.vel2 += k * (min(v2, 1e4) - self.vel2)
         self.acc2 += k * (min(a2, 1e4) - self.acc2)
 
@@ -129,6 +131,16 @@ class RoverMotion:
                     f"{1e3 * latency_s:.0f} ms latency; a landing holds up to "
                     f"{100 * LAG_MAX_M:.0f} cm")
         return None
+
+
+@njit(cache=True)
+def _at_limit(w: np.ndarray, lo: float, hi: float) -> bool:
+    """Any rotor command at or past a limit: np.any(w >= hi) or np.any(w <= lo), in one
+    compiled pass instead of four numpy calls a tick."""
+    for x in w:
+        if x >= hi or x <= lo:
+            return True
+    return False
 
 
 class EnvelopeWatch:
@@ -156,8 +168,8 @@ class EnvelopeWatch:
             self._restarts_seen = restarts
             self.monitor.grace(GRACE_S)
         v = self.vehicle
-        at_limit = bool(np.any(w_des >= v.motor_speed_max_radps - 1e-6) or
-                        np.any(w_des <= v.motor_speed_min_radps + 1e-6))
+        at_limit = _at_limit(w_des, v.motor_speed_min_radps + 1e-6,
+                             v.motor_speed_max_radps - 1e-6)
         why = self.monitor.update(self.eul_meas, self.autopilot.model.sc[SC_TILT], at_limit,
                                   int(self.autopilot.diag[D_NSAT]))
         if self.monitor.motor_avg > SOFT_MOTOR_FRAC and self.gamma_soft_until < 0.0 and \
