@@ -1,10 +1,15 @@
 """Flight-core benchmark: microseconds per controller+observer tick, per plant step,
 and the real-time factor of the paper_sec5 lockstep run (medians over several runs).
 
-    python bench/flight_core.py [--runs 5] [--json]
+    python bench/flight_core.py [--runs 5] [--json] [--no-profile]
 
-With --json the last line is one JSON object with keys tick_us, plant_step_us,
-realtime_factor (and a few more). The first call of each compiled function loads
+Targets (the issue "Speed"): the lockstep run at least 500x real time (median), the
+autopilot tick at most 20 us. Besides the wall-clock figure it prints the run's CPU-time
+figure (simulated time over the process's CPU time: what the code costs, whatever the
+machine's other users take) and, last, the profile of what is left: one run under
+cProfile, the functions by their own time per tick. With --json the last line is one
+JSON object with keys tick_us, plant_step_us, realtime_factor, cpu_realtime_factor (and a
+few more). The first call of each compiled function loads
 numba's cache (or compiles, ~30 s on a fresh checkout); that warm-up is excluded.
 """
 from __future__ import annotations
@@ -66,10 +71,35 @@ def bench_plant(sc, n_calls=5000) -> float:
     return (time.perf_counter() - t0) / (n_calls * tpc) * 1e6
 
 
+def profile(sc, top: int = 14) -> None:
+    """What is left: one paper_sec5 run under cProfile, the functions by their own time
+    (tottime) per tick. The profiler's overhead inflates each Python call about 2x; the
+    shares are what to read. A compiled function's time is its whole call."""
+    import cProfile
+    import pstats
+    prof = cProfile.Profile()
+    prof.enable()
+    m = run(sc, 1).metrics
+    prof.disable()
+    n_ticks = m["sim_time_s"] * sc.control_hz
+    st = pstats.Stats(prof)
+    rows = sorted(st.stats.items(), key=lambda kv: -kv[1][2])
+    total = sum(v[2] for _, v in rows)
+    calls = sum(v[1] for _, v in rows)
+    print(f"profile of one run (cProfile, {calls / n_ticks:.0f} Python-level calls a tick, "
+          f"{total / n_ticks * 1e6:.0f} us a tick profiled):")
+    for (file, line, name), (_, nc, tt, _, _) in rows[:top]:
+        where = f"{Path(file).parent.name}/{Path(file).name}:{line}" if line else file
+        print(f"  {tt / n_ticks * 1e6:6.1f} us/tick {100 * tt / total:5.1f} %  "
+              f"{nc / n_ticks:5.1f} calls/tick  {name}  ({where})")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--no-profile", action="store_true",
+                    help="skip the profile of what is left (one run under cProfile)")
     ap.add_argument("--no-interpreted", action="store_true",
                     help="skip the run of the same code uncompiled (NUMBA_DISABLE_JIT=1)")
     args = ap.parse_args()
@@ -77,18 +107,22 @@ def main() -> int:
     t_warm = time.perf_counter()
     run(sc, 1)                       # warm-up: load (or build) the compiled code
     warm_s = time.perf_counter() - t_warm
-    ticks, steps, rtf, walls = [], [], [], []
+    ticks, steps, rtf, walls, cpu_rtf = [], [], [], [], []
     for i in range(args.runs):
         ticks.append(bench_tick(sc))
         steps.append(bench_plant(sc))
+        c0 = time.process_time()
         m = run(sc, 1 + i).metrics
+        cpu_rtf.append(m["sim_time_s"] / max(time.process_time() - c0, 1e-9))
         rtf.append(m["realtime_factor"])
         walls.append(m["wall_time_s"])
         print(f"run {i + 1}/{args.runs}: tick {ticks[-1]:.1f} us, plant step "
               f"{steps[-1]:.2f} us, paper_sec5 {m['sim_time_s']:.1f} s simulated in "
-              f"{m['wall_time_s']:.3f} s = {rtf[-1]:.0f}x real time", flush=True)
+              f"{m['wall_time_s']:.3f} s = {rtf[-1]:.0f}x real time ({cpu_rtf[-1]:.0f}x "
+              "in CPU time)", flush=True)
     res = {"tick_us": statistics.median(ticks), "plant_step_us": statistics.median(steps),
            "realtime_factor": statistics.median(rtf),
+           "cpu_realtime_factor": statistics.median(cpu_rtf),
            "paper_sec5_wall_s": statistics.median(walls), "runs": args.runs,
            "warmup_s": warm_s, "physics_hz": sc.physics_hz, "control_hz": sc.control_hz}
     if not args.no_interpreted:
@@ -110,7 +144,10 @@ def main() -> int:
               f"{res['compiled_over_interpreted']:.0f}x faster")
     print(f"median: controller+observer tick {res['tick_us']:.1f} us (target <= 20), "
           f"plant step {res['plant_step_us']:.2f} us, paper_sec5 "
-          f"{res['realtime_factor']:.0f}x real time (target >= 100) on one core")
+          f"{res['realtime_factor']:.0f}x real time, {res['cpu_realtime_factor']:.0f}x in CPU "
+          "time (target >= 500) on one core")
+    if not args.no_profile:
+        profile(sc)
     if args.json:
         print(json.dumps(res))
     return 0
