@@ -46,7 +46,7 @@ class MocapEmulator:
         ahead and not used are given back first: the state before them restored and the
         used ones drawn again, so the generator stands where one draw at a time leaves
         it (and the next faults draw what they would have)."""
-        if self._z is not None:
+        if self._z_state is not None:      # (none while nothing was drawn ahead yet)
             self.rng.bit_generator.state = self._z_state
             self.rng.standard_normal(self._zi)
         self._z, self._zi, self._z_state = None, 0, None

@@ -64,3 +64,19 @@ def test_drawn_ahead_as_one_at_a_time():
     ref.capture(15.0, np.zeros(3), np.zeros(3))
     assert em.queue == ref.queue
     assert em.rng.bit_generator.state == ref.rng.bit_generator.state
+
+
+def test_faults_changed_before_any_draw():
+    """A fault injected while nothing was drawn ahead yet (the stream began in a
+    dropout): nothing to give back (this crashed the rover process's tick)."""
+    dark = MocapFaults(position_std_m=1e-3, dropouts=(Window(0.0, 1.0),))
+    lossy = MocapFaults(position_std_m=1e-3, loss_fraction=0.2)
+    em = MocapEmulator(dark, np.random.default_rng(3))
+    ref = Reference(dark, np.random.default_rng(3))
+    for k in range(200):
+        if k == 50:                   # inside the dropout: no normal drawn so far
+            em.faults = ref.faults = lossy
+        em.capture(k * 0.01, np.ones(3), np.zeros(3))
+        ref.capture(k * 0.01, np.ones(3), np.zeros(3))
+    assert em.queue == ref.queue and em.dropped > 0
+    assert em.rng.bit_generator.state == ref.rng.bit_generator.state
