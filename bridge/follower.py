@@ -31,9 +31,6 @@ class LockstepFollower:
         self.ticks = 0
         self.done_k = -1                     # the last tick done (marker sent)
         self.tick_s = 0.0                    # wall s in the supervisor and the marker
-        # a lockstep ground station's requests (landing/request with after_tick k), held
-        # until tick k is done: (k, query, request, wall s)
-        self.deferred: list = []
         self.subs = [zs.declare_subscriber(tick_key(ns), self._on_tick),
                      zs.declare_subscriber(done_key(ns, "rover"), self._on_rover)]
         self.peers = Participants(zs, ns, "bridge")      # after the subscribers
@@ -129,31 +126,6 @@ class LockstepFollower:
         self._marker(d["k"])
         self.ticks += 1
         self.tick_s += time.perf_counter() - c0
-        if self.deferred:
-            self.answer_deferred()
-
-    def defer(self, query, req: dict) -> bool:
-        """A lockstep ground station's request sent in answer to tick k (after_tick):
-        its answer to tick k is handled at tick k+1 (sync.py), and so is this: answered
-        now if tick k is done, else once it is (True: held)."""
-        with self.lock:
-            if self.done_k >= req["after_tick"]:
-                return False
-            self.deferred.append((req["after_tick"], query, req, time.monotonic()))
-            return True
-
-    def answer_deferred(self, stale_s: float | None = None) -> None:
-        """Answer the held requests whose tick is done (with ``stale_s``: also those
-        held longer, whose tick does not come)."""
-        with self.lock:
-            if not self.deferred:
-                return
-            now = time.monotonic()
-            due = [x for x in self.deferred if x[0] <= self.done_k or
-                   (stale_s is not None and now - x[3] > stale_s)]
-            self.deferred = [x for x in self.deferred if x not in due]
-            for _, query, req, _ in due:
-                self.bridge.answer(query, req)
 
     def _marker(self, k: int) -> None:
         t_ms = int((self.t_s or 0.0) * 1000) & 0xFFFFFFFF

@@ -35,7 +35,6 @@ from .supervisor import Inputs, Supervisor, SupervisorParams, VehicleView
 
 STALL_S = 0.25        # a gap this long between two loop iterations: the bridge stalled
 REPORT_AFTER_S = 0.3  # the backlog's drops are counted this long after the stall
-DEFER_MAX_S = 2.0     # a lockstep request whose tick does not come is answered after this
 
 
 class Bridge:
@@ -101,19 +100,6 @@ class Bridge:
             req = json.loads(bytes(payload).decode() or "{}")
             if not isinstance(req, dict):
                 raise ValueError("the request must be a JSON object")
-        except (ValueError, TypeError, UnicodeDecodeError) as e:
-            self.undecodable_requests += 1
-            query.reply(query.key_expr, json.dumps(
-                {"accepted": False, "reason": f"bad request: {e}"}).encode())
-            return
-        f = self.follower
-        if f is not None and isinstance(req.get("after_tick"), int) and f.active and \
-                f.defer(query, req):
-            return          # a lockstep ground station's: answered once that tick is done
-        self.answer(query, req)
-
-    def answer(self, query, req: dict) -> None:
-        try:
             action = req.get("action", "land")
             with self.lock:
                 inp = self._inputs()
@@ -127,13 +113,10 @@ class Bridge:
                 else:
                     ok, why = False, f"unknown action {action!r} (land, abort, status)"
                 reply = {"accepted": ok, "reason": why, "state": self.sup.state()}
-        except (ValueError, TypeError) as e:
+        except (ValueError, TypeError, UnicodeDecodeError) as e:
             self.undecodable_requests += 1
             reply = {"accepted": False, "reason": f"bad request: {e}"}
-        try:
-            query.reply(query.key_expr, json.dumps(reply).encode())
-        except Exception:
-            pass
+        query.reply(query.key_expr, json.dumps(reply).encode())
 
     # ------------------------------------------------------------------ MAVLink from the vehicle
     def _poll_vehicle(self) -> None:
@@ -334,8 +317,6 @@ class Bridge:
                 while self.relay.notices:       # refused motion capture: say why
                     self.statustext(self.relay.notices.pop(0), "warning")
                 self._poll_vehicle()
-                if self.follower is not None:
-                    self.follower.answer_deferred(stale_s=DEFER_MAX_S)
                 if self.follower is not None and self.follower.active:
                     self.follower.advance()      # the supervisor runs on the ticks
                 else:

@@ -15,19 +15,9 @@ comes to it straight from the rover, not through the bridge: the rover's 'done' 
 its time, and the drone waits for it at the next tick (up to SEQ_WAIT_S).
 
 A ground station may take part too (``gcs mission run``: token ``gcs``): the drone then
-sends it NAMED_VALUE_INT ``TICK`` = k on the ground-station link before each tick (after
-the telemetry of the tick before), and the ground station answers with its ``LOCKSTEP``
-marker k after whatever it sends in answer. That answer is pipelined by one tick, as a
-ground link has its latency anyway: the drone handles it at the start of tick k+1, once
-the marker is in (what the link brings meanwhile waits in order behind it), and the
-rover too, at the same tick (the tick names the last marker the drone handled,
-``gcs``; the link process forwards in order, so what came after that marker on the
-rover's link waits for a later tick). Its requests to the bridge's landing supervisor
-name the tick they answer (``after_tick``), and the bridge answers them once it has
-done that tick. The ground station's round trip then runs beside the rest of the tick
-instead of before it, and a scripted mission's commands land on the same tick every
-run. Its first message in the lockstep is the marker of the tick before its first, so
-that the rover can tell what came before it.
+sends it NAMED_VALUE_INT ``TICK`` = k on the ground-station link before each tick and
+waits for its ``LOCKSTEP`` marker, so a scripted mission's commands land on the same
+tick every run.
 
 Who takes part is known from zenoh liveliness tokens (``<ns>/lockstep/alive/<name>``):
 a process that dies drops its token at once (its TCP link closes), and the others go
@@ -74,14 +64,6 @@ def alive_key(ns: str, who: str) -> str:
 
 def encode(obj: dict) -> bytes:
     return json.dumps(obj, separators=(",", ":")).encode()
-
-
-def marker_value(msg) -> int | None:
-    """The tick a LOCKSTEP marker (NAMED_VALUE_INT) names, or None for any other message."""
-    if msg.get_type() != "NAMED_VALUE_INT":
-        return None
-    name = msg.name if isinstance(msg.name, str) else msg.name.decode("ascii", "replace")
-    return int(msg.value) if name.rstrip("\x00") == MARKER_NAME else None
 
 
 def decode(payload) -> dict | None:

@@ -141,7 +141,6 @@ class GcsLink:
         self._staged: list = []             # lockstep: read, not yet released (this tick)
         self._ready: deque = deque()        # lockstep: released, not yet handed out
         self._pending_tick = None           # lockstep: the TICK released, not yet answered
-        self.tick_k: int | None = None      # lockstep: the last TICK handed out (its k)
         self.last: dict[tuple[int, str], object] = {}
         self._last_hb = 0.0
 
@@ -185,12 +184,6 @@ class GcsLink:
             # at the next pump, after whatever the caller sends on what it has read
             self._pending_tick = msg
             self.vehicle_ms[msg.get_srcSystem()] = (msg.time_boot_ms, time.monotonic())
-            if self.tick_k is None:
-                # our first tick: the vehicles handle our answers a tick late, by our
-                # markers (sync.py); the one of the tick before opens our first batch
-                self.m.mav.named_value_int_send(msg.time_boot_ms, MARKER_NAME.encode(),
-                                                msg.value - 1)
-            self.tick_k = msg.value
             self.ticks += 1
         if msg.get_type() == "STATUSTEXT":
             text = self._reassemble(msg)
@@ -291,7 +284,6 @@ class GcsLink:
         comes (the vehicle drops us from its ticks when our token goes)."""
         self.answer_tick()
         self.lockstep = False
-        self.tick_k = None
         for msg in [*self._ready, *self._staged]:
             self._note(msg)
         self._ready.clear()

@@ -11,7 +11,6 @@ from sitl_vehicle.zenoh_io import open_session, query_json
 from gcs.common import CliError
 
 _ZS: dict = {}
-_LOCKSTEP = None       # the link of the ground station in the lockstep, while it is in
 
 
 def zenoh_session(session: dict):
@@ -38,10 +37,8 @@ class LockstepGcs:
 
     def __init__(self, session: dict, g):
         from sitl_vehicle.sync import Participants
-        global _LOCKSTEP
         self.g = g
         self.peers = Participants(zenoh_session(session), session["namespace"], "gcs")
-        _LOCKSTEP = g
         g.lockstep = True
         t_end = time.monotonic() + 10.0           # in from the vehicle's next tick on
         n = g.ticks
@@ -49,8 +46,6 @@ class LockstepGcs:
             g.pump(0.05)
 
     def close(self) -> None:
-        global _LOCKSTEP
-        _LOCKSTEP = None
         self.g.leave_lockstep()
         self.peers.close()
 
@@ -67,11 +62,6 @@ def close_zenoh(session: dict | None = None) -> None:
 
 
 def supervisor_request(session: dict, payload: dict, timeout: float = 5.0) -> dict:
-    g = _LOCKSTEP
-    if g is not None and g.lockstep and g.tick_k is not None:
-        # in the lockstep our answer to tick k is handled at k+1 (sync.py): the bridge
-        # answers once it has done tick k, as it stands then, every run the same
-        payload = dict(payload, after_tick=g.tick_k)
     r = query_json(zenoh_session(session), f"{session['namespace']}/landing/request",
                    payload, timeout)
     if r is not None:

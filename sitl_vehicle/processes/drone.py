@@ -23,7 +23,6 @@ import select
 import signal
 import sys
 import time
-from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -80,11 +79,6 @@ class DroneVehicle(LockstepSide):
         self.gcs_heard_wall: float | None = None
         self.barrier_wait_s = 0.0
         self.gcs_marker, self.gcs_wait_s = -1, 0.0
-        # a lockstep ground station, pipelined by a tick (sync.py): the tick it joined at
-        # (None: none in), what its link brought not yet handled, the last batch released
-        self.gcs_from: int | None = None
-        self.gcs_queue: deque = deque()
-        self.gcs_released = -1
         self._hb_wall = 0.0
         self.profile: dict[str, float] = {}      # wall s per part of the tick
         self.wall_start = time.monotonic()
@@ -290,7 +284,8 @@ class DroneVehicle(LockstepSide):
         except (InterruptedError, ValueError):
             return
         for ln in r:
-            self._take(ln)
+            for msg, addr in ln.recv():
+                self.server.handle(msg, ln, addr)
 
     def _wait(self, deadline_ns: int) -> None:
         while True:
@@ -302,14 +297,16 @@ class DroneVehicle(LockstepSide):
             except (InterruptedError, ValueError):
                 return
             for ln in r:
-                self._take(ln)
+                for msg, addr in ln.recv():
+                    self.server.handle(msg, ln, addr)
 
     # ------------------------------------------------------------------ one tick
     def tick(self) -> None:
         prof, clock = self.profile, time.perf_counter
         c0 = clock()
         for ln in self.links:
-            self._take(ln)
+            for msg, addr in ln.recv():
+                self.server.handle(msg, ln, addr)
         self._drain_zenoh()
         if self.lockstep:
             self._await_rover_truth()

@@ -9,7 +9,7 @@ import time
 
 from pymavlink.dialects.v20 import common as M
 
-from sitl_vehicle.sync import RESEND_S, SEQ_WAIT_S, TICK_NAME, encode, marker_value
+from sitl_vehicle.sync import RESEND_S, SEQ_WAIT_S, TICK_NAME, encode
 
 
 class LockstepSide:
@@ -65,9 +65,7 @@ class LockstepSide:
         self.tick_payload = encode({"k": k, "t_us": int(round(t * 1e6)),
                                     "seq": self.last_pose_seq,
                                     "pose_t_us": self.last_pose_t_us, "armed": int(c.armed),
-                                    "main": main, "sub": sub, "landed": int(c.landed),
-                                    "gcs": self.gcs_released if self.gcs_from is not None
-                                    else None})
+                                    "main": main, "sub": sub, "landed": int(c.landed)})
         self.pub_tick.put(self.tick_payload)
 
     def _barrier(self, k: int) -> None:
@@ -106,66 +104,21 @@ class LockstepSide:
     def _gcs_barrier(self, k: int) -> None:
         """A ground station that takes part (a scripted mission, `gcs mission run`:
         its liveliness token 'gcs') is told each tick (NAMED_VALUE_INT TICK over the
-        ground-station link, after the telemetry of the tick before) and answers it
-        (its LOCKSTEP marker, after whatever it sends in answer), pipelined by one
-        tick, as a ground link has its latency: what it sent in answer to TICK k-1 is
-        handled at the start of tick k, once its marker k-1 is in, and its round trip
-        runs beside the rest of tick k-1 instead of before it. Its commands then land
-        on the same tick every run, however loaded the machine."""
+        ground-station link, after the telemetry of the tick before) and waited for
+        (its LOCKSTEP marker, after whatever it sends in answer): its commands then
+        land on the same tick every run, however loaded the machine."""
         if not self.peers.has("gcs"):
-            if self.gcs_from is not None:        # it left: what it sent is handled now
-                self.gcs_from = None
-                self._release_gcs(None)
             return
-        if self.gcs_from is None:
-            # TICK k is its first: nothing to wait for (it marks the batch before, k-1,
-            # as its first message in the lockstep: GcsLink)
-            self.gcs_from, self.gcs_released = k, k - 1
-        else:
-            t_wait, t_end = time.monotonic(), time.monotonic() + self.lockstep_timeout_s
-            while self.gcs_marker < k - 1 and not self.stop and self.peers.has("gcs") and \
-                    time.monotonic() < t_end:
-                self._poll(0.02)
-            self.gcs_wait_s += time.monotonic() - t_wait
-            if not self.peers.has("gcs"):
-                self.gcs_from = None
-                self._release_gcs(None)
-                return
-            self._release_gcs(k - 1)
         msg = M.MAVLink_named_value_int_message(int(self.t * 1000) & 0xFFFFFFFF,
                                                 TICK_NAME.encode(), k)
         for ln in self.links:
             if ln.name == "gcs":
                 ln.send(msg)
-
-    def _take(self, ln) -> None:
-        """What a link brought: handled now, except on the ground-station link while a
-        lockstep ground station takes part (queued until its marker, _release_gcs)."""
-        msgs = ln.recv()
-        if ln.name != "gcs" or self.gcs_from is None:
-            for msg, addr in msgs:
-                self.server.handle(msg, ln, addr)
-            return
-        for msg, addr in msgs:
-            self.gcs_queue.append((msg, ln, addr))
-            k = marker_value(msg)
-            if k is not None:
-                self.gcs_marker = max(self.gcs_marker, k)
-
-    def _release_gcs(self, upto: int | None) -> None:
-        """Handle what the ground-station link brought up to and with the lockstep
-        ground station's marker ``upto`` (everything, with None): its answer to TICK
-        ``upto``, and what other clients sent before it."""
-        q = self.gcs_queue
-        while q:
-            msg, ln, addr = q.popleft()
-            self.server.handle(msg, ln, addr)
-            if upto is not None:
-                k = marker_value(msg)
-                if k is not None and k >= upto:
-                    break
-        if upto is not None:
-            self.gcs_released = upto
+        t_wait, t_end = time.monotonic(), time.monotonic() + self.lockstep_timeout_s
+        while self.gcs_marker < k and not self.stop and self.peers.has("gcs") and \
+                time.monotonic() < t_end:
+            self._poll(0.02)
+        self.gcs_wait_s += time.monotonic() - t_wait
 
     def on_marker(self, k: int, source: str = "bridge") -> None:
         """A LOCKSTEP marker (mavlink/server.py): the bridge, or a ground station that

@@ -25,8 +25,7 @@ from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.rover_server import RoverServer
 from sitl_vehicle.mavlink.statustext import Announcer
-from sitl_vehicle.sync import (Participants, decode, done_key, encode, marker_value, publisher,
-                               tick_key)
+from sitl_vehicle.sync import Participants, decode, done_key, encode, publisher, tick_key
 from sitl_vehicle.world.rover import make_path
 
 CLOCK_SLACK_S = 0.05       # --realtime: the rover's time this far behind the wall jumps
@@ -53,7 +52,6 @@ class RoverVehicle:
         # lockstep: what came on MAVLink while vehicle time waited, read off the sockets
         # and handled at the start of the next tick (sockets left unread filled up)
         self.mav_pending: deque = deque(maxlen=MAV_PENDING_MAX)
-        self.gcs_consumed = -1           # the last lockstep ground-station marker handled
         self._beat = 0.0
         self.speed = speed
         self.run_for_s = run_for_s
@@ -219,8 +217,7 @@ class RoverVehicle:
             t_drone = d["t_us"] / 1e6
             if self.offset is None:
                 self.offset = (self.t + self.dt if self.k else 0.0) - t_drone
-            gcs = d.get("gcs")
-            self.tick(t_drone + self.offset, gcs if isinstance(gcs, int) else None)
+            self.tick(t_drone + self.offset)
             self.pub_done.put(self._done_payload())
             self.tick_s += time.perf_counter() - c0
             self.ticks_driven += 1
@@ -231,16 +228,13 @@ class RoverVehicle:
         return encode({"k": self.last_done, "seq": self.last_pose_seq,
                        "pose_t_us": self.last_pose_t_us, "truth_us": self.last_truth_us})
 
-    def tick(self, t: float, gcs_upto: int | None = None) -> None:
-        pend = self.mav_pending
+    def tick(self, t: float) -> None:
+        while self.mav_pending:
+            ln, msg, addr = self.mav_pending.popleft()
+            self.server.handle(msg, ln, addr)
         for ln in self.links:
-            pend.extend((ln, msg, addr) for msg, addr in ln.recv())
-        if gcs_upto is None:
-            while pend:
-                ln, msg, addr = pend.popleft()
+            for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
-        else:
-            self._handle_gcs_batches(gcs_upto)
         self.t = t
         if self.mode == "AUTO":
             pva = self.path.pva(t - self.auto_t0)
@@ -272,28 +266,6 @@ class RoverVehicle:
         self.truth_f.write(f"{t:.3f}," + ",".join(f"{x:.5f}" for x in (*self.p, *self.v)) +
                            f",{self.mode}\n")
         self.k += 1
-
-    def _handle_gcs_batches(self, upto: int) -> None:
-        """A lockstep ground station is pipelined by a tick (sync.py): the drone has
-        handled its answers up to and with its marker ``upto``, and so do we; what came
-        after that marker (its answer to a later tick, in order behind it on the link)
-        waits for a later tick. Without the marker here yet, everything here came
-        before it (the link process forwards in order, and the drone had the marker)."""
-        pend = self.mav_pending
-        if self.gcs_consumed >= upto:
-            return                     # all here is its answer to later ticks
-        n = len(pend)
-        for i, (_, msg, _) in enumerate(pend):
-            k = marker_value(msg)
-            if k is not None and k >= upto:
-                n = i + 1
-                break
-        for _ in range(n):
-            ln, msg, addr = pend.popleft()
-            k = marker_value(msg)
-            if k is not None:
-                self.gcs_consumed = max(self.gcs_consumed, k)
-            self.server.handle(msg, ln, addr)
 
     # ------------------------------------------------------------------ for the server
     def drive(self, vn: float, ve: float) -> None:
