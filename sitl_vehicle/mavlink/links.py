@@ -70,6 +70,7 @@ class Tlog:
         self.f.close()
 
 
+DATAGRAM_MAX = 8192             # flush(): frames joined into datagrams up to this size
 SIGNING_EPOCH = 1420070400     # MAVLink 2 signing timestamps: 10 us units since 2015-01-01
 
 
@@ -118,6 +119,9 @@ class UdpLink:
         self.tlog_sent = tlog_sent
         self.rx_count = self.tx_count = self.rx_errors = self.tx_errors = 0
         self.signed = False
+        # held frames by destination (hold(): one datagram per destination at flush(),
+        # as a tick's telemetry goes out together): None while every frame goes at once
+        self.held: dict[tuple[str, int], list[bytes]] | None = None
 
     def enable_signing(self, key: bytes, link_id: int, allow_unsigned=frozenset({0})) -> None:
         """MAVLink 2 signing: everything sent is signed; received messages must carry a
@@ -187,14 +191,48 @@ class UdpLink:
         self.mav.seq = (self.mav.seq + 1) % 256
         if self.tlog and self.tlog_sent:
             self.tlog.write(buf)
+        held = self.held
         for a in ([addr] if addr else self.targets()):
+            if held is not None:
+                held.setdefault(a, []).append(buf)
+                continue
             try:
                 self.sock.sendto(buf, a)
                 self.tx_count += 1
             except OSError:
                 pass       # nobody listening there (ECONNREFUSED on loopback): fine
 
+    def hold(self) -> None:
+        """From now on frames wait for flush(), which sends those to one destination
+        in one datagram (MAVLink over UDP may carry several frames a datagram: fewer
+        system calls and wake-ups of the receivers, in order all the same)."""
+        if self.held is None:
+            self.held = {}
+
+    def flush(self) -> None:
+        held = self.held
+        if not held:
+            return
+        self.held = {}
+        for a, frames in held.items():
+            i = 0
+            while i < len(frames):
+                j, size = i, 0
+                while j < len(frames) and (j == i or size + len(frames[j]) <= DATAGRAM_MAX):
+                    size += len(frames[j])
+                    j += 1
+                try:
+                    self.sock.sendto(b"".join(frames[i:j]), a)
+                    self.tx_count += j - i
+                except OSError:
+                    pass
+                i = j
+
     def close(self) -> None:
+        try:
+            self.flush()
+        except OSError:
+            pass
         self.sock.close()
 
 

@@ -50,6 +50,10 @@ from sitl_vehicle.world.rover import EXTERNAL
 from sitl_vehicle.world.setup import core_setup, world_from_sitl
 from sitl_vehicle.world.world import DroneWorld
 
+# the companion link (the bridge) carries what the bridge reads of the vehicle, as PX4's
+# onboard link streams its own set: its state, texts and answers, not the telemetry
+BRIDGE_READS = frozenset({M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE,
+                          M.MAVLINK_MSG_ID_STATUSTEXT, M.MAVLINK_MSG_ID_COMMAND_ACK})
 STALL_PAUSE_NS = 500_000_000     # a loop stall this long pauses vehicle time
 GCS_WALL_S = 1.5                 # at --speed max: a GCS heard this recently (wall) is there
 
@@ -129,6 +133,9 @@ class DroneVehicle(LockstepSide):
                     tlog_sent=False),
         ]
         sign_links(self.links, c.signing_key)
+        if self.lockstep:
+            for ln in self.links:        # a tick's frames go out together (flush_links)
+                ln.hold()
         self.truth_f = open(self.log_dir / f"drone{sysid}_truth.csv", "w", buffering=1 << 16)
         self.truth_f.write("t_s,x,y,z,vx,vy,vz,roll,pitch,yaw,p,q,r,w1,w2,w3,w4,w5,w6,"
                            "contact,mode,armed\n")
@@ -279,6 +286,7 @@ class DroneVehicle(LockstepSide):
     def _poll(self, timeout_s: float) -> None:
         """Handle what arrives within timeout_s, returning after the first batch."""
         self.keepalive()
+        self.flush_links()
         try:
             r, _, _ = select.select(self.links, [], [], timeout_s)
         except (InterruptedError, ValueError):
@@ -287,7 +295,15 @@ class DroneVehicle(LockstepSide):
             for msg, addr in ln.recv():
                 self.server.handle(msg, ln, addr)
 
+    def flush_links(self) -> None:
+        """What was sent on the links since the last flush, out now (lockstep: before
+        every wait and at the end of each tick)."""
+        for ln in self.links:
+            if ln.held:
+                ln.flush()
+
     def _wait(self, deadline_ns: int) -> None:
+        self.flush_links()
         while True:
             rem = (deadline_ns - time.monotonic_ns()) / 1e9
             if rem <= 0:
@@ -337,6 +353,7 @@ class DroneVehicle(LockstepSide):
         self._touchdown_truth()
         c5 = clock()
         self._outputs(t, was_armed, was_mode)
+        self.flush_links()
         c6 = clock()
         for key, dt in (("mavlink_in", cg - c0), ("gcs_wait", c1 - cg),
                         ("world", c2 - c1 + c5 - c4),
@@ -457,8 +474,9 @@ class DroneVehicle(LockstepSide):
     def send_all(self, msg) -> None:
         if isinstance(msg, M.MAVLink_heartbeat_message):
             self._hb_wall = time.monotonic()
+        bridge_too = msg.get_msgId() in BRIDGE_READS
         for ln in self.links:
-            if ln.name != "bridge" or ln.remotes:
+            if ln.name != "bridge" or (ln.remotes and bridge_too):
                 ln.send(msg)
 
 

@@ -114,6 +114,7 @@ class LockstepSide:
         for ln in self.links:
             if ln.name == "gcs":
                 ln.send(msg)
+                ln.flush()
         t_wait, t_end = time.monotonic(), time.monotonic() + self.lockstep_timeout_s
         while self.gcs_marker < k and not self.stop and self.peers.has("gcs") and \
                 time.monotonic() < t_end:
