@@ -39,7 +39,11 @@ DEFAULT_TIMEOUT_S = 20.0         # a paused participant is waited for this long 
 
 
 RESEND_S = 0.1                   # a tick not answered this long is published again
-SEQ_WAIT_S = 0.25                # a pose named by a tick but not seen is given up after this
+# a pose (or the rover's truth) named by a tick but not seen is given up after this (wall
+# time). On loopback it is never lost, only late: at 0.25 s, beside three other test
+# workers (0.7x real time) the rover's truth of one tick came later, the drone's world
+# stepped on the one before, and a seeded flight moved by 0.02 mm after its touchdown
+SEQ_WAIT_S = 2.0
 
 
 def publisher(zs, key: str):

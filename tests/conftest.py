@@ -14,7 +14,7 @@ WEIGHT = {"processes": 30.0, "slow": 10.0}
 
 
 def pytest_collection_modifyitems(config, items):
-    """Under pytest-xdist (``./run test`` runs ``-n 4 --dist loadgroup``): the tests of
+    """Under pytest-xdist (``./run test`` runs ``-n 3 --dist loadgroup``): the tests of
     a module that share a module-scoped fixture (one system started for all of them)
     run on one worker, in order (an xdist_group per module); and the modules are put
     heaviest first (stable: a module's tests stay together and in order, so no

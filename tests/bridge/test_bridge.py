@@ -125,27 +125,39 @@ def test_a_landing_the_vehicle_refuses_ends_with_its_reason_and_no_command_after
 def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
     """Ten seconds of the vehicles' motion capture through the bridge into a UDP
     socket standing in for the vehicle's bridge port: on the wall clock (--realtime),
-    since the vehicle that would close the lockstep is not listening. Counted by the
-    samples' own stamps (time_usec, vehicle time): on a loaded machine vehicle time
-    runs slow (sync.Pacer), and what is asked of the bridge is every sample of the
-    100 Hz streams, once."""
+    since the vehicle that would close the lockstep is not listening. Judged against
+    what the vehicles published (the test's own zenoh subscriber), by the samples'
+    stamps: on an idle machine that is the 100 Hz streams, 1,000 samples each; on a
+    loaded one the rover's world skips ticks to keep the wall clock (a real rover's
+    does through a stall: processes/rover.py _next_t), and what is asked of the bridge
+    is still every sample published, once."""
+    from sitl_vehicle.codecs import decode_pose
     st = Stack(tmp_path, realtime=True)
     fake = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     fake.bind(("127.0.0.1", 0))
     fake.settimeout(0.2)
     st.ports["bridge_fake"] = fake.getsockname()[1]
+    kinds = {"ODOMETRY": "drone", "LANDING_TARGET": "rover"}
+    published: dict[str, set] = {k: set() for k in kinds}
+    zs = subs = None
     try:
         st.start_drone()
         st.start_rover()
+        zs = st.zenoh()
+
+        def on(kind):
+            return lambda s: published[kind].add(decode_pose(bytes(s.payload.to_bytes())).t_us)
+        subs = [zs.declare_subscriber(f"sitl/mocap/{body}/pose", on(kind))
+                for kind, body in kinds.items()]
         argv = st.bridge_args()
         argv[1] = str(st.ports["bridge_fake"])
         import sys
         st.start("bridge", [sys.executable, "-m", "bridge.main", *argv])
         parser = MAV.MAVLink(None)
-        stamps: dict[str, list[int]] = {"ODOMETRY": [], "LANDING_TARGET": []}
+        stamps: dict[str, list[int]] = {k: [] for k in kinds}
 
         def spans_10_s() -> bool:
-            return all(len(v) > 1 and v[-1] - v[0] >= 10_000_000 for v in stamps.values())
+            return all(len(v) > 1 and v[-1] - v[0] >= 10_500_000 for v in stamps.values())
 
         t_end = time.monotonic() + 120.0
         while not spans_10_s():
@@ -157,12 +169,22 @@ def test_bridge_forwards_at_100_hz_within_one_percent(tmp_path):
             for m in parser.parse_buffer(data) or []:
                 if m.get_type() in stamps:
                     stamps[m.get_type()].append(m.time_usec)
-        counts = {k: sum(1 for t in v if t < v[0] + 10_000_000) for k, v in stamps.items()}
-        dups = {k: len(v) - len(set(v)) for k, v in stamps.items()}
-        assert abs(counts["ODOMETRY"] - 1000) <= 10, counts
-        assert abs(counts["LANDING_TARGET"] - 1000) <= 10, counts
-        assert dups == {"ODOMETRY": 0, "LANDING_TARGET": 0}, dups
+        time.sleep(0.2)                       # the subscriber's last samples of the window
+        for kind, v in stamps.items():
+            lo, hi = v[0] + 500_000, v[0] + 10_500_000      # 10 s, past the first 0.5 s
+            sent = {t for t in published[kind] if lo <= t < hi}
+            got = [t for t in v if lo <= t < hi]
+            missing = sent - set(got)
+            print(f"{kind}: {len(sent)} published in 10 s of vehicle time, "
+                  f"{len(got)} forwarded, {len(missing)} missing")
+            assert len(sent) > 500, (kind, len(sent))           # the stream was going
+            assert len(missing) <= 0.01 * len(sent), (kind, len(missing), len(sent))
+            assert len(got) == len(set(got)), (kind, "a sample forwarded twice")
     finally:
+        for sub in subs or ():
+            sub.undeclare()
+        if zs is not None:
+            zs.close()
         st.stop()
         fake.close()
 

@@ -9,7 +9,8 @@ import pytest
 
 import stalllib as S
 
-pytestmark = pytest.mark.processes
+# SIGSTOP stalls measured on the wall clock: run alone, after the rest (./run test)
+pytestmark = [pytest.mark.processes, pytest.mark.realtime]
 
 MOVED_M, FOLLOW_M = 0.5, 0.10
 

@@ -14,6 +14,7 @@ pytestmark = pytest.mark.processes
 NAN = math.nan
 
 
+@pytest.mark.realtime         # the rover's distance in a wall-clock window
 def test_rover_modes_manual_auto_hold(make_stack):
     st = make_stack(speed=2.0, bridge=False)
     g = Gcs(st)
@@ -144,6 +145,7 @@ def test_mavlink_ftp_is_answered_at_once_so_clients_fall_back(make_stack):
     assert g.recv(["PARAM_VALUE"], 3.0) is not None
 
 
+@pytest.mark.realtime         # frames counted in a wall-clock window
 def test_frames_carry_advancing_sequence_numbers(make_stack):
     """Each link's frames count up (mod 256), so pymavlink, MAVProxy and QGroundControl
     see no loss on a perfect loopback link (they all carried seq 0 once: '99 % lost')."""
