@@ -11,7 +11,7 @@ median run's wall and CPU time (their gap: waiting for a core the machine's othe
 users hold), and each worker's start-up: how much longer its first run took
 than the median (importing the flight core and loading its compiled code from numba's
 cache; without the cache it would compile, about 20 s). With ``--json`` the last line
-is one JSON object. Targets: 1,000 landings a minute on 2 cores, 2 workers >= 1.8x one.
+is one JSON object. Targets (the issue "Speed"): 3,000 landings a minute on 2 workers, 2 workers >= 1.8x one.
 """
 from __future__ import annotations
 
@@ -76,7 +76,7 @@ def main() -> int:
               f"{m['median_run_s']:.3f} s wall, {m['median_run_cpu_s']:.3f} s CPU for {m['sim_s_per_run']:.1f} s of flight); worker start-up "
               + ", ".join(f"{s:.2f} s" for s in m["worker_startup_s"]))
     print(f"2 workers / 1 worker: {ratio:.2f}x (target 1.8x); 2 workers: "
-          f"{two['landings_per_min']:.0f} landings/min (target 1000); "
+          f"{two['landings_per_min']:.0f} landings/min (target 3000); "
           f"{os.cpu_count()} cores, load average {load:.1f}")
     print(f"on idle cores (CPU time per run): {60.0 / one['median_run_cpu_s']:.0f} "
           f"landings/min per core")
