@@ -111,7 +111,10 @@ def test_watch_beside_commands_and_tracking_holds_after_the_command_exits(system
     times = [json.loads(ln)["time"] for ln in out.splitlines() if ln.startswith("{")]
     assert len(times) > 20, out
     gaps = [b - a for a, b in zip(times, times[1:])]
-    assert max(gaps) < 2.0, f"watch froze for {max(gaps):.1f} s"
+    # a watch held up by a command would freeze for the command's whole wait (a takeoff:
+    # 5 s and more at speed 2); a loaded machine's scheduler alone held it 2.3 s (CI, 3
+    # test workers on 2 cores)
+    assert max(gaps) < 4.0, f"watch froze for {max(gaps):.1f} s"
     t0 = _vehicle_s(system)
     while _vehicle_s(system) - t0 < 20.0:
         time.sleep(1.0)
