@@ -225,6 +225,7 @@ def test_motion_capture_loss_failsafe(make_stack):
     assert max(abs(float(r["x"])) for r in lost) < 0.3
 
 
+@pytest.mark.realtime         # vehicle time over wall time: the machine must keep up
 def test_speed_factor_runs_vehicle_time_faster(make_stack):
     st = make_stack(speed=4.0, rover=False)
     g = Gcs(st)
