@@ -19,7 +19,7 @@ from enum import Enum
 import numpy as np
 
 from sitl_vehicle.config import LandingParams
-from sitl_vehicle.core.guidance import LandingPhase, landing_start, landing_step
+from sitl_vehicle.core.landing import LandingPhase, landing_start, landing_step
 
 
 class Phase(Enum):

@@ -35,20 +35,46 @@ import os
 import sys
 import textwrap
 
-from gcs.commands.actions import FAILURE_TYPES, FAILURE_UNITS, cmd_simple
+from gcs.commands.choices import FAILURE_TYPES, FAILURE_UNITS, PATHS, ROVER_MODES
 from gcs.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
                      CliError, JsonOut)
-from gcs.commands.demo import cmd_demo
-from gcs.commands.fence import cmd_fence
-from gcs.commands.logs import cmd_log
-from gcs.commands.mission import cmd_mission
-from gcs.commands.mode_rate import cmd_mode, cmd_rate
-from gcs.commands.params import cmd_param
-from gcs.commands.rover import PATHS, ROVER_MODES, cmd_rover
 from gcs.stack.robotics import add_up_args
-from gcs.stack.session import cmd_down, cmd_link, cmd_up
-from gcs.commands.status import cmd_status
-from gcs.stack.supervisor import close_zenoh
+
+
+def _lazy(where: str, **fixed):
+    """The command ``module:function``, imported when it runs: a command pays only for
+    the modules it uses (``gcs status`` needs no compiler, ``gcs link`` no MAVSDK), so a
+    short command starts in a fraction of the time every command took before."""
+    module, name = where.split(":")
+
+    def run(args):
+        import importlib
+        return getattr(importlib.import_module(module), name)(args, **fixed)
+    run.__qualname__ = run.__name__ = name
+    return run
+
+
+cmd_simple = _lazy("gcs.commands.actions:cmd_simple")
+cmd_demo = _lazy("gcs.commands.demo:cmd_demo")
+cmd_fence = _lazy("gcs.commands.fence:cmd_fence")
+cmd_log = _lazy("gcs.commands.logs:cmd_log")
+cmd_mission = _lazy("gcs.commands.mission:cmd_mission")
+cmd_mode = _lazy("gcs.commands.mode_rate:cmd_mode")
+cmd_rate = _lazy("gcs.commands.mode_rate:cmd_rate")
+cmd_param = _lazy("gcs.commands.params:cmd_param")
+cmd_rover = _lazy("gcs.commands.rover:cmd_rover")
+cmd_up = _lazy("gcs.stack.session:cmd_up")
+cmd_down = _lazy("gcs.stack.session:cmd_down")
+cmd_link = _lazy("gcs.stack.session:cmd_link")
+cmd_secure = _lazy("gcs.stack.secure:cmd_secure")
+
+
+def close_zenoh() -> None:
+    """The zenoh sessions a command opened, closed (none opened: nothing imported)."""
+    mod = sys.modules.get("gcs.stack.supervisor")
+    if mod is not None:
+        mod.close_zenoh()
+
 
 FORMATTER = argparse.RawDescriptionHelpFormatter
 
@@ -222,7 +248,6 @@ def _secure_flag(p) -> None:
 
 
 def _add_secure(sub) -> None:
-    from gcs.stack.secure import cmd_secure
     p = command(sub, "secure", "the certificates and zenoh configs of a secured deployment "
                 "across machines (a zenoh router between)",
                 "gcs secure init deploy/ --router tls/192.168.1.10:7447")
@@ -280,7 +305,7 @@ def _add_status(sub) -> None:
     p = command(sub, "status", "print one snapshot of the vehicle, the rover, the EHGO, "
                 "the motion capture and the supervisor", "gcs status --json | jq .mode")
     p.add_argument("--json", action="store_true", help="one JSON object instead of text")
-    p.set_defaults(func=functools.partial(cmd_status, watch=False), duration=None)
+    p.set_defaults(func=_lazy("gcs.commands.status:cmd_status", watch=False), duration=None)
     p = command(sub, "watch", "live view, about 10 updates a second; a field whose message "
                 "is older than 2 s is marked stale with its age",
                 "gcs watch --duration 30 > watch.txt",
@@ -292,7 +317,7 @@ def _add_status(sub) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object a line")
     p.add_argument("--duration", type=POSITIVE, metavar="S",
                    help="stop after S seconds (wall time; default: until Ctrl-C)")
-    p.set_defaults(func=functools.partial(cmd_status, watch=True))
+    p.set_defaults(func=_lazy("gcs.commands.status:cmd_status", watch=True))
 
 
 def _no_wait(p) -> None:

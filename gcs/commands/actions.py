@@ -10,6 +10,7 @@ import time
 
 from sitl_vehicle.core.modes import FlightMode, LandedState, MavResult
 
+from gcs.commands.choices import FAILURE_TYPES, FAILURE_UNITS  # noqa: F401
 from gcs.common import EXIT_OK, BadInput, CliError, Progress, Refused, Timeout, say
 from gcs.protocol.link import M, VehicleTimer, armed, mode_name, result_name
 from gcs.commands.params import get_one, value_of
@@ -17,12 +18,6 @@ from gcs.stack.session import with_link
 from gcs.stack.supervisor import TouchdownLog, supervisor_request, supervisor_state, touchdown_line
 
 DEFAULT_HOME_AMSL_M = 488.0   # the origin in configs/sitl/drone.toml, without a HOME_POSITION
-FAILURE_UNITS = {"mocap": M.FAILURE_UNIT_SENSOR_VIO, "vio": M.FAILURE_UNIT_SENSOR_VIO,
-                 "motor": M.FAILURE_UNIT_SYSTEM_MOTOR}
-FAILURE_TYPES = {"ok": M.FAILURE_TYPE_OK, "off": M.FAILURE_TYPE_OFF,
-                 "stuck": M.FAILURE_TYPE_STUCK, "garbage": M.FAILURE_TYPE_GARBAGE,
-                 "wrong": M.FAILURE_TYPE_WRONG, "slow": M.FAILURE_TYPE_SLOW,
-                 "delayed": M.FAILURE_TYPE_DELAYED, "intermittent": M.FAILURE_TYPE_INTERMITTENT}
 
 
 # ---------------------------------------------------------------------- answers and waits

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 from sitl_vehicle.core.modes import FlightMode
-from sitl_vehicle.mavlink.rover_server import ROVER_MODES
+from sitl_vehicle.core.modes import ROVER_MODES
 
 from gcs.commands.actions import report_result
 from gcs.common import EXIT_OK, BadInput, say

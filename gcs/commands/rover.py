@@ -7,14 +7,12 @@ import sys
 import time
 
 from sitl_vehicle.core.modes import MavResult
-from sitl_vehicle.mavlink.rover_server import CMD_SET_PATH, ROVER_MODES
-from sitl_vehicle.world.rover import CODES, EXTERNAL
+from sitl_vehicle.world.path_codes import CMD_SET_PATH
 
+from gcs.commands.choices import PATHS, ROVER_MODES
 from gcs.common import EXIT_OK, BadInput, CliError, Refused, say
 from gcs.stack.session import with_link
 
-# the scripted paths by name; EXTERNAL (a rover known from outside) is no path to set
-PATHS = {name: code for name, code in CODES.items() if code != EXTERNAL}
 
 
 def cmd_rover(args) -> int:

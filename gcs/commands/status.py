@@ -10,7 +10,7 @@ import sys
 import time
 from pathlib import Path
 
-from sitl_vehicle.mavlink.rover_server import ROVER_MODES
+from sitl_vehicle.core.modes import ROVER_MODES
 
 from gcs.common import EXIT_OK
 from gcs.protocol.link import armed, landed_name, mode_name

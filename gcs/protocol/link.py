@@ -15,6 +15,9 @@ import time
 from collections import deque
 
 os.environ.setdefault("MAVLINK20", "1")
+# mavutil loads its default dialect, "all" (every dialect's messages: a second of CPU on
+# a busy machine), at import; every connection here is "common"
+os.environ.setdefault("MAVLINK_DIALECT", "common")
 from pymavlink import mavutil  # noqa: E402
 
 from sitl_vehicle.sync import MARKER_NAME, TICK_NAME  # noqa: E402

@@ -85,3 +85,7 @@ class Motors(Enum):
     OFF = "off"
     IDLE = "idle"
     FLY = "fly"
+
+
+# the rover's modes (PX4 rover custom modes): name: (main mode, sub mode)
+ROVER_MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}

@@ -21,12 +21,12 @@ from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.config import RoverParams, RoverSitlConfig
 from sitl_vehicle.mavlink.geodesy import local_to_global
+from sitl_vehicle.core.modes import ROVER_MODES
 from sitl_vehicle.mavlink.px4 import command_params
 from sitl_vehicle.world.failures import UNIT_VIO, inject_mocap
+from sitl_vehicle.world.path_codes import CMD_SET_PATH  # noqa: F401 (re-exported)
 from sitl_vehicle.world.rover import CODES, EXTERNAL, make_path
 
-ROVER_MODES = {"MANUAL": (1, 0), "AUTO": (4, 4), "HOLD": (4, 3)}   # name: (main, sub)
-CMD_SET_PATH = 31010      # ours (MAV_CMD_USER_1 range): param1 path, param2 speed, param3 size
 PATH_CODES = {code: name for name, code in CODES.items() if code != EXTERNAL}
 MISSION_REQUESTS = ("MISSION_COUNT", "MISSION_REQUEST_LIST", "MISSION_CLEAR_ALL")
 MANUAL_FULL_SCALE = 1000  # MANUAL_CONTROL x, y at full speed

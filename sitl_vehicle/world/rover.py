@@ -13,10 +13,8 @@ import numpy as np
 from numba import njit
 
 from sitl_vehicle.config import RoverParams
+from sitl_vehicle.world.path_codes import CODES, EXTERNAL  # noqa: F401 (re-exported)
 
-CODES = {"paper": 0, "static": 1, "line": 2, "circle": 3, "figure8": 4, "random": 5,
-         "external": 6}
-EXTERNAL = 6  # a rover known from outside (its truth over zenoh): x, y, vx, vy, t_ref
 N_RANDOM = 4  # sinusoids per axis of the smooth random path
 
 

@@ -271,3 +271,42 @@ def test_what_was_heard_before_the_watch_began_is_not_stale():
     g = SimpleNamespace(_note=lambda msg: None, last={(1, "HEARTBEAT"): hb})
     w = Watcher({"connect": "udpin:127.0.0.1:1", "rover_id": 2}, g, 1)
     assert "HEARTBEAT" in w.heard
+
+
+# ---------------------------------------------------------------------- start-up cost
+LOADED = """
+import sys
+sys.argv = ["gcs"] + sys.argv[1:]
+from gcs import cli
+code = cli.main(sys.argv[1:])
+print(sorted(m for m in ("numba", "mavsdk", "matplotlib", "pymavlink.dialects.v20.all",
+                         "llvmlite") if m in sys.modules), code)
+"""
+
+
+@pytest.mark.parametrize("argv", [["status"], ["param", "get", "X"], ["mode", "HOLD"],
+                                  ["rover", "path", "circle"], ["failure", "mocap", "off"]])
+def test_a_short_command_loads_no_compiler_client_library_or_plotting(argv, tmp_path):
+    """Every gcs command is a process of its own, and a script or a test runs hundreds:
+    one that only talks MAVLink loads neither numba (the vehicle's compiler), MAVSDK,
+    matplotlib nor every MAVLink dialect (mavutil's default), which took most of its
+    second of CPU before (gcs/cli.py _lazy)."""
+    import subprocess
+    import sys
+    from conftest import ROOT
+    r = subprocess.run([sys.executable, "-c", LOADED, "--session", str(tmp_path / "none.json"),
+                        *argv], cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip().splitlines()[-1] == "[] 1", r.stdout + r.stderr
+    assert "gcs up" in r.stderr                      # no system: the refusal, exit 1
+
+
+def test_the_bridge_loads_no_compiler():
+    """The bridge runs the landing logic (sitl_vehicle/core/landing.py), not the
+    compiled reference filters beside it in guidance.py."""
+    import subprocess
+    import sys
+    from conftest import ROOT
+    r = subprocess.run([sys.executable, "-c", "import sys, bridge.main; "
+                        "print('numba' in sys.modules)"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert r.stdout.strip() == "False", r.stdout + r.stderr
