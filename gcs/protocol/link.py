@@ -345,6 +345,7 @@ class GcsLink:
         """Call ``send()`` every 0.5 s (as MAVSDK retries) until a COMMAND_ACK for
         ``cmd`` arrives; returns its MAV_RESULT, or None. ``self.reason`` holds the
         STATUSTEXTs that came with the answer."""
+        self._drop_earlier_acks(cmd, sysid)
         expired = self._timer(timeout)
         n = len(self.texts)
         while not expired():
@@ -356,6 +357,31 @@ class GcsLink:
                 return ack.result
         self.reason = "no answer"
         return None
+
+    def _drop_earlier_acks(self, cmd: int, sysid: int) -> None:
+        """A COMMAND_ACK of ``cmd`` read before the command is sent answers an earlier
+        one: a command retried is answered once per copy, and the second answer, left
+        unread, was taken for the next command's (ACCEPTED where the vehicle denied).
+        What has come is read now (noted as ever; the wait for the answer would pass
+        it over too) and such answers dropped; in the lockstep what has come is the
+        batch handed out, whose tick is not answered yet."""
+        def earlier(m) -> bool:
+            return m.get_type() == "COMMAND_ACK" and m.command == cmd and \
+                m.get_srcSystem() == sysid
+        if self.lockstep:
+            keep = [m for m in self._ready if not earlier(m)]
+            if len(keep) != len(self._ready):
+                for m in self._ready:
+                    if earlier(m):
+                        self._note(m)
+                self._ready = deque(keep)
+            return
+        for _ in range(100000):
+            msg = self.m.recv_match(blocking=False)
+            if msg is None:
+                break
+            if msg.get_type() != "BAD_DATA":
+                self._note(msg)
 
     def command(self, cmd: int, *params, sysid: int = 1, timeout: float = 5.0):
         """COMMAND_LONG; returns the MAV_RESULT, or None without an answer."""

@@ -95,3 +95,53 @@ def test_a_tick_is_answered_only_after_what_is_sent_on_what_was_read():
     # rover's answer (read in that batch), goes out before TICK 1 is answered
     assert sent[0] == ("LOCKSTEP", 0)
     assert sent.index(("COMMAND", 400)) < sent.index(("LOCKSTEP", 1)), sent
+
+
+def test_a_retried_command_s_second_answer_is_not_the_next_command_s():
+    """A command retried (no answer within 0.5 s) is answered twice: the second
+    COMMAND_ACK, left in the socket, answered the next command of the same id
+    before (ACCEPTED for a command the vehicle DENIED). An answer that came before a
+    command was sent answers an earlier one. Real sockets, a scripted vehicle."""
+    import socket
+    import threading
+    import time
+    port = free_port()
+    veh = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    veh.bind(("127.0.0.1", 0))
+    veh.settimeout(0.05)
+    mav = M.MAVLink(None, srcSystem=1, srcComponent=1)
+    parser = M.MAVLink(None)
+    stop, seen = threading.Event(), []
+
+    def vehicle():
+        t_end = time.monotonic() + 20
+        while not stop.is_set() and time.monotonic() < t_end:
+            veh.sendto(M.MAVLink_heartbeat_message(13, 12, 0, 0, 3, 3).pack(mav),
+                       ("127.0.0.1", port))
+            try:
+                data, addr = veh.recvfrom(65535)
+            except socket.timeout:
+                continue
+            for m in parser.parse_buffer(data) or []:
+                if m.get_type() != "COMMAND_LONG":
+                    continue
+                seen.append(m.param1)
+                if m.param1 == 1 and seen.count(1) == 1:
+                    time.sleep(0.7)             # the first answer late: the GCS retries
+                result = M.MAV_RESULT_ACCEPTED if m.param1 == 1 else M.MAV_RESULT_DENIED
+                veh.sendto(M.MAVLink_command_ack_message(m.command, result, 0, 0, 255,
+                                                         190).pack(mav), addr)
+    t = threading.Thread(target=vehicle, daemon=True)
+    g = GcsLink(port)
+    try:
+        t.start()
+        assert g.recv(["HEARTBEAT"], 5.0) is not None
+        assert g.command(M.MAV_CMD_DO_SET_HOME, 1) == M.MAV_RESULT_ACCEPTED
+        assert seen.count(1) == 2                   # retried, so answered twice
+        time.sleep(0.3)                             # the second answer has come
+        assert g.command(M.MAV_CMD_DO_SET_HOME, 2) == M.MAV_RESULT_DENIED
+    finally:
+        stop.set()
+        t.join(5)
+        g.close()
+        veh.close()
