@@ -24,20 +24,22 @@ Exit codes: 0 done (`gcs down` with nothing running too: nothing is left running
 a takeoff above its geofence) or the system's state (no system running); 2 bad input,
 judged by gcs alone before anything is sent: the command line, a file (missing or
 malformed: mission, plan, fence, parameters), a value out of a fixed bound (takeoff
-above 100 m); 130 Ctrl-C; 141 stdout closed (`gcs watch | head`). With --json stdout
+above 100 m); 130 Ctrl-C, 143 SIGTERM (what the command started is stopped first);
+141 stdout closed (`gcs watch | head`). With --json stdout
 ends in one JSON object, errors too ({"error": ..., "exit_code": ...}).
 """
 from __future__ import annotations
 
 import argparse
-import functools
 import os
+import signal
 import sys
 import textwrap
+import threading
 
 from gcs.commands.choices import FAILURE_TYPES, FAILURE_UNITS, PATHS, ROVER_MODES
-from gcs.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE, BadInput,
-                     CliError, JsonOut)
+from gcs.common import (EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_PIPE,
+                        EXIT_TERMINATED, BadInput, CliError, JsonOut)
 from gcs.stack.robotics import add_up_args
 
 
@@ -540,6 +542,15 @@ def _json_end(error: str, code: int) -> None:
         JsonOut.final({"error": error, "exit_code": code})
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, taken as Ctrl-C is: what a command started (``gcs demo``'s system, a
+    ``gcs up`` half done) is stopped on the way out, not left running."""
+
+
+def _terminated(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     JsonOut.written = False
@@ -550,6 +561,8 @@ def main(argv: list[str] | None = None) -> int:
             _json_end(Parser.last_error or "bad command line", e.code)
         raise
     want_json = getattr(args, "json", False)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminated)
     try:
         return args.func(args)
     except CliError as e:
@@ -560,10 +573,11 @@ def main(argv: list[str] | None = None) -> int:
         return code
     except BrokenPipeError:
         return _stdout_closed()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        code = EXIT_TERMINATED if isinstance(e, Terminated) else EXIT_INTERRUPTED
         if want_json:
-            _json_end("interrupted", EXIT_INTERRUPTED)
-        return EXIT_INTERRUPTED
+            _json_end("terminated" if code == EXIT_TERMINATED else "interrupted", code)
+        return code
     finally:
         close_zenoh()
 

@@ -14,6 +14,7 @@ EXIT_OK = 0             # done
 EXIT_FAILED = 1         # refused or failed (the vehicle's reason is printed): a CliError
 EXIT_BAD_INPUT = 2      # a bad command line (argparse exits with it) or a BadInput
 EXIT_INTERRUPTED = 130  # Ctrl-C (128 + SIGINT)
+EXIT_TERMINATED = 143   # SIGTERM (128 + SIGTERM), taken as Ctrl-C is
 EXIT_PIPE = 128 + signal.SIGPIPE   # the reader of stdout went away (`gcs watch | head`)
 
 

@@ -19,7 +19,13 @@ def system(tmp_path):
         yield session
 
 
-def test_up_status_fly_land_params_down(system, tmp_path):
+def test_up_status_fly_land_params_down(tmp_path):
+    with gcs_system(tmp_path, flight_log=True) as system:
+        _up_status_fly_land_params_down(system, tmp_path)
+    assert (tmp_path / "run" / "flight.mcap").stat().st_size > 10000   # gcs up's default
+
+
+def _up_status_fly_land_params_down(system, tmp_path):
     r = gcs(system, "status", "--json")
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout.strip().splitlines()[-1])
@@ -121,7 +127,7 @@ def test_signed_session_signs_every_command_and_an_unsigned_one_is_dropped(tmp_p
     key = "ab" * 32
     session = tmp_path / "s.json"
     r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
-            str(tmp_path / "run"), "--signing-key", key)
+            str(tmp_path / "run"), "--no-mcap", "--signing-key", key)
     assert r.returncode == 0, r.stdout + r.stderr
     try:
         r = gcs(session, "param", "set", "LND_DWELL", "0.3")
@@ -150,7 +156,8 @@ def test_up_in_a_scenario_world_then_land_on_the_rover(tmp_path):
     figure eight), and `gcs land --on-rover` lands on the moving rover."""
     session = tmp_path / "session.json"
     r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
-            str(tmp_path / "run"), "--scenario", "configs/scenarios/experiment_like.toml")
+            str(tmp_path / "run"), "--no-mcap", "--scenario",
+            "configs/scenarios/experiment_like.toml")
     assert r.returncode == 0, r.stdout + r.stderr
     try:
         s = None
@@ -179,7 +186,8 @@ def test_a_labs_motion_capture_over_the_processes_refused_outside_then_landed(tm
     landing is refused with the reason and the drone holds; inside, it lands within 5 cm."""
     session = tmp_path / "session.json"
     r = gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()), "--run-dir",
-            str(tmp_path / "run"), "--scenario", "configs/scenarios/lab_mocap.toml")
+            str(tmp_path / "run"), "--no-mcap", "--scenario",
+            "configs/scenarios/lab_mocap.toml")
     assert r.returncode == 0, r.stdout + r.stderr
     try:
         s = None
@@ -216,3 +224,33 @@ def test_a_labs_motion_capture_over_the_processes_refused_outside_then_landed(tm
         gcs(session, "down")
         for log in (tmp_path / "run").glob("*.log"):
             print(f"--- {log.name}\n{log.read_text()[-3000:]}")
+
+
+def test_a_terminated_demo_stops_the_system_it_started(tmp_path):
+    """SIGTERM (a CI job cancelled, a supervisor stopping it) is taken as Ctrl-C: gcs
+    demo stops its vehicle, rover, bridge and link on the way out (it left them
+    running before) and exits 143."""
+    import os
+    import signal
+    from gcs.stack.session import proc_alive
+    sess = tmp_path / "s.json"
+    p = subprocess.Popen([sys.executable, "-m", "gcs.cli", "--session", str(sess), "demo",
+                          "--speed", "1", "--no-mcap", "--port-offset", str(free_offset()),
+                          "--run-dir", str(tmp_path / "demo")], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        t_end = time.monotonic() + 120
+        while not sess.exists() and time.monotonic() < t_end and p.poll() is None:
+            time.sleep(0.2)
+        assert sess.exists(), p.communicate(timeout=30)[0]
+        procs = json.loads(sess.read_text())["procs"]
+        assert len(procs) >= 4 and all(proc_alive(q) for q in procs)
+        p.send_signal(signal.SIGTERM)
+        out = p.communicate(timeout=60)[0]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 143, out
+    assert not any(proc_alive(q) for q in procs), out
+    assert not sess.exists() and "Traceback" not in out, out
+    assert os.path.exists(tmp_path / "demo" / "vehicle.log")
