@@ -126,7 +126,10 @@ class Bridge:
     def read_vehicle(self) -> None:
         """What the vehicle sent the bridge, read now (the caller holds vehicle_lock)."""
         sock = self.relay.sock
-        sock.setblocking(False)
+        try:
+            sock.setblocking(False)
+        except OSError:             # closed: the bridge is stopping (a tick's callback)
+            return
         for _ in range(200):
             try:
                 data, _ = sock.recvfrom(65535)
@@ -328,7 +331,8 @@ class Bridge:
         finally:
             if self.follower is not None:
                 self.follower.close()
-            self.relay.close()
+            with self.vehicle_lock:         # not under a tick's read of the vehicle
+                self.relay.close()
             try:
                 self.zs.close()
             except Exception:
