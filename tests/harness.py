@@ -73,12 +73,16 @@ def mavsdk_autopilot(port: int, sysid: int = 1, timeout: float = 15.0):
 
 
 @contextlib.contextmanager
-def gcs_system(tmp: Path, *extra: str, speed: str = "2"):
+def gcs_system(tmp: Path, *extra: str, speed: str = "2", flight_log: bool = False):
     """A system started with `gcs up` as a user starts it (its own port block), yielded
-    as its session file; `gcs down` and the logs printed at the end."""
+    as its session file; `gcs down` and the logs printed at the end. Without
+    ``flight_log`` it is started with ``--no-mcap``: the flight-log process, a tenth of a
+    system's CPU, is run where a test reads its flight.mcap (tests/flightlog,
+    test_ros2_mocap.py, test_gcs.py's walk through the commands)."""
     session = tmp / "session.json"
     r = run_gcs(session, "up", "--speed", speed, "--port-offset", str(free_offset()),
-                "--run-dir", str(tmp / "run"), *extra)
+                "--run-dir", str(tmp / "run"), *([] if flight_log else ["--no-mcap"]),
+                *extra)
     assert r.returncode == 0, r.stdout + r.stderr
     try:
         yield session

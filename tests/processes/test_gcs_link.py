@@ -32,7 +32,8 @@ def system(tmp_path_factory):
     listener.bind(("127.0.0.1", outs[0]))
     session = tmp / "session.json"
     r = run_gcs(session, "up", "--speed", "2", "--port-offset", str(free_offset()),
-                "--run-dir", str(tmp / "run"), "--out", f"udp:127.0.0.1:{outs[0]}",
+                "--run-dir", str(tmp / "run"), "--no-mcap",
+                "--out", f"udp:127.0.0.1:{outs[0]}",
                 "--out", f"udp:127.0.0.1:{outs[1]}")
     assert r.returncode == 0, r.stdout + r.stderr
     s = json.loads(session.read_text())

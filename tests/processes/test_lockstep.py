@@ -68,7 +68,7 @@ def _mission(tmp_path, name: str, load: int, seed: int = 7, speed: str = "max",
     stop, extra = threading.Event(), []
     try:
         r = gcs(session, "up", "--speed", speed, "--seed", str(seed), "--port-offset",
-                str(free_offset()), "--run-dir", str(tmp_path / name))
+                str(free_offset()), "--run-dir", str(tmp_path / name), "--no-mcap")
         assert r.returncode == 0, r.stdout + r.stderr
         if others:
             assert gcs(session, "status").returncode == 0
@@ -229,7 +229,7 @@ def test_what_comes_while_vehicle_time_is_held_loses_no_command(tmp_path):
     from pymavlink import mavutil
     session, run = tmp_path / "s.json", tmp_path / "run"
     r = gcs(session, "up", "--speed", "2", "--seed", "1", "--port-offset",
-            str(free_offset()), "--run-dir", str(run))
+            str(free_offset()), "--run-dir", str(run), "--no-mcap")
     assert r.returncode == 0, r.stdout + r.stderr
     try:
         port = json.loads(session.read_text())["ports"]["gcs_clients"]
