@@ -1,3 +1,4 @@
+import os
 import sys
 from pathlib import Path
 
@@ -6,6 +7,9 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 SCENARIOS = ROOT / "configs" / "scenarios"
+# pymavlink's mavutil puts MAVLINK_DIALECT=all in the environment when it finds none, and
+# every process a test starts would load every dialect: the common one, as gcs uses
+os.environ.setdefault("MAVLINK_DIALECT", "common")
 
 
 # a test's weight when the suite is ordered for pytest-xdist: the longest first, so that

@@ -291,11 +291,13 @@ def test_a_short_command_loads_no_compiler_client_library_or_plotting(argv, tmp_
     one that only talks MAVLink loads neither numba (the vehicle's compiler), MAVSDK,
     matplotlib nor every MAVLink dialect (mavutil's default), which took most of its
     second of CPU before (gcs/cli.py _lazy)."""
+    import os
     import subprocess
     import sys
     from conftest import ROOT
+    env = {k: v for k, v in os.environ.items() if k != "MAVLINK_DIALECT"}   # a user's shell
     r = subprocess.run([sys.executable, "-c", LOADED, "--session", str(tmp_path / "none.json"),
-                        *argv], cwd=ROOT, capture_output=True, text=True, timeout=60)
+                        *argv], cwd=ROOT, capture_output=True, text=True, timeout=60, env=env)
     assert r.stdout.strip().splitlines()[-1] == "[] 1", r.stdout + r.stderr
     assert "gcs up" in r.stderr                      # no system: the refusal, exit 1
 

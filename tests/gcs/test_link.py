@@ -137,6 +137,9 @@ def test_a_retried_command_s_second_answer_is_not_the_next_command_s():
         t.start()
         assert g.recv(["HEARTBEAT"], 5.0) is not None
         assert g.command(M.MAV_CMD_DO_SET_HOME, 1) == M.MAV_RESULT_ACCEPTED
+        t_end = time.monotonic() + 10
+        while seen.count(1) < 2 and time.monotonic() < t_end:
+            time.sleep(0.05)
         assert seen.count(1) == 2                   # retried, so answered twice
         time.sleep(0.3)                             # the second answer has come
         assert g.command(M.MAV_CMD_DO_SET_HOME, 2) == M.MAV_RESULT_DENIED

@@ -42,7 +42,7 @@ def test_ros2_mocap_lands_on_the_rover_refuses_bad_poses_and_logs_mcap(tmp_path)
                     "--set-rover", "mocap_out.layout=rmw_zenoh",
                     "--set-bridge", "source.rover.layout=rmw_zenoh",
                     "--set-bridge", "source.drone.frame_id=world",
-                    "--foxglove", str(port)) as session:
+                    "--foxglove", str(port), flight_log=True) as session:
         run = tmp_path / "run"
         blog = (run / "bridge.log").read_text()
         assert "drone motion capture: ROS 2 geometry_msgs/msg/PoseStamped (ros2dds" in blog
