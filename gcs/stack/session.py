@@ -172,8 +172,12 @@ def start_system(args) -> dict:
     argvs = process_argvs(args, ports, run_dir, outs, sec)
     procs = []
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    prof = os.environ.get("EHGO_PROFILE_DIR")   # each process under cProfile (bench/)
     try:
         for name, argv in argvs.items():
+            if prof and argv[1] == "-m":
+                argv = [argv[0], "-m", "cProfile", "-o",
+                        str(Path(prof).resolve() / f"{name}.prof"), *argv[1:]]
             log = run_dir / f"{name}.log"
             with open(log, "w") as f:          # the child has its own copy
                 p = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, cwd=ROOT,
