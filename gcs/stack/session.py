@@ -171,7 +171,7 @@ def start_system(args) -> dict:
         args.signing_key = sec.pop("signing_key")
     argvs = process_argvs(args, ports, run_dir, outs, sec)
     procs = []
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    env = dict(os.environ, PYTHONUNBUFFERED="1", MAVLINK_DIALECT="common")   # (ours all use it)
     prof = os.environ.get("EHGO_PROFILE_DIR")   # each process under cProfile (bench/)
     try:
         for name, argv in argvs.items():

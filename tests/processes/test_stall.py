@@ -9,8 +9,10 @@ import pytest
 
 import stalllib as S
 
-# SIGSTOP stalls measured on the wall clock: run alone, after the rest (./run test)
-pytestmark = [pytest.mark.processes, pytest.mark.realtime]
+# SIGSTOP stalls measured on the wall clock, beside the rest of the suite (a real-time
+# stack must hold on a busy machine: a round ago, at a load of 5, they failed and ran
+# alone; with the processes' CPU a third lower they hold beside the other workers)
+pytestmark = [pytest.mark.processes]
 
 MOVED_M, FOLLOW_M = 0.5, 0.10
 
