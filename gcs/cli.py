@@ -561,8 +561,9 @@ def main(argv: list[str] | None = None) -> int:
             _json_end(Parser.last_error or "bad command line", e.code)
         raise
     want_json = getattr(args, "json", False)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _terminated)
+    # (restored at the end: main() is called in-process too, by tests and scripts)
+    prev_term = signal.signal(signal.SIGTERM, _terminated) \
+        if threading.current_thread() is threading.main_thread() else None
     try:
         return args.func(args)
     except CliError as e:
@@ -580,6 +581,8 @@ def main(argv: list[str] | None = None) -> int:
         return code
     finally:
         close_zenoh()
+        if prev_term is not None:
+            signal.signal(signal.SIGTERM, prev_term)
 
 
 if __name__ == "__main__":

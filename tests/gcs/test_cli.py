@@ -312,3 +312,13 @@ def test_the_bridge_loads_no_compiler():
                         "print('numba' in sys.modules)"], cwd=ROOT, capture_output=True,
                        text=True, timeout=60)
     assert r.stdout.strip() == "False", r.stdout + r.stderr
+
+
+def test_main_leaves_the_caller_s_sigterm_handler_as_it_was(tmp_path):
+    """gcs takes SIGTERM as Ctrl-C while a command runs (exit 143, what it started
+    stopped: tests/processes/test_gcs.py), and gives the caller's handler back: main()
+    runs in-process in tests and scripts."""
+    import signal
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli.main(["--session", str(tmp_path / "none.json"), "status"]) == 1
+    assert signal.getsignal(signal.SIGTERM) is before
