@@ -335,6 +335,14 @@ class RoverEstimator:
             self.c_d = chain_predict(self.c, -self.lead_s)
         self.y_prev = self.c_d[0].copy()
 
+    def translate(self, dp: np.ndarray) -> None:
+        """Move the estimate and its memory (the first-order hold's last sample) by
+        ``dp``: the same filter, in a world shifted by ``dp``."""
+        self.c[0] += dp
+        if self.c_d is not self.c:
+            self.c_d[0] += dp
+        self.y_prev = self.y_prev + dp
+
     def set_lead(self, lead_s: float) -> None:
         """Run the filter ``lead_s`` behind the tick from now on (0: at the tick)."""
         if lead_s == self.lead_s:

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -36,6 +35,7 @@ from sitl_vehicle.core.offboard import (YAW_SNAP_RAD, Setpoint, tracking_filter_
                                         yaw_reference_step)
 from sitl_vehicle.core.rover_track import RoverTrack
 from sitl_vehicle.core.tracks import JumpGate, SampledTrack, StaleRun
+from sitl_vehicle.core.verdicts import SampleVerdicts
 from sitl_vehicle.params import ParamStore
 
 # Drone samples older than this at a tick are fused at their own time and the estimate
@@ -60,7 +60,7 @@ class CoreSetup:
     airborne: bool = False        # start armed and hovering in AUTO.LOITER
 
 
-class FlightCore(AdaptiveObserver, EnvelopeWatch):
+class FlightCore(AdaptiveObserver, EnvelopeWatch, SampleVerdicts):
     def __init__(self, setup: CoreSetup, params: ParamStore):
         self.setup = setup
         self.vehicle = setup.vehicle
@@ -257,9 +257,16 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
             max(LATE_MAX_S, d + LATE_MARGIN_S)
 
     def shift_rover_clock(self, delta_s: float) -> None:
-        """Our clock paused (a stall) while the rover's ran on (tracks.SampledTrack)."""
+        """Our clock paused (a stall) for -delta_s while the rover's ran on: its samples
+        map that much earlier from now on (tracks.SampledTrack), and our picture of the
+        rover is carried forward by the pause (rover_track.RoverTrack.carry_forward),
+        with the EHGO's reference when it tracks the rover (_rebase: the offset takes up
+        the step)."""
         self._record("shift_rover_clock", delta_s)
         self.rover_meas.shift_offset(delta_s)
+        y_prev = self.rover.carry_forward(-delta_s, self.rover_meas)
+        if y_prev is not None and self.source is RefSource.ROVER:
+            self._rebase(self.rover_est.c, y_prev)
 
     # ------------------------------------------------------------------ the tick
     def step(self, eul_meas: np.ndarray, acc_meas: np.ndarray) -> np.ndarray:
@@ -536,65 +543,3 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch):
         if n <= 5 or n % 100 == 0:
             self._event("notice", f"motion capture back after {self.mocap_gap_ticks * self.dt:.2f}"
                         f" s: estimate moved {100 * float(np.linalg.norm(delta)):.1f} cm onto it")
-
-    # ------------------------------------------------------------------ sample verdicts
-    def _stale(self, what: str, track: SampledTrack, t_capture_s: float | None,
-               t_rx_s: float) -> bool:
-        """A sample captured longer ago than the fusion can use (LATE_MAX_S by the
-        clock mapping: the backlog after an outage) is dropped and counted, never taken
-        as the present; the estimate is reseated on the first current one after the
-        gap, and the jump gate, without recent samples, measures against the estimate.
-        Returns True to drop."""
-        run, ok = self.stale_runs[what], track.admit(t_capture_s, t_rx_s)
-        if ok and not run.n:
-            return False                 # current, and no run of stale ones to end
-        text = run.end() if ok else run.drop(track.arrival_age_s)
-        if text:
-            self._event("notice" if ok else "warning", text)
-        self.counts["stale"] += not ok
-        return not ok
-
-    def _frozen(self, what: str, repeated: bool) -> bool:
-        """A frozen tracker repeats the same pose with fresh timestamps; a real one
-        never repeats to the last bit a body that moves (the drone in flight, the
-        rover at speed). Such a sample (``repeated``: the stream's last one again,
-        while the body moves) is dropped: stale data is a gap (flown on the
-        prediction, then reseated), not a body that stopped dead. Even the first
-        repeat is: one 10 ms standstill in the samples reads as a 50 m/s^2
-        deceleration to the high-gain observer (it kicked the drone by 0.5-0.9 m, and
-        a frozen rover by metres). Returns True to drop."""
-        if not repeated:
-            self.frozen_runs[what] = 0
-            return False
-        self.frozen_runs[what] += 1
-        if self.frozen_runs[what] == 1:
-            n = self.counts["frozen"] = self.counts["frozen"] + 1
-            if n <= 5 or n % 100 == 0:
-                self._event("warning", f"{what} frozen (the same pose repeated): ignored")
-        return True
-
-    def _gated(self, what: str, track: SampledTrack, gate: JumpGate, p: np.ndarray,
-               t_capture_s: float | None, now: float,
-               estimate: Callable[[], np.ndarray | None]) -> str:
-        """The jump gate of one sample stream: 'ok', 'reject' (counted, the first of a
-        run reported) or 'reopen' (the track forgotten, so it restarts from the new
-        samples). Where the stream has no recent samples around the sample's time (a
-        gap, or a timestamp from elsewhere) the reference is the estimate (asked of
-        ``estimate()`` only then), with a coarser limit."""
-        limit = self.commander.settings.max_position_jump_m
-        ref = track.expected(t_capture_s, now)
-        if ref is None:
-            ref, limit = estimate(), max(1.0, 5.0 * limit)
-        jump = 0.0 if ref is None else norm(p - ref)
-        verdict = gate.check(jump, limit)
-        if verdict.startswith("reject"):
-            self.counts["rejected"] += 1
-            if verdict == "reject_first":
-                self._event("warning", f"{what} sample rejected: {jump:.2f} m from the stream")
-            return "reject"
-        if verdict == "reopen":
-            self._event("warning", f"{what} accepted again after {gate.run_max} rejected "
-                        f"samples ({jump:.2f} m off): estimate restarted on it")
-            track.clear()
-        return verdict
-

@@ -43,6 +43,30 @@ class RoverTrack:
         self.gap_ticks = max(self.gap_ticks, REACQUIRE_GAP_TICKS)
         self.gap_since = -math.inf
 
+    def carry_forward(self, pause_s: float, track: SampledTrack) -> np.ndarray | None:
+        """Our clock paused for ``pause_s`` (a stall of the vehicle's loop) while the
+        rover drove on: its samples to come continue the old ones in time but not in
+        place. The estimate, its memory and the samples kept (``track``) move on by
+        the pause along the estimate (p + v T + a T^2 / 2, horizontally), so the next
+        samples continue them. Left where they were, a 0.5 s pause at 0.45 m/s was a
+        0.24 m step in the stream: the jump gate refused it, the restarted rover block
+        read it as up to 56 m/s^2, and following was refused for 10 s on an RMS
+        acceleration of 13.6 m/s^2 (measured). Returns the first-order hold's last
+        sample, moved (the EHGO is rebased onto the estimate with it), or None when
+        there is no estimate to move."""
+        est = self.est
+        if not pause_s > 0.0 or est.n_samples < 2:
+            return None
+        c = est.c
+        dp = pause_s * c[1] + 0.5 * pause_s * pause_s * c[2]
+        dp[2] = 0.0
+        y_prev = (self.r_prev if est.lead_s > 0.0 else est.y_prev) + dp
+        est.translate(dp)
+        track.translate(dp)
+        self.r_prev = self.r_prev + dp
+        self.c_at_gap[0] += dp
+        return y_prev
+
     def measure(self, t: float, track: SampledTrack, rover_age: float, timeout_s: float,
                 block3: np.ndarray | None):
         """The rover's measurement of this tick and the estimate's update:

@@ -103,6 +103,12 @@ class SampledTrack:
         if self.offset is not None:
             self.offset += delta_s
 
+    def translate(self, dp) -> None:
+        """Move the samples kept by ``dp`` (m): the body went on while our clock
+        paused, and the samples to come continue from where it is now."""
+        dx, dy, dz = (float(x) for x in dp)
+        self._p = [[x + dx, y + dy, z + dz] for x, y, z in self._p]
+
     @property
     def last(self) -> MocapSample | None:
         if not self._t:

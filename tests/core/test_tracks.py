@@ -176,3 +176,33 @@ def test_stale_samples_are_reported_when_the_run_begins_and_ends(core):
     assert sum("older than the fusion horizon" in x for x in texts) == 1, texts
     assert core.mocap_in(np.array([0.0, 0.0, -1.0 + 1e-6]), t, t) == "ok"
     assert any("5 stale samples dropped" in x for _, x in core.take_events())
+
+
+def test_a_clock_slip_carries_the_rover_forward(core):
+    """The vehicle's loop stalled 0.5 s (real time: vehicle time paused) while the rover
+    drove on at 0.45 m/s: its samples continue the old ones in time but 0.23 m further
+    on. Carried forward by the pause (shift_rover_clock), the stream and the estimate
+    continue them: no sample is refused, the estimate stays within a centimetre, and
+    following is not refused. Left in place, the step was refused by the jump gate, the
+    restarted estimate read it as 56 m/s^2, and following was refused for 10 s."""
+    rng = np.random.default_rng(2)
+    w, ahead = 0.225, 0.0                   # a 2 m circle at 0.45 m/s
+
+    def rover(tr):
+        return np.array([2 * math.cos(w * tr), 2 * math.sin(w * tr), -0.3])
+
+    worst = 0.0
+    for k in range(600):
+        t = core.tick * core.dt
+        if k == 300:
+            ahead = 0.5                     # the rover's clock ran on while ours paused
+            core.shift_rover_clock(-ahead)
+        core.mocap_in(np.array([0, 0, -1.0]) + rng.normal(0, 1e-5, 3), t, t)
+        tr = t + ahead
+        assert core.rover_in(rover(tr) + rng.normal(0, 1e-4, 3), tr + 100.0, t + 0.005) == "ok"
+        core.step(np.zeros(3), np.zeros(3))
+        if k >= 300:
+            worst = max(worst, norm(core.rover_est.c[0, :2] - rover(tr)[:2]))
+            assert core.inputs.envelope is None, (k, core.inputs.envelope)
+    assert worst < 0.01, worst
+    assert core.counts["rejected"] == 0
