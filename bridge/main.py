@@ -25,6 +25,7 @@ from pymavlink.dialects.v20 import common as M
 
 from sitl_vehicle.config import CONFIG_DIR, ConfigError, load_bridge_sitl
 from sitl_vehicle.mavlink.statustext import Announcer
+from sitl_vehicle.priority import raise_for_wall_clock
 from sitl_vehicle.sync import DEFAULT_TIMEOUT_S
 from sitl_vehicle.zenoh_io import open_session
 
@@ -459,6 +460,8 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --lockstep-timeout must be within [0.1, 3600] s", file=sys.stderr)
         return 2
     cfg["lockstep"] = not args.realtime
+    if args.realtime:
+        print(raise_for_wall_clock(), flush=True)
     cfg["rover_timeout_s"] = 0.75 * args.lockstep_timeout
     return Bridge(cfg).run()
 

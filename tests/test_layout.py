@@ -195,6 +195,7 @@ GROUPS = {
     "processes/test_offboard_clients.py": "offboard control from pymavlink, MAVProxy, MAVSDK",
     "processes/test_secured_stack.py": "gcs up --secure: TLS, access control, signing",
     "processes/test_signing.py": "MAVLink 2 signing on the vehicle",
+    "processes/test_priority.py": "the wall-clock processes' scheduling priority",
     "processes/test_sitl_vehicle_cli.py": "the sitl-vehicle command line",
     "processes/test_stall.py": "stalled processes on the wall clock",
     "processes/test_sweep_processes.py": "sweeps on a pool and on Dask",

@@ -42,6 +42,7 @@ from sitl_vehicle.mavlink.statustext import Announcer
 from sitl_vehicle.mavlink.telemetry import DroneTelemetry
 from sitl_vehicle.processes.drone_lockstep import LockstepSide
 from sitl_vehicle.params import ParamStore
+from sitl_vehicle.priority import raise_for_wall_clock
 from sitl_vehicle.sync import (DEFAULT_TIMEOUT_S, SEQ_WAIT_S, Participants, decode_bytes,
                                done_key, publisher, tick_key)
 from sitl_vehicle.world.plant import (CS_EVENT, CS_EVENT_REL, CS_EVENT_T, CS_EVENT_VZ,
@@ -493,6 +494,8 @@ def main_drone(args) -> int:
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if getattr(args, "realtime", False):
+        print(raise_for_wall_clock(), flush=True)
     try:
         v = DroneVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
                          params_file=args.params, run_for_s=args.duration,

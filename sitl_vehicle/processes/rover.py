@@ -25,6 +25,7 @@ from sitl_vehicle.config import RoverSitlConfig
 from sitl_vehicle.mavlink.links import Tlog, UdpLink, sign_links
 from sitl_vehicle.mavlink.rover_server import RoverServer
 from sitl_vehicle.mavlink.statustext import Announcer
+from sitl_vehicle.priority import raise_for_wall_clock
 from sitl_vehicle.sync import Participants, decode, done_key, encode, publisher, tick_key
 from sitl_vehicle.world.rover import make_path
 
@@ -322,6 +323,8 @@ def main_rover(args) -> int:
     except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if getattr(args, "realtime", False):
+        print(raise_for_wall_clock(), flush=True)
     try:
         return RoverVehicle(cfg, speed=args.speed, log_dir=args.log_dir, seed=args.seed,
                             run_for_s=args.duration,
