@@ -3,7 +3,7 @@ tests/processes/test_stall.py (stalls of the bridge and the rover, a burst of ol
 ``--runs`` times in ``--realtime`` mode on real processes; prints each case's figures
 and the medians over the runs (the README's reliability rows).
 
-    python bench/stall.py [--runs 3] [--hog]
+    python bench/stall.py [--runs 3] [--hog] [--keep DIR]
 
 ``--hog`` runs a CPU-bound process beside the stack. A run goes on after a case that
 fails (the next case starts from wherever the drone is), so a flyaway shows in its
@@ -36,6 +36,7 @@ def one_run(tmp: Path) -> dict:
         f.takeoff(1.5)
         for name, s, following in CASES:
             key = f"{name} {s:g} s {'following' if following else 'hover'}"
+            print(f"  {key}: from vehicle time {S.vehicle_time_s(f):.2f} s", flush=True)
             try:
                 if following and f.mode() != "AUTO.FOLLOW_TARGET":
                     S.refollow(f)
@@ -52,11 +53,17 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--hog", action="store_true")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="keep each run's logs in KEEP/run<i> (the processes' logs, the "
+                         "vehicle's flight log)")
     args = ap.parse_args()
     hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.hog else None
     runs = []
     try:
         for i in range(args.runs):
+            if args.keep is not None:
+                runs.append(one_run(args.keep / f"run{i}"))
+                continue
             with tempfile.TemporaryDirectory() as d:
                 runs.append(one_run(Path(d)))
     finally:

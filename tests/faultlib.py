@@ -97,10 +97,9 @@ class TruthWatch:
     def relative(self, t0: float, t1: float) -> np.ndarray:
         """Drone minus rover (N, 3) for the drone's samples that arrived in [t0, t1],
         paired by arrival time, or in the lockstep by the bodies' own times."""
-        if self.lockstep:
-            rel = self._relative_lockstep(t0, t1)
-            if rel is not None:
-                return rel
+        rel = self._relative_lockstep(t0, t1) if self.lockstep else self._relative_wall(t0, t1)
+        if rel is not None:
+            return rel
         d, r = self.arr("drone", t0, t1), self.arr("rover", t0 - 0.1, t1 + 0.1)
         if len(d) == 0 or len(r) < 2:
             return np.zeros((0, 3))
@@ -122,6 +121,36 @@ class TruthWatch:
         sel = (d[:, 0] >= t0) & (d[:, 0] <= t1)
         t_rover = td[sel] + offset
         rp = np.column_stack([np.interp(t_rover, tr, r[:, i]) for i in (1, 2, 3)])
+        return d[sel, 1:4] - rp
+
+    def _relative_wall(self, t0: float, t1: float) -> np.ndarray | None:
+        """On the wall clock: each stream's own times mapped onto the monotonic clock by
+        its least delayed sample over the window (what a burst or a late arrival does
+        not move), and the rover at the drone's mapped times. On a busy machine the
+        two streams arrive late by different amounts, and paired by arrival a drone on
+        the rover read centimetres off. None where a clock paused within the window
+        (its mapping stepped): then by arrival."""
+        with self.lock:
+            d = np.array(self.data["drone"], float).reshape(-1, 7)
+            r = np.array(self.data["rover"], float).reshape(-1, 7)
+            td = np.array(self.t_us["drone"], float) / 1e6
+            tr = np.array(self.t_us["rover"], float) / 1e6
+        mapped = []
+        for a, t in ((d, td), (r, tr)):
+            w = (a[:, 0] >= t0 - 1.0) & (a[:, 0] <= t1 + 1.0) if len(a) else np.zeros(0, bool)
+            a, t = a[w], t[w]
+            if len(a) < 20 or np.any(np.diff(t) <= 0):
+                return None
+            lag = a[:, 0] - t
+            half = len(lag) // 2
+            if abs(lag[:half].min() - lag[half:].min()) > 0.05:
+                return None
+            mapped.append((a, t + lag.min()))
+        (d, md), (r, mr) = mapped
+        sel = (d[:, 0] >= t0) & (d[:, 0] <= t1)
+        if not np.any(sel):
+            return None
+        rp = np.column_stack([np.interp(md[sel], mr, r[:, i]) for i in (1, 2, 3)])
         return d[sel, 1:4] - rp
 
     def tracking_rms(self, t0: float, t1: float) -> float:
