@@ -9,6 +9,7 @@
     sitl-vehicle sweep configs/sweeps/speed_x_noise.toml [--workers N] [--out DIR]
     sitl-vehicle sweep SWEEP.toml --scheduler tcp://127.0.0.1:8786    (a Dask cluster)
     sitl-vehicle sweep --plot DIR     the figures and summary.md of a sweep's folder
+    sitl-vehicle warm                 compile the compiled code once (numba's cache)
 
 Exit codes: 0 every run succeeded (landed on the rover, or a hover completed),
 1 some run did not, 2 bad input (a configuration error, named with file and key).
@@ -50,6 +51,24 @@ def _write_run(res, out: Path, plots: bool) -> None:
     write_mcap(res.series, res.metrics, out / "flight.mcap")     # Foxglove, PlotJuggler
     if plots:
         plot_run(res.series, res.metrics, res.estimation_errors, out)
+
+
+def cmd_warm(args) -> int:
+    """Load numba's cache of the compiled code, or compile it once: on a fresh checkout
+    every process that starts compiles what it runs (about 40 s of CPU each), side by
+    side when many start together (the test suite, a sweep's workers, ``gcs up``). One
+    paper_sec5 landing in the lockstep runs all of it that the processes and the
+    lockstep use; afterwards a process starts in about a second."""
+    import time
+    from sitl_vehicle.config import CONFIG_DIR, load_scenario
+    from sitl_vehicle.core.guidance import paper_reference_step
+    from sitl_vehicle.lockstep.sim import run
+    t0 = time.perf_counter()
+    res = run(load_scenario(CONFIG_DIR / "scenarios" / "paper_sec5.toml"), 1)
+    paper_reference_step(np.zeros(12), np.zeros(3))     # the drone process's own call
+    print(f"compiled code ready in {time.perf_counter() - t0:.1f} s "
+          f"(paper_sec5 seed 1: {res.metrics['exit_reason']})", flush=True)
+    return 0
 
 
 def _fmt(v, scale=1.0, unit=""):
@@ -231,6 +250,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("-v", "--verbose", action="store_true", help="progress every second")
     s.set_defaults(func=cmd_sim)
     _sweep_parser(sub)
+    w = sub.add_parser("warm", help="compile the compiled code once (numba's cache): "
+                                    "processes then start in about a second")
+    w.set_defaults(func=cmd_warm)
     return ap
 
 

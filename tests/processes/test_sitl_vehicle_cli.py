@@ -55,3 +55,9 @@ def test_failed_landing_exits_nonzero(tmp_path):
     r = _cli("sim", str(SCENARIOS / "paper_sec5.toml"), "--set", "sim.duration_s=4",
              "--out", str(tmp_path), "--no-plots")
     assert r.returncode == 1 and "timeout" in r.stdout
+
+
+def test_warm_compiles_once_and_says_so():
+    r = _cli("warm")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "compiled code ready in" in r.stdout and "landed_on_rover" in r.stdout
