@@ -43,12 +43,14 @@ class RoverTrack:
         self.gap_ticks = max(self.gap_ticks, REACQUIRE_GAP_TICKS)
         self.gap_since = -math.inf
 
-    def carry_forward(self, pause_s: float, track: SampledTrack) -> np.ndarray | None:
+    def carry_forward(self, pause_s: float, track: SampledTrack,
+                      now_s: float) -> np.ndarray | None:
         """Our clock paused for ``pause_s`` (a stall of the vehicle's loop) while the
         rover drove on: its samples to come continue the old ones in time but not in
         place. The estimate, its memory and the samples kept (``track``) move on by
         the pause along the estimate (p + v T + a T^2 / 2, horizontally), so the next
-        samples continue them. Left where they were, a 0.5 s pause at 0.45 m/s was a
+        samples continue them (``now_s``: our time at the pause; what the rover sent
+        during it is not kept). Left where they were, a 0.5 s pause at 0.45 m/s was a
         0.24 m step in the stream: the jump gate refused it, the restarted rover block
         read it as up to 56 m/s^2, and following was refused for 10 s on an RMS
         acceleration of 13.6 m/s^2 (measured). Returns the first-order hold's last
@@ -62,7 +64,7 @@ class RoverTrack:
         dp[2] = 0.0
         y_prev = (self.r_prev if est.lead_s > 0.0 else est.y_prev) + dp
         est.translate(dp)
-        track.translate(dp)
+        track.translate(dp, now_s)
         self.r_prev = self.r_prev + dp
         self.c_at_gap[0] += dp
         return y_prev

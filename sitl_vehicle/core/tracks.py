@@ -17,6 +17,12 @@ class MocapSample:
     p: np.ndarray
 
 
+# A sample mapped within this of the last one is no new information: kept, the
+# two-point extrapolation over microseconds put the stream 900 m off (after a pause of
+# the vehicle's clock, measured)
+MIN_SPACING_S = 1e-3
+
+
 class SampledTrack:
     """Position samples that arrive out of step with the 100 Hz loop, resampled to
     the tick times. Capture timestamps (the sender's clock) are mapped to vehicle
@@ -52,6 +58,7 @@ class SampledTrack:
         self.n = 0
         self.keep = keep
         self.max_age_s = math.inf     # older on arrival (by the mapping): stale, dropped
+        self.not_before = -math.inf   # samples mapped before this are not kept (translate)
         self.arrival_age_s = 0.0      # the age of the last sample judged (admit)
         self._old: tuple[float, float] | None = None   # a run of old samples: (d, t_rx)
         # The samples in order, oldest first, as plain floats: the track is the newest
@@ -103,11 +110,14 @@ class SampledTrack:
         if self.offset is not None:
             self.offset += delta_s
 
-    def translate(self, dp) -> None:
+    def translate(self, dp, now_s: float) -> None:
         """Move the samples kept by ``dp`` (m): the body went on while our clock
-        paused, and the samples to come continue from where it is now."""
+        paused, and the samples to come continue from where it is now (``now_s``, our
+        time). The ones it sent during the pause map before ``now_s`` on the shifted
+        clock, among the moved ones: they are not kept."""
         dx, dy, dz = (float(x) for x in dp)
         self._p = [[x + dx, y + dy, z + dz] for x, y, z in self._p]
+        self.not_before = now_s
 
     @property
     def last(self) -> MocapSample | None:
@@ -185,8 +195,8 @@ class SampledTrack:
             # (slowly, and clipped: the burst of late samples after a stall is not latency)
             lag = min(max(t_rx_s - t_v, 0.0), 0.1)
             self.lag += 0.02 * (lag - self.lag)
-        if self._t and t_v <= self._t[-1]:
-            return False                 # out of order or repeated
+        if self._t and t_v <= self._t[-1] + MIN_SPACING_S or t_v < self.not_before:
+            return False                 # out of order, repeated, or before a pause
         if len(self._t) >= 2 * self.keep:
             old = len(self._t) - self.keep + 1      # keep the newest keep - 1, then add
             del self._t[:old], self._p[:old]

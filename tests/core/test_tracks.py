@@ -206,3 +206,18 @@ def test_a_clock_slip_carries_the_rover_forward(core):
             assert core.inputs.envelope is None, (k, core.inputs.envelope)
     assert worst < 0.01, worst
     assert core.counts["rejected"] == 0
+
+
+def test_a_sample_within_a_millisecond_of_the_last_is_not_kept():
+    """Mapped microseconds after the last one (a clock mapping that stepped), a sample
+    made the two-point extrapolation put the stream 921 m off: it is not kept."""
+    tr = SampledTrack()
+    tr.sync = True
+    for i in range(5):
+        assert tr.add(0.01 * i, 0.01 * i, np.array([0.01 * i, 0, 0]))
+    assert not tr.add(0.0405, 0.0405, np.array([0.05, 0, 0]))     # 0.5 ms on
+    assert abs(tr.at(0.05)[0] - 0.05) < 1e-9
+    tr.translate(np.array([1.0, 0, 0]), 0.1)                      # a pause: carried on
+    assert tr.last.p[0] == pytest.approx(1.04)
+    assert not tr.add(0.08, 0.09, np.array([1.08, 0, 0]))          # sent during it
+    assert tr.add(0.11, 0.11, np.array([1.11, 0, 0]))
