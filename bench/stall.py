@@ -26,7 +26,7 @@ import stalllib as S  # noqa: E402
 
 CASES = [("bridge", 0.5, False), ("bridge", 2.0, False), ("bridge", 5.0, False),
          ("bridge", 0.5, True), ("bridge", 2.0, True), ("bridge", 5.0, True),
-         ("rover", 2.0, True), ("burst", 0.0, True)]
+         ("rover", 2.0, True), ("drone", 1.0, True), ("burst", 0.0, True)]
 
 
 def one_run(tmp: Path) -> dict:

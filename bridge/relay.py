@@ -27,7 +27,12 @@ from sitl_vehicle.codecs import DecodeError, MocapPose, decode_pose
 from sitl_vehicle.mavlink.links import signing_now
 
 COMPANION_COMPONENT = 191       # MAV_COMP_ID_ONBOARD_COMPUTER
-RELEARN_S, STEADY_S = 0.5, 0.05  # as the vehicle's tracks (core/tracks.py)
+# A publisher's new clock (the offset held within STEADY_S) is learned after RELEARN_S
+# of receive time: a backlog's offsets fall 10 ms a sample and never hold. 0.5 s, as the
+# vehicle's tracks (core/tracks.py), dropped the drone's live poses for 0.5 s after its
+# own loop paused vehicle time (a SIGSTOP of 1 s), past FS_MOCAP_TO: a failsafe hold
+# for nothing
+RELEARN_S, STEADY_S = 0.1, 0.05
 # A pose behind the last one forwarded by less than these (sequence numbers, capture
 # time) is out of order; further behind, the last one was from a sender that jumped
 # ahead (or this sender restarted), and the pose is judged on its own.

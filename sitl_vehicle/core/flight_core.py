@@ -261,10 +261,17 @@ class FlightCore(AdaptiveObserver, EnvelopeWatch, SampleVerdicts):
         map that much earlier from now on (tracks.SampledTrack), and our picture of the
         rover is carried forward by the pause (rover_track.RoverTrack.carry_forward),
         with the EHGO's reference when it tracks the rover (_rebase: the offset takes up
-        the step)."""
+        the step). A drone following the rover or landing on it holds where it is: the
+        picture carried over a 1 s pause was centimetres off the samples that resumed,
+        a step the high-gain rover block read as 100 m/s^3, and the drone following it
+        flew 16 m away at 7 m/s (measured, SIGSTOP of the vehicle)."""
         self._record("shift_rover_clock", delta_s)
+        if self.inputs is not None and self.commander.mode in (
+                FlightMode.AUTO_FOLLOW_TARGET, FlightMode.AUTO_PRECLAND):
+            self.commander._enter(self.inputs, FlightMode.AUTO_LOITER,
+                                  "the vehicle's loop paused: holding")
         self.rover_meas.shift_offset(delta_s)
-        y_prev = self.rover.carry_forward(-delta_s, self.rover_meas)
+        y_prev = self.rover.carry_forward(-delta_s, self.rover_meas, self.t)
         if y_prev is not None and self.source is RefSource.ROVER:
             self._rebase(self.rover_est.c, y_prev)
 

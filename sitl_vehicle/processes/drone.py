@@ -313,6 +313,12 @@ class DroneVehicle(LockstepSide):
                 r, _, _ = select.select(self.links, [], [], rem)
             except (InterruptedError, ValueError):
                 return
+            if time.monotonic_ns() >= deadline_ns:
+                # past the deadline (a stall of ours): what came is read in the tick,
+                # after _loop has paused vehicle time. Read now, the backlog of a pause
+                # was stamped on a clock that ran on through it, and the rover's samples
+                # kept as a second in our future (a jump gate refused the live ones)
+                return
             for ln in r:
                 for msg, addr in ln.recv():
                     self.server.handle(msg, ln, addr)
