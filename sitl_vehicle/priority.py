@@ -18,9 +18,9 @@ REALTIME_NICE = -10
 
 
 def raise_for_wall_clock(nice: int = REALTIME_NICE) -> str:
-    """Raise this process's priority to ``nice`` if it is lower and we may; call it
-    before any thread starts (Linux keeps a nice value per thread; new threads take
-    their creator's). Returns a line for the log."""
+    """Raise this process's priority to ``nice`` if it is lower and we may, for each of
+    its threads; call it before its sockets and zenoh start (new threads take their
+    creator's). Returns a line for the log."""
     try:
         now = os.getpriority(os.PRIO_PROCESS, 0)
     except (AttributeError, OSError):
@@ -28,8 +28,19 @@ def raise_for_wall_clock(nice: int = REALTIME_NICE) -> str:
     if now <= nice:
         return f"priority: nice {now} (wall clock)"
     try:
-        os.setpriority(os.PRIO_PROCESS, 0, nice)
+        # every thread there is (Linux keeps nice per thread; one started by an import,
+        # a runtime's worker, would stay at ours and the threads it starts with it)
+        for tid in _threads():
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
     except OSError:
         return (f"priority: nice {now}; nice {nice} for the wall clock needs CAP_SYS_NICE "
                 "or RLIMIT_NICE (on a busy machine motion capture may come late)")
     return f"priority: nice {nice} (wall clock)"
+
+
+def _threads() -> list[int]:
+    """This process's thread ids (Linux: /proc/self/task), or [0] (the caller)."""
+    try:
+        return [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]

@@ -75,6 +75,25 @@ class TruthWatch:
                 self.t_us[body].append(s.t_us)
         return f
 
+    def wait_vehicle_s(self, seconds: float, wall_max_s: float = 90.0) -> bool:
+        """Wait until the drone's own time (its truth's stamps) has run ``seconds`` on:
+        a wait for a matter of vehicle time with no ground station to read it from (a
+        lockstep on a busy machine runs slower than its --speed). False when the wall
+        bound came first."""
+        def latest():
+            with self.lock:
+                return self.t_us["drone"][-1] / 1e6 if self.t_us["drone"] else None
+        t_end = time.monotonic() + wall_max_s
+        t0 = None
+        while time.monotonic() < t_end:
+            t = latest()
+            if t0 is None:
+                t0 = t
+            elif t is not None and t - t0 >= seconds:
+                return True
+            time.sleep(0.02)
+        return False
+
     def arr(self, body: str, t0: float = -math.inf, t1: float = math.inf) -> np.ndarray:
         with self.lock:
             a = np.array(self.data[body], float).reshape(-1, 7)

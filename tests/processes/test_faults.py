@@ -256,7 +256,9 @@ def test_ground_station_lost_mid_mission(flight, tmp_path):
         assert f.until(lambda: f.g.last.get((1, "MISSION_CURRENT")) is not None and
                        f.g.last[(1, "MISSION_CURRENT")].seq >= 1, 20.0), f.logs()
         f.g.close()                                     # the ground station goes away
-        time.sleep(6.0 / f.speed)
+        # for 6 s of vehicle time (a wall-clock sleep of 6 s / speed: on a busy machine the
+        # lockstep ran slower and the vehicle had not yet missed it, CI)
+        assert f.truth.wait_vehicle_s(6.0), f.logs()
         f.g = Gcs(f.st)                                 # and comes back
         assert f.g.wait(lambda m: True, 5, types=("HEARTBEAT",)) is not None
         if except_mission:

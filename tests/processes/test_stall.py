@@ -9,10 +9,12 @@ import pytest
 
 import stalllib as S
 
-# SIGSTOP stalls measured on the wall clock, beside the rest of the suite (a real-time
-# stack must hold on a busy machine: a round ago, at a load of 5, they failed and ran
-# alone; with the processes' CPU a third lower they hold beside the other workers)
-pytestmark = [pytest.mark.processes]
+# SIGSTOP stalls measured on the wall clock, after the rest of the suite (realtime). They
+# held beside the other workers in three whole runs once the wall-clock processes ran at
+# nice -10 (sitl_vehicle/priority.py), and failed in the fourth: the motion capture came
+# 0.4 s late once even so, and the stack at nice -10 took the CPU from the lockstep
+# tests beside it (a gcs watch froze for 4.9 s, a mission's wall-clock wait ran short)
+pytestmark = [pytest.mark.processes, pytest.mark.realtime]
 
 MOVED_M, FOLLOW_M = 0.5, 0.10
 
