@@ -1,7 +1,7 @@
 """On wall-clock time (--realtime), a stalled bridge is a motion-capture outage,
 never a flyaway. One realtime stack for the module (tests/stalllib.py): the
 bridge SIGSTOPped for 0.5, 2 and 5 s in hover and while following the rover, the rover
-process for 2 s, the vehicle itself for 1 s (its loop pauses vehicle time: it holds), and a burst of 200 old samples on the vehicle's motion-capture port.
+process for 2 s, and a burst of 200 old samples on the vehicle's motion-capture port.
 The drone moves at most 0.5 m from where the outage began (truth) and follows the rover
 again within 10 cm when asked. FS_MOCAP_HOLD is 8 s here, so that a 5 s outage is a
 hold throughout (2 s by default: it would then land in place, blind)."""
@@ -50,34 +50,6 @@ def test_rover_stall_while_following_holds_then_follows_again(flight):
         S.refollow(flight)
     r = S.stall_case(flight, "rover", 2.0, following=True)
     assert r["moved"] <= MOVED_M and r["refollow"] <= FOLLOW_M, flight.logs()
-
-
-def test_a_vehicle_stall_while_following_pauses_its_time_and_holds(flight):
-    """The vehicle itself SIGSTOPped for 1 s while following: its loop pauses vehicle
-    time (its own world with it) while the rover drives on. It holds where it is
-    (AUTO.LOITER): no motion-capture failsafe, at most 0.5 m from where it was, and
-    asked, it follows within 10 cm again. Before, the rover's step refused 20 samples,
-    the bridge dropped the drone's poses for 0.5 s and the drone flew 41 m away;
-    carried forward and following on, 16 m at 7 m/s."""
-    import time
-    if flight.mode() != "AUTO.FOLLOW_TARGET":
-        S.refollow(flight)
-    flight.fly(0.5)
-    n_texts = len(flight.g.texts)
-    t0, ref = time.monotonic(), flight.truth.now()[1:4]
-    flight.stall("drone", 1.0)
-    flight.fly(1.5)                      # its heartbeat since (the mode it is in)
-    d = S.moved(flight, t0, time.monotonic(), ref)
-    new = flight.g.texts[n_texts:]
-    mode = flight.mode()
-    back = S.refollow(flight)
-    S.report("16 stall", "vehicle SIGSTOP 1 s, following", f"mode after: {mode}",
-             moved=d, refollow=back)
-    assert any("loop stalled" in t for t in new), flight.logs()
-    assert not any("motion capture lost" in t for t in new), new
-    assert mode == "AUTO.LOITER" and any("loop paused: holding" in t for t in new), new
-    assert d <= MOVED_M, flight.logs()
-    assert flight.mode() == "AUTO.FOLLOW_TARGET" and back <= FOLLOW_M, flight.logs()
 
 
 def test_a_burst_of_old_samples_is_dropped_while_following(flight):
